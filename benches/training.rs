@@ -1,5 +1,6 @@
-//! One Levenberg–Marquardt epoch of an 11-18-1 net on 50,000 samples. Target (issue 4):
-//! 500 epochs in at most 60 s on this 2-core machine, i.e. at most 120 ms per epoch.
+//! Twenty Levenberg–Marquardt epochs of an 11-18-1 net on 50,000 samples. Target (issue
+//! 4): 500 epochs in at most 60 s on this 2-core machine, i.e. at most 2.4 s here.
+//! `cargo run --release --example lm_split` prints the Jacobian / JᵀJ / solve split.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use rand::{RngExt, SeedableRng};
@@ -16,12 +17,12 @@ fn bench(c: &mut Criterion) {
     }
     let net0 = Mlp::random(11, 18, &mut rng);
     let cfg = LmConfig {
-        max_epochs: 1,
+        max_epochs: 20,
         ..LmConfig::default()
     };
     let mut g = c.benchmark_group("training");
     g.sample_size(10);
-    g.bench_function("LM epoch, 11-18-1, 50k samples", |b| {
+    g.bench_function("20 LM epochs, 11-18-1, 50k samples", |b| {
         b.iter(|| {
             let mut net = net0.clone();
             train(&mut net, &data, &Samples::default(), &cfg, |_, _, _| {}).train_mse

@@ -81,6 +81,9 @@ pub struct LmReport {
     pub stop: Stop,
     /// (epoch, training MSE, validation MSE, μ) per epoch.
     pub history: Vec<(usize, f64, f64, f64)>,
+    /// Where the time went (not part of the model file: it differs run to run).
+    #[serde(skip)]
+    pub timing: LmTiming,
 }
 
 /// Samples: normalised inputs, row-major (`n_in` per row), and normalised targets.
@@ -98,68 +101,163 @@ impl Samples {
     }
 }
 
+/// Fixed number of sample groups: the per-group sums are added in group order, so the
+/// result (and a whole training run) is bit-identical whatever the core count.
+const GROUPS: usize = 16;
+/// Jacobian rows per matrix product.
+const BLOCK: usize = 1024;
+/// Column blocks of the symmetric JᵀJ product.
+const COL_BLOCKS: usize = 4;
+
+/// `f` over the [`GROUPS`] contiguous sample ranges of `n`, on every core; results in
+/// group order.
+fn per_group<T: Send>(n: usize, f: impl Fn(std::ops::Range<usize>) -> T + Sync) -> Vec<T> {
+    let ranges: Vec<_> = (0..GROUPS)
+        .map(|g| n * g / GROUPS..n * (g + 1) / GROUPS)
+        .collect();
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |t| t.get())
+        .min(GROUPS);
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut slots: Vec<Option<T>> = (0..GROUPS).map(|_| None).collect();
+    std::thread::scope(|scope| {
+        let workers: Vec<_> = (0..threads)
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut done = Vec::new();
+                    loop {
+                        let g = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        if g >= GROUPS {
+                            break done;
+                        }
+                        done.push((g, f(ranges[g].clone())));
+                    }
+                })
+            })
+            .collect();
+        for w in workers {
+            for (g, t) in w.join().expect("training worker thread") {
+                slots[g] = Some(t);
+            }
+        }
+    });
+    slots
+        .into_iter()
+        .map(|s| s.expect("every group ran"))
+        .collect()
+}
+
 fn mse(net: &Mlp, data: &Samples) -> f64 {
     if data.targets.is_empty() {
         return 0.0;
     }
     let n = net.n_in;
-    let s: f64 = (0..data.targets.len())
-        .map(|i| (data.targets[i] - net.forward(data.row(i, n))).powi(2))
-        .sum();
+    let s: f64 = per_group(data.targets.len(), |r| {
+        r.map(|i| (data.targets[i] - net.forward(data.row(i, n))).powi(2))
+            .sum::<f64>()
+    })
+    .into_iter()
+    .sum();
     s / data.targets.len() as f64
 }
 
-/// JᵀJ and Jᵀe over all samples, in chunks on every core (deterministic: the chunk
-/// sums are added in chunk order).
-fn normal_equations(net: &Mlp, data: &Samples) -> (DMatrix<f64>, DVector<f64>) {
-    const CHUNK: usize = 512;
+/// CPU time of one epoch's parts, s (summed over threads).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct LmTiming {
+    /// Back-propagating the Jacobian rows.
+    pub jacobian_s: f64,
+    /// Accumulating JᵀJ and Jᵀe.
+    pub jtj_s: f64,
+    /// Cholesky solves and the trial-step errors (wall time).
+    pub solve_s: f64,
+}
+
+/// JᵀJ (row-major, p × p) and Jᵀe over all samples, in blocks of [`BLOCK`] Jacobian
+/// rows, one cache-blocked matrix product (matrixmultiply's dgemm) per block.
+fn normal_equations(
+    net: &Mlp,
+    data: &Samples,
+    timing: &mut LmTiming,
+) -> (DMatrix<f64>, DVector<f64>) {
     let p = net.params.len();
-    let n = data.targets.len();
-    let chunks: Vec<(usize, usize)> = (0..n)
-        .step_by(CHUNK)
-        .map(|s| (s, (s + CHUNK).min(n)))
-        .collect();
-    let threads = std::thread::available_parallelism()
-        .map_or(1, |t| t.get())
-        .min(chunks.len().max(1));
-    let per = chunks.len().div_ceil(threads.max(1));
-    let partial: Vec<(DMatrix<f64>, DVector<f64>)> = std::thread::scope(|scope| {
-        let handles: Vec<_> = chunks
-            .chunks(per.max(1))
-            .map(|group| {
-                scope.spawn(move || {
-                    let mut jtj = DMatrix::<f64>::zeros(p, p);
-                    let mut jte = DVector::<f64>::zeros(p);
-                    for &(a, b) in group {
-                        let mut j = DMatrix::<f64>::zeros(b - a, p);
-                        let mut e = DVector::<f64>::zeros(b - a);
-                        let mut g = vec![0.0; p];
-                        for i in a..b {
-                            let y = net.forward_with_gradient(data.row(i, net.n_in), &mut g);
-                            for (k, gk) in g.iter().enumerate() {
-                                j[(i - a, k)] = *gk;
-                            }
-                            e[i - a] = data.targets[i] - y;
-                        }
-                        jtj += j.transpose() * &j;
-                        jte += j.transpose() * e;
+    let parts = per_group(data.targets.len(), |range| {
+        let mut jtj = vec![0.0; p * p];
+        let mut jte = vec![0.0; p];
+        let mut j = vec![0.0; BLOCK * p];
+        let mut e = vec![0.0; BLOCK];
+        let (mut t_jac, mut t_jtj) = (0.0, 0.0);
+        let mut start = range.start;
+        while start < range.end {
+            let rows = (range.end - start).min(BLOCK);
+            let t0 = std::time::Instant::now();
+            for r in 0..rows {
+                let i = start + r;
+                let y =
+                    net.forward_with_gradient(data.row(i, net.n_in), &mut j[r * p..(r + 1) * p]);
+                e[r] = data.targets[i] - y;
+            }
+            let t1 = std::time::Instant::now();
+            // JᵀJ is symmetric: only its upper column-block pairs are multiplied, then
+            // mirrored (10 of 16 blocks for 4 column blocks).
+            for bi in 0..COL_BLOCKS {
+                let (r0, r1) = (p * bi / COL_BLOCKS, p * (bi + 1) / COL_BLOCKS);
+                for bj in bi..COL_BLOCKS {
+                    let (c0, c1) = (p * bj / COL_BLOCKS, p * (bj + 1) / COL_BLOCKS);
+                    // SAFETY: the pointers and strides describe columns r0..r1 and c0..c1
+                    // of `j` (rows × p, row-major), read as a transpose and as is, and
+                    // the block (r0.., c0..) of `jtj` (p × p, row-major); all in bounds.
+                    unsafe {
+                        matrixmultiply::dgemm(
+                            r1 - r0,
+                            rows,
+                            c1 - c0,
+                            1.0,
+                            j.as_ptr().add(r0),
+                            1,
+                            p as isize,
+                            j.as_ptr().add(c0),
+                            p as isize,
+                            1,
+                            1.0,
+                            jtj.as_mut_ptr().add(r0 * p + c0),
+                            p as isize,
+                            1,
+                        );
                     }
-                    (jtj, jte)
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().expect("worker thread"))
-            .collect()
+                }
+            }
+            for r in 0..rows {
+                let row = &j[r * p..(r + 1) * p];
+                for (acc, g) in jte.iter_mut().zip(row) {
+                    *acc += g * e[r];
+                }
+            }
+            t_jac += (t1 - t0).as_secs_f64();
+            t_jtj += t1.elapsed().as_secs_f64();
+            start += rows;
+        }
+        (jtj, jte, t_jac, t_jtj)
     });
-    let mut jtj = DMatrix::<f64>::zeros(p, p);
+    let mut jtj = vec![0.0; p * p];
     let mut jte = DVector::<f64>::zeros(p);
-    for (a, b) in partial {
-        jtj += a;
-        jte += b;
+    for (a, b, t_jac, t_jtj) in parts {
+        for (x, y) in jtj.iter_mut().zip(&a) {
+            *x += y;
+        }
+        for (x, y) in jte.iter_mut().zip(&b) {
+            *x += y;
+        }
+        timing.jacobian_s += t_jac;
+        timing.jtj_s += t_jtj;
     }
-    (jtj, jte)
+    // Mirror the upper blocks into the lower triangle.
+    let mut m = DMatrix::from_row_slice(p, p, &jtj);
+    for r in 0..p {
+        for c in 0..r {
+            m[(r, c)] = m[(c, r)];
+        }
+    }
+    (m, jte)
 }
 
 /// Trains `net` in place on `train`, early-stopping on `val`; `progress(epoch, mse, μ)`
@@ -178,6 +276,7 @@ pub fn train(
     let mut history = Vec::new();
     let n = train.targets.len().max(1) as f64;
     let mut epoch = 0;
+    let mut timing = LmTiming::default();
     let stop = loop {
         if perf <= cfg.goal {
             break Stop::Goal;
@@ -186,7 +285,8 @@ pub fn train(
             break Stop::MaxEpochs;
         }
         epoch += 1;
-        let (jtj, jte) = normal_equations(net, train);
+        let (jtj, jte) = normal_equations(net, train, &mut timing);
+        let t_solve = std::time::Instant::now();
         // Gradient of the MSE: −2·Jᵀe/N.
         if 2.0 * jte.norm() / n < cfg.min_grad {
             break Stop::MinGradient;
@@ -214,6 +314,7 @@ pub fn train(
             }
             mu *= cfg.mu_inc;
         }
+        timing.solve_s += t_solve.elapsed().as_secs_f64();
         let val_mse = mse(net, val);
         history.push((epoch, perf, val_mse, mu));
         progress(epoch, perf, mu);
@@ -246,6 +347,7 @@ pub fn train(
         },
         stop,
         history,
+        timing,
     }
 }
 
@@ -295,7 +397,7 @@ mod tests {
     fn normal_equations_match_a_direct_computation() {
         let tr = data(1500, 3);
         let net = Mlp::random(2, 5, &mut rand_chacha::ChaCha8Rng::seed_from_u64(4));
-        let (jtj, jte) = normal_equations(&net, &tr);
+        let (jtj, jte) = normal_equations(&net, &tr, &mut LmTiming::default());
         let p = net.params.len();
         let mut j = DMatrix::<f64>::zeros(tr.targets.len(), p);
         let mut e = DVector::<f64>::zeros(tr.targets.len());

@@ -1,5 +1,19 @@
-//! The estimator side: differentiators and the network of the NNLI soft sensor.
-//! (The feature pipeline, model file and baselines follow with issue #4.)
+//! The estimator side: the NNLI soft sensor and the baselines it is compared with.
+//!
+//! frames → [`assembler`] (latest values, counters, CRC) → [`features`] (channels and
+//! [`differentiator`]s) → normalisation → [`mlp`] ensemble → β, σ, status
+//! ([`pipeline`]) → SIDESLIP frame ([`output_frame`]).
 
+pub mod assembler;
+pub mod baselines;
 pub mod differentiator;
+pub mod features;
 pub mod mlp;
+pub mod model_file;
+pub mod output_frame;
+pub mod pipeline;
+pub mod signal_map;
+
+pub use model_file::Model;
+pub use pipeline::{Estimate, FeatureStage, Pipeline};
+pub use signal_map::SignalMap;

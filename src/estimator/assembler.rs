@@ -1,0 +1,310 @@
+//! The sample assembler: decoded frames → the latest value of each quantity, with the
+//! time it arrived, after the frame's length, counter and CRC are checked.
+//!
+//! A frame that fails its length or CRC check is dropped whole (its values are not
+//! trusted); a counter that did not advance by one is flagged but its values are used
+//! (a lost frame does not corrupt the next one). Flags accumulate until the next
+//! estimate takes them, so every error shows in at least one output frame.
+
+use crate::can::e2e::Protection;
+use crate::can::{CanId, Database, Frame, FrameKind, Message};
+
+use super::signal_map::{MapError, QUANTITIES, Quantity, SignalMap};
+
+/// Counts of what the assembler saw, since it was made.
+#[derive(Copy, Clone, Debug, Default, PartialEq, Eq)]
+pub struct InputCounts {
+    /// Frames of a mapped message that were used.
+    pub accepted: u64,
+    /// Frames of IDs the map does not use (or remote/error frames).
+    pub ignored: u64,
+    /// Mapped frames whose length differs from the DBC's: dropped.
+    pub wrong_length: u64,
+    /// Mapped frames with a wrong CRC: dropped.
+    pub crc_errors: u64,
+    /// Mapped frames whose counter did not advance by one.
+    pub counter_errors: u64,
+    /// Signal values that were NaN or infinite after scaling: dropped.
+    pub not_finite: u64,
+}
+
+/// Input-integrity flags raised since the last [`Assembler::take_flags`].
+#[derive(Copy, Clone, Debug, Default, PartialEq, Eq)]
+pub struct InputFlags {
+    /// A counter did not advance by one.
+    pub counter_error: bool,
+    /// A frame was dropped: wrong CRC, wrong length or a value that is not a number.
+    pub integrity_error: bool,
+}
+
+/// What one frame did.
+#[derive(Copy, Clone, Debug, Default, PartialEq, Eq)]
+pub struct Accepted {
+    /// Bit `q.index()` is set for every quantity the frame updated.
+    pub updated: u16,
+    /// The frame is the reference message (an estimate is due), even if it was dropped.
+    pub reference: bool,
+}
+
+#[derive(Clone, Debug)]
+struct Slot {
+    id: CanId,
+    message: Message,
+    protection: Option<Protection>,
+    last_counter: Option<u64>,
+    /// (signal index, quantity, factor, offset)
+    fields: Vec<(usize, Quantity, f64, f64)>,
+}
+
+/// Latest values of every quantity.
+#[derive(Clone, Debug)]
+pub struct Assembler {
+    slots: Vec<Slot>,
+    reference: CanId,
+    values: [f64; QUANTITIES.len()],
+    stamps: [Option<i64>; QUANTITIES.len()],
+    timeouts_ns: [i64; QUANTITIES.len()],
+    counts: InputCounts,
+    flags: InputFlags,
+}
+
+impl Assembler {
+    /// An assembler for `map` on `db`; every problem of the map is returned.
+    pub fn new(map: &SignalMap, db: &Database) -> Result<Assembler, Vec<MapError>> {
+        let problems = map.problems(db);
+        if !problems.is_empty() {
+            return Err(problems);
+        }
+        let mut slots: Vec<Slot> = Vec::new();
+        let mut timeouts_ns = [0; QUANTITIES.len()];
+        for q in QUANTITIES {
+            let (message, idx) = map.resolve(q, db).map_err(|e| vec![e])?;
+            let src = map.source(q);
+            timeouts_ns[q.index()] = (src.timeout_ms * 1e6).round() as i64;
+            let slot = match slots.iter_mut().position(|s| s.id == message.id) {
+                Some(i) => &mut slots[i],
+                None => {
+                    slots.push(Slot {
+                        id: message.id,
+                        message: message.clone(),
+                        protection: Protection::find(message, &map.counter_signal, &map.crc_signal)
+                            .ok(),
+                        last_counter: None,
+                        fields: Vec::new(),
+                    });
+                    slots.last_mut().expect("just pushed")
+                }
+            };
+            slot.fields.push((idx, q, src.factor, src.offset));
+        }
+        let reference = db
+            .message_by_name(&map.reference)
+            .expect("checked by problems()")
+            .id;
+        if !slots.iter().any(|s| s.id == reference) {
+            // The reference message carries no mapped signal: still listen to it.
+            let m = db.message_by_name(&map.reference).expect("checked");
+            slots.push(Slot {
+                id: reference,
+                message: m.clone(),
+                protection: Protection::find(m, &map.counter_signal, &map.crc_signal).ok(),
+                last_counter: None,
+                fields: Vec::new(),
+            });
+        }
+        Ok(Assembler {
+            slots,
+            reference,
+            values: [0.0; QUANTITIES.len()],
+            stamps: [None; QUANTITIES.len()],
+            timeouts_ns,
+            counts: InputCounts::default(),
+            flags: InputFlags::default(),
+        })
+    }
+
+    /// The IDs it listens to (for kernel-side filters).
+    pub fn ids(&self) -> Vec<CanId> {
+        self.slots.iter().map(|s| s.id).collect()
+    }
+
+    /// Takes one frame received at `t_ns`.
+    pub fn accept(&mut self, t_ns: i64, frame: &Frame) -> Accepted {
+        let Some(slot) = self.slots.iter_mut().find(|s| s.id == frame.id()) else {
+            self.counts.ignored += 1;
+            return Accepted::default();
+        };
+        let reference = slot.id == self.reference;
+        if frame.kind() != FrameKind::Data {
+            self.counts.ignored += 1;
+            return Accepted::default();
+        }
+        let data = frame.data();
+        if data.len() != slot.message.size {
+            self.counts.wrong_length += 1;
+            self.flags.integrity_error = true;
+            return Accepted {
+                updated: 0,
+                reference,
+            };
+        }
+        if let Some(p) = &slot.protection {
+            let check = p.check(&slot.message, data, &mut slot.last_counter);
+            if check.crc_error {
+                self.counts.crc_errors += 1;
+                self.flags.integrity_error = true;
+                // The counter of a corrupt frame is not trusted either.
+                slot.last_counter = None;
+                return Accepted {
+                    updated: 0,
+                    reference,
+                };
+            }
+            if check.counter_error {
+                self.counts.counter_errors += 1;
+                self.flags.counter_error = true;
+            }
+        }
+        self.counts.accepted += 1;
+        let mut updated = 0u16;
+        for &(idx, q, factor, offset) in &slot.fields {
+            let sig = &slot.message.signals[idx];
+            match sig.decode(data).map(|v| v * factor + offset) {
+                Some(v) if v.is_finite() => {
+                    self.values[q.index()] = v;
+                    self.stamps[q.index()] = Some(t_ns);
+                    updated |= 1 << q.index();
+                }
+                _ => {
+                    self.counts.not_finite += 1;
+                    self.flags.integrity_error = true;
+                }
+            }
+        }
+        Accepted { updated, reference }
+    }
+
+    /// The latest value of `q` (0 before the first frame).
+    #[inline]
+    pub fn value(&self, q: Quantity) -> f64 {
+        self.values[q.index()]
+    }
+
+    /// All latest values, by quantity index.
+    pub fn values(&self) -> &[f64; QUANTITIES.len()] {
+        &self.values
+    }
+
+    /// When `q` last arrived, ns (None: never).
+    pub fn stamp(&self, q: Quantity) -> Option<i64> {
+        self.stamps[q.index()]
+    }
+
+    /// Bit `q.index()` set for each quantity not received within its timeout of `t_ns`
+    /// (either way: a clock that stepped back makes fresh values look "future").
+    pub fn stale(&self, t_ns: i64) -> u16 {
+        let mut mask = 0;
+        for q in QUANTITIES {
+            let i = q.index();
+            let fresh = self.stamps[i]
+                .is_some_and(|s| (t_ns - s).unsigned_abs() <= self.timeouts_ns[i] as u64);
+            if !fresh {
+                mask |= 1 << i;
+            }
+        }
+        mask
+    }
+
+    /// The counts so far.
+    pub fn counts(&self) -> InputCounts {
+        self.counts
+    }
+
+    /// The flags raised since the last call, clearing them.
+    pub fn take_flags(&mut self) -> InputFlags {
+        std::mem::take(&mut self.flags)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::frames::SIDESLIP_DBC;
+
+    fn setup() -> (Database, Assembler) {
+        let db = Database::parse(SIDESLIP_DBC, "sideslip.dbc").unwrap();
+        let a = Assembler::new(&SignalMap::sideslip_dbc(16.0), &db).unwrap();
+        (db, a)
+    }
+
+    fn imu(db: &Database, yaw_dps: f64, counter: u64) -> Frame {
+        let m = db.message_by_name("IMU").unwrap();
+        let mut data = m.zeroed();
+        m.signal("YAW_RATE")
+            .unwrap()
+            .encode(&mut data, yaw_dps)
+            .unwrap();
+        m.signal("AY").unwrap().encode(&mut data, 2.5).unwrap();
+        let p = Protection::find(m, "COUNTER", "CRC").unwrap();
+        p.seal(m, &mut data, counter);
+        Frame::new(m.id, &data).unwrap()
+    }
+
+    #[test]
+    fn values_in_si_units_with_counter_crc_and_length_checks() {
+        let (db, mut a) = setup();
+        let r = a.accept(1_000, &imu(&db, 10.0, 0));
+        assert!(r.reference);
+        assert_ne!(r.updated & (1 << Quantity::YawRate.index()), 0);
+        assert!((a.value(Quantity::YawRate) - 10f64.to_radians()).abs() < 1e-4);
+        assert_eq!(a.value(Quantity::Ay), 2.5);
+        assert_eq!(a.take_flags(), InputFlags::default());
+        // Skipped counter: flagged, values used.
+        a.accept(2_000, &imu(&db, 20.0, 2));
+        assert!((a.value(Quantity::YawRate) - 20f64.to_radians()).abs() < 1e-4);
+        let f = a.take_flags();
+        assert!(f.counter_error && !f.integrity_error);
+        // Corrupt CRC: dropped, flagged.
+        let mut bad = imu(&db, 30.0, 3).data().to_vec();
+        bad[7] ^= 0x55;
+        let r = a.accept(3_000, &Frame::new(CanId::Standard(0x130), &bad).unwrap());
+        assert!(r.reference && r.updated == 0);
+        assert!((a.value(Quantity::YawRate) - 20f64.to_radians()).abs() < 1e-4);
+        assert!(a.take_flags().integrity_error);
+        // Wrong length: dropped, flagged; unknown ID: ignored.
+        a.accept(4_000, &Frame::new(CanId::Standard(0x130), &[0; 5]).unwrap());
+        a.accept(4_000, &Frame::new(CanId::Standard(0x7FF), &[0; 8]).unwrap());
+        let c = a.counts();
+        assert_eq!(
+            (
+                c.accepted,
+                c.counter_errors,
+                c.crc_errors,
+                c.wrong_length,
+                c.ignored
+            ),
+            (2, 1, 1, 1, 1)
+        );
+        assert_eq!(a.stamp(Quantity::YawRate), Some(2_000));
+    }
+
+    #[test]
+    fn staleness_follows_the_timeouts() {
+        let (db, mut a) = setup();
+        assert_eq!(
+            a.stale(0),
+            (1 << QUANTITIES.len()) - 1,
+            "nothing received yet"
+        );
+        a.accept(1_000_000_000, &imu(&db, 1.0, 0));
+        let imu_bits = (1 << Quantity::Ax.index())
+            | (1 << Quantity::Ay.index())
+            | (1 << Quantity::YawRate.index());
+        assert_eq!(a.stale(1_040_000_000) & imu_bits, 0);
+        assert_eq!(a.stale(1_060_000_000) & imu_bits, imu_bits);
+        assert_eq!(
+            a.stale(1_000_000_000 - 3_600_000_000_000) & imu_bits,
+            imu_bits
+        );
+    }
+}

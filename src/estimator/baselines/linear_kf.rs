@@ -1,0 +1,91 @@
+//! Baseline (b): a Kalman filter on the linear 2-DOF bicycle model with the nominal
+//! axle cornering stiffnesses, states (β, γ), input δ, measurements γ and ay; the model
+//! matrices are re-evaluated at the measured speed every step.
+
+use nalgebra::{Matrix2, Matrix2x1, Vector2};
+
+use super::{MIN_SPEED_MPS, Measurements, Observer, step};
+use crate::vehicle::VehicleParams;
+
+/// The linear bicycle-model Kalman filter.
+#[derive(Clone, Debug)]
+pub struct LinearBicycleKf {
+    m: f64,
+    iz: f64,
+    lf: f64,
+    lr: f64,
+    cf: f64,
+    cr: f64,
+    x: Vector2<f64>,
+    p: Matrix2<f64>,
+    q: Matrix2<f64>,
+    r: Matrix2<f64>,
+    last_t: Option<f64>,
+}
+
+impl LinearBicycleKf {
+    /// A filter for the car `p` (axle stiffness = 2 × the per-tyre value).
+    pub fn new(p: &VehicleParams) -> LinearBicycleKf {
+        let (cf, cr) = p.axle_cornering_stiffness();
+        LinearBicycleKf {
+            m: p.mass_kg,
+            iz: p.yaw_inertia_kgm2,
+            lf: p.lf_m,
+            lr: p.lr_m,
+            cf,
+            cr,
+            x: Vector2::zeros(),
+            p: Matrix2::from_diagonal(&Vector2::new(1e-4, 1e-4)),
+            // Process noise per second: β and γ model error.
+            q: Matrix2::from_diagonal(&Vector2::new(1e-5, 1e-4)),
+            // Yaw-rate noise plus bias (0.2 deg/s); lateral acceleration noise, bias and
+            // the model's own error at high slip.
+            r: Matrix2::from_diagonal(&Vector2::new(0.004f64.powi(2), 0.3f64.powi(2))),
+            last_t: None,
+        }
+    }
+
+    /// (A, B, C, D) of the bicycle at speed v: ẋ = A x + B δ, [γ, ay] = C x + D δ.
+    fn matrices(&self, v: f64) -> (Matrix2<f64>, Matrix2x1<f64>, Matrix2<f64>, Matrix2x1<f64>) {
+        let (m, iz, lf, lr, cf, cr) = (self.m, self.iz, self.lf, self.lr, self.cf, self.cr);
+        let a = Matrix2::new(
+            -(cf + cr) / (m * v),
+            (cr * lr - cf * lf) / (m * v * v) - 1.0,
+            (cr * lr - cf * lf) / iz,
+            -(cf * lf * lf + cr * lr * lr) / (iz * v),
+        );
+        let b = Matrix2x1::new(cf / (m * v), cf * lf / iz);
+        // ay = v (β̇ + γ)
+        let c = Matrix2::new(0.0, 1.0, v * a[(0, 0)], v * (a[(0, 1)] + 1.0));
+        let d = Matrix2x1::new(0.0, v * b[0]);
+        (a, b, c, d)
+    }
+}
+
+impl Observer for LinearBicycleKf {
+    fn name(&self) -> &'static str {
+        "linear KF"
+    }
+
+    fn update(&mut self, z: &Measurements) -> f64 {
+        let Some(dt) = step(&mut self.last_t, z.t) else {
+            return self.x[0].to_degrees();
+        };
+        if z.vx <= MIN_SPEED_MPS {
+            self.x = Vector2::zeros();
+            return 0.0;
+        }
+        let (a, b, c, d) = self.matrices(z.vx);
+        let f = Matrix2::identity() + a * dt;
+        self.x = f * self.x + b * (z.delta * dt);
+        self.p = f * self.p * f.transpose() + self.q * dt;
+        let y = Vector2::new(z.yaw_rate, z.ay) - (c * self.x + d * z.delta);
+        let s = c * self.p * c.transpose() + self.r;
+        if let Some(s_inv) = s.try_inverse() {
+            let k = self.p * c.transpose() * s_inv;
+            self.x += k * y;
+            self.p = (Matrix2::identity() - k * c) * self.p;
+        }
+        self.x[0].to_degrees()
+    }
+}

@@ -1,0 +1,304 @@
+//! Network inputs: the measured channels (vx, ax, ay, γ, δ, T3, T4) and time derivatives
+//! of some of them, computed from the assembler's latest values.
+//!
+//! A derivative is updated when its channel's own frame arrives, at that frame's
+//! timestamp (the true sample instant), not at the reference frame: differentiating a
+//! held value at another ECU's instants would add a staircase of zero and spiky slopes.
+
+use std::fmt;
+use std::str::FromStr;
+
+use serde::{Deserialize, Serialize};
+
+use super::assembler::{Accepted, Assembler};
+use super::differentiator::{Differentiator, DifferentiatorSpec};
+use super::signal_map::{Quantity, SignalMap};
+
+/// A measured channel, SI units.
+#[derive(Copy, Clone, Debug, PartialEq, Eq, Hash)]
+pub enum Channel {
+    /// Longitudinal speed from the vx wheels, m/s.
+    Vx,
+    /// Longitudinal acceleration, m/s².
+    Ax,
+    /// Lateral acceleration, m/s².
+    Ay,
+    /// Yaw rate, rad/s.
+    YawRate,
+    /// Road-wheel steering angle (steering-wheel angle / ratio), rad.
+    Delta,
+    /// Rear-left motor torque (T3), N·m.
+    TorqueRl,
+    /// Rear-right motor torque (T4), N·m.
+    TorqueRr,
+}
+
+/// Every channel.
+pub const CHANNELS: [Channel; 7] = [
+    Channel::Vx,
+    Channel::Ax,
+    Channel::Ay,
+    Channel::YawRate,
+    Channel::Delta,
+    Channel::TorqueRl,
+    Channel::TorqueRr,
+];
+
+impl Channel {
+    /// Name in input lists and CSV headers.
+    pub fn name(self) -> &'static str {
+        match self {
+            Channel::Vx => "vx",
+            Channel::Ax => "ax",
+            Channel::Ay => "ay",
+            Channel::YawRate => "yaw_rate",
+            Channel::Delta => "delta",
+            Channel::TorqueRl => "torque_rl",
+            Channel::TorqueRr => "torque_rr",
+        }
+    }
+
+    /// SI unit.
+    pub fn unit(self) -> &'static str {
+        match self {
+            Channel::Vx => "m/s",
+            Channel::Ax | Channel::Ay => "m/s^2",
+            Channel::YawRate => "rad/s",
+            Channel::Delta => "rad",
+            Channel::TorqueRl | Channel::TorqueRr => "N m",
+        }
+    }
+}
+
+/// One network input: a channel, or its time derivative (`d_` prefix).
+#[derive(Copy, Clone, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub struct InputName {
+    /// The channel.
+    pub channel: Channel,
+    /// Its time derivative instead of its value.
+    pub derivative: bool,
+}
+
+impl InputName {
+    /// The channel's value.
+    pub const fn value(channel: Channel) -> InputName {
+        InputName {
+            channel,
+            derivative: false,
+        }
+    }
+
+    /// The channel's time derivative.
+    pub const fn rate(channel: Channel) -> InputName {
+        InputName {
+            channel,
+            derivative: true,
+        }
+    }
+
+    /// Unit of the input.
+    pub fn unit(self) -> String {
+        if self.derivative {
+            format!("{}/s", self.channel.unit())
+        } else {
+            self.channel.unit().to_owned()
+        }
+    }
+}
+
+impl fmt::Display for InputName {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.derivative {
+            write!(f, "d_{}", self.channel.name())
+        } else {
+            f.write_str(self.channel.name())
+        }
+    }
+}
+
+impl FromStr for InputName {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let (derivative, base) = match s.strip_prefix("d_") {
+            Some(b) => (true, b),
+            None => (false, s),
+        };
+        CHANNELS
+            .iter()
+            .find(|c| c.name() == base)
+            .map(|&channel| InputName {
+                channel,
+                derivative,
+            })
+            .ok_or_else(|| {
+                let names: Vec<&str> = CHANNELS.iter().map(|c| c.name()).collect();
+                format!(
+                    "unknown input {s:?}: expected one of {} or d_ followed by one of them",
+                    names.join(", ")
+                )
+            })
+    }
+}
+
+impl TryFrom<String> for InputName {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, Self::Error> {
+        s.parse()
+    }
+}
+
+impl From<InputName> for String {
+    fn from(n: InputName) -> String {
+        n.to_string()
+    }
+}
+
+/// The paper's seven measured inputs, in its order.
+pub const MEASURED: [InputName; 7] = [
+    InputName::value(Channel::Vx),
+    InputName::value(Channel::Ax),
+    InputName::value(Channel::Ay),
+    InputName::value(Channel::YawRate),
+    InputName::value(Channel::Delta),
+    InputName::value(Channel::TorqueRl),
+    InputName::value(Channel::TorqueRr),
+];
+
+/// An input and, for a derivative, how it is differentiated.
+#[derive(Copy, Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InputSpec {
+    /// Which input.
+    pub name: InputName,
+    /// The differentiator (derivatives only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub differentiator: Option<DifferentiatorSpec>,
+}
+
+/// Computes the feature vector.
+#[derive(Clone, Debug)]
+pub struct FeatureBuilder {
+    inputs: Vec<(InputName, Option<Differentiator>)>,
+    vx_wheels: Vec<Quantity>,
+    steering_ratio: f64,
+    /// First timestamp seen: differentiator time is relative to it (f64 seconds since
+    /// 1970 would keep only ~0.2 µs of resolution).
+    epoch_ns: Option<i64>,
+}
+
+impl FeatureBuilder {
+    /// A builder for `specs` with the channel definitions of `map`. A derivative without
+    /// a differentiator, or a value with one, is an error naming the input.
+    pub fn new(specs: &[InputSpec], map: &SignalMap) -> Result<FeatureBuilder, String> {
+        let inputs = specs
+            .iter()
+            .map(|s| match (s.name.derivative, s.differentiator) {
+                (true, Some(d)) => Ok((s.name, Some(Differentiator::new(d)))),
+                (false, None) => Ok((s.name, None)),
+                (true, None) => Err(format!("input {} needs a differentiator", s.name)),
+                (false, Some(_)) => Err(format!(
+                    "input {} is not a derivative but has a differentiator",
+                    s.name
+                )),
+            })
+            .collect::<Result<_, _>>()?;
+        Ok(FeatureBuilder {
+            inputs,
+            vx_wheels: map.vx_wheels.clone(),
+            steering_ratio: map.steering_ratio,
+            epoch_ns: None,
+        })
+    }
+
+    /// Number of inputs.
+    pub fn len(&self) -> usize {
+        self.inputs.len()
+    }
+
+    /// True without inputs.
+    pub fn is_empty(&self) -> bool {
+        self.inputs.is_empty()
+    }
+
+    /// The quantities `channel` is computed from, as a bit mask.
+    pub fn sources(&self, channel: Channel) -> u16 {
+        let bit = |q: Quantity| 1u16 << q.index();
+        match channel {
+            Channel::Vx => self.vx_wheels.iter().fold(0, |m, q| m | bit(*q)),
+            Channel::Ax => bit(Quantity::Ax),
+            Channel::Ay => bit(Quantity::Ay),
+            Channel::YawRate => bit(Quantity::YawRate),
+            Channel::Delta => bit(Quantity::SteeringWheel),
+            Channel::TorqueRl => bit(Quantity::TorqueRl),
+            Channel::TorqueRr => bit(Quantity::TorqueRr),
+        }
+    }
+
+    /// The quantities any input depends on.
+    pub fn all_sources(&self) -> u16 {
+        self.inputs
+            .iter()
+            .fold(0, |m, (n, _)| m | self.sources(n.channel))
+    }
+
+    /// The current value of `channel`.
+    pub fn channel(&self, channel: Channel, a: &Assembler) -> f64 {
+        match channel {
+            Channel::Vx => {
+                self.vx_wheels.iter().map(|q| a.value(*q)).sum::<f64>()
+                    / self.vx_wheels.len() as f64
+            }
+            Channel::Ax => a.value(Quantity::Ax),
+            Channel::Ay => a.value(Quantity::Ay),
+            Channel::YawRate => a.value(Quantity::YawRate),
+            Channel::Delta => a.value(Quantity::SteeringWheel) / self.steering_ratio,
+            Channel::TorqueRl => a.value(Quantity::TorqueRl),
+            Channel::TorqueRr => a.value(Quantity::TorqueRr),
+        }
+    }
+
+    /// Feeds the differentiators whose channel the frame at `t_ns` updated.
+    pub fn on_frame(&mut self, t_ns: i64, accepted: &Accepted, a: &Assembler) {
+        if accepted.updated == 0 {
+            return;
+        }
+        let epoch = *self.epoch_ns.get_or_insert(t_ns);
+        let t = (t_ns - epoch) as f64 * 1e-9;
+        for k in 0..self.inputs.len() {
+            let channel = self.inputs[k].0.channel;
+            if self.inputs[k].1.is_some() && self.sources(channel) & accepted.updated != 0 {
+                let x = self.channel(channel, a);
+                if let Some(d) = self.inputs[k].1.as_mut() {
+                    d.update(t, x);
+                }
+            }
+        }
+    }
+
+    /// Writes the raw (un-normalised) features into `out`.
+    pub fn features(&self, a: &Assembler, out: &mut [f64]) {
+        for (o, (name, d)) in out.iter_mut().zip(&self.inputs) {
+            *o = match d {
+                Some(d) => d.value(),
+                None => self.channel(name.channel, a),
+            };
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn input_names_round_trip_and_reject_unknowns() {
+        for c in CHANNELS {
+            for n in [InputName::value(c), InputName::rate(c)] {
+                assert_eq!(n.to_string().parse::<InputName>(), Ok(n));
+            }
+        }
+        let e = "d_beta".parse::<InputName>().unwrap_err();
+        assert!(e.contains("unknown input \"d_beta\""), "{e}");
+    }
+}

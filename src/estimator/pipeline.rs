@@ -1,0 +1,235 @@
+//! The one feature pipeline: frames → sample assembler → differentiators → features →
+//! normalisation → ensemble → β, σ, status. Dataset generation, `sideslip replay`,
+//! `sideslip eval` and the daemon all run this code; time comes only from the frames'
+//! timestamps, so a replay is bit-for-bit reproducible.
+
+use crate::can::{Database, Frame};
+
+use super::assembler::{Assembler, InputFlags};
+use super::features::{FeatureBuilder, InputSpec};
+use super::mlp::MAX_HIDDEN;
+use super::model_file::Model;
+use super::signal_map::{MapError, SignalMap};
+
+/// STATUS bits of the SIDESLIP frame (see dbc/sideslip.dbc).
+pub mod status {
+    /// An input signal is older than its timeout.
+    pub const STALE: u8 = 1 << 0;
+    /// An input is outside the model's training domain (clamped to its edge).
+    pub const OUT_OF_DOMAIN: u8 = 1 << 1;
+    /// The estimate is outside the model's output range.
+    pub const SATURATED: u8 = 1 << 2;
+    /// An input frame's rolling counter did not advance by one.
+    pub const COUNTER: u8 = 1 << 3;
+    /// An input frame was dropped: wrong CRC, wrong length, or a value not a number.
+    pub const INTEGRITY: u8 = 1 << 4;
+    /// Bits that clear VALID.
+    pub const INVALIDATING: u8 = STALE | OUT_OF_DOMAIN | SATURATED;
+}
+
+/// The pipeline cannot be built.
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    /// The signal map does not fit the DBC.
+    #[error("the signal map does not fit the DBC:\n  {}", .0.iter().map(|e| e.to_string()).collect::<Vec<_>>().join("\n  "))]
+    Map(Vec<MapError>),
+    /// The input list is inconsistent.
+    #[error("model inputs: {0}")]
+    Inputs(String),
+}
+
+/// A reference frame arrived: the features are ready.
+#[derive(Copy, Clone, Debug, PartialEq)]
+pub struct Tick {
+    /// Its timestamp, ns.
+    pub t_ns: i64,
+    /// Some input's quantity is stale.
+    pub stale: bool,
+    /// Integrity flags since the previous tick.
+    pub flags: InputFlags,
+}
+
+/// Frames → feature vectors at each reference frame (no network).
+#[derive(Clone, Debug)]
+pub struct FeatureStage {
+    assembler: Assembler,
+    builder: FeatureBuilder,
+    needed: u16,
+    features: Vec<f64>,
+}
+
+impl FeatureStage {
+    /// A stage computing `specs` from the signals `map` points at in `db`.
+    pub fn new(
+        specs: &[InputSpec],
+        map: &SignalMap,
+        db: &Database,
+    ) -> Result<FeatureStage, PipelineError> {
+        let assembler = Assembler::new(map, db).map_err(PipelineError::Map)?;
+        let builder = FeatureBuilder::new(specs, map).map_err(PipelineError::Inputs)?;
+        Ok(FeatureStage {
+            needed: builder.all_sources(),
+            features: vec![0.0; builder.len()],
+            assembler,
+            builder,
+        })
+    }
+
+    /// Takes one frame; at a reference frame, computes the features and returns a tick.
+    pub fn push(&mut self, t_ns: i64, frame: &Frame) -> Option<Tick> {
+        let accepted = self.assembler.accept(t_ns, frame);
+        self.builder.on_frame(t_ns, &accepted, &self.assembler);
+        if !accepted.reference {
+            return None;
+        }
+        self.builder.features(&self.assembler, &mut self.features);
+        Some(Tick {
+            t_ns,
+            stale: self.assembler.stale(t_ns) & self.needed != 0,
+            flags: self.assembler.take_flags(),
+        })
+    }
+
+    /// The features of the last tick (SI units, model input order).
+    pub fn features(&self) -> &[f64] {
+        &self.features
+    }
+
+    /// The assembler (latest values, counts).
+    pub fn assembler(&self) -> &Assembler {
+        &self.assembler
+    }
+}
+
+/// One estimate.
+#[derive(Copy, Clone, Debug, PartialEq)]
+pub struct Estimate {
+    /// Timestamp of the reference frame, ns.
+    pub t_ns: i64,
+    /// Ensemble mean, deg.
+    pub beta_deg: f64,
+    /// Ensemble spread (sample standard deviation), deg.
+    pub sigma_deg: f64,
+    /// [`status`] bits.
+    pub status: u8,
+    /// No invalidating status bit.
+    pub valid: bool,
+}
+
+/// The whole pipeline with a model.
+#[derive(Clone, Debug)]
+pub struct Pipeline {
+    stage: FeatureStage,
+    model: Model,
+    /// Per input: (min, span, lowest accepted, highest accepted).
+    bounds: Vec<(f64, f64, f64, f64)>,
+    normalised: Vec<f64>,
+}
+
+impl Pipeline {
+    /// The pipeline for `model` reading the signals `map` points at in `db`.
+    pub fn new(model: Model, map: &SignalMap, db: &Database) -> Result<Pipeline, PipelineError> {
+        model.check().map_err(PipelineError::Inputs)?;
+        if let Some(n) = model.nets.iter().find(|n| n.n_hidden > MAX_HIDDEN) {
+            return Err(PipelineError::Inputs(format!(
+                "{} hidden neurons",
+                n.n_hidden
+            )));
+        }
+        let specs: Vec<InputSpec> = model.inputs.iter().map(|i| i.spec).collect();
+        let stage = FeatureStage::new(&specs, map, db)?;
+        let m = model.domain_margin;
+        let bounds = model
+            .inputs
+            .iter()
+            .map(|i| {
+                let span = i.max - i.min;
+                (i.min, span, i.min - m * span, i.max + m * span)
+            })
+            .collect();
+        Ok(Pipeline {
+            normalised: vec![0.0; specs.len()],
+            stage,
+            model,
+            bounds,
+        })
+    }
+
+    /// Takes one frame; returns an estimate at each reference frame.
+    pub fn push(&mut self, t_ns: i64, frame: &Frame) -> Option<Estimate> {
+        let tick = self.stage.push(t_ns, frame)?;
+        Some(self.estimate(&tick))
+    }
+
+    fn estimate(&mut self, tick: &Tick) -> Estimate {
+        let mut st = 0u8;
+        if tick.stale {
+            st |= status::STALE;
+        }
+        if tick.flags.counter_error {
+            st |= status::COUNTER;
+        }
+        if tick.flags.integrity_error {
+            st |= status::INTEGRITY;
+        }
+        for (k, (x, &(min, span, lo, hi))) in
+            self.stage.features.iter().zip(&self.bounds).enumerate()
+        {
+            let mut x = *x;
+            if !(x >= lo && x <= hi) {
+                // Outside the domain (or NaN): flagged, and the network sees the edge.
+                st |= status::OUT_OF_DOMAIN;
+                x = if x.is_nan() {
+                    min + 0.5 * span
+                } else {
+                    x.clamp(lo, hi)
+                };
+            }
+            self.normalised[k] = if span > 0.0 {
+                2.0 * (x - min) / span - 1.0
+            } else {
+                0.0
+            };
+        }
+        let out = &self.model.output;
+        let n = self.model.nets.len() as f64;
+        let (mut sum, mut sum2) = (0.0, 0.0);
+        for net in &self.model.nets {
+            let y = (net.forward(&self.normalised) + 1.0) * 0.5 * (out.max - out.min) + out.min;
+            sum += y;
+            sum2 += y * y;
+        }
+        let mean = sum / n;
+        let sigma = if n > 1.0 {
+            ((sum2 - n * mean * mean) / (n - 1.0)).max(0.0).sqrt()
+        } else {
+            0.0
+        };
+        let m = self.model.domain_margin * (out.max - out.min);
+        if !(mean >= out.min - m && mean <= out.max + m) {
+            st |= status::SATURATED;
+        }
+        Estimate {
+            t_ns: tick.t_ns,
+            beta_deg: mean,
+            sigma_deg: sigma,
+            status: st,
+            valid: st & status::INVALIDATING == 0,
+        }
+    }
+
+    /// The features of the last estimate.
+    pub fn features(&self) -> &[f64] {
+        self.stage.features()
+    }
+
+    /// The feature stage (assembler values, counts).
+    pub fn stage(&self) -> &FeatureStage {
+        &self.stage
+    }
+
+    /// The model.
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+}

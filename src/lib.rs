@@ -8,6 +8,7 @@
 pub mod can;
 pub mod config_file;
 pub mod estimator;
+pub mod eval;
 pub mod maneuver;
 pub mod output;
 pub mod sensors;

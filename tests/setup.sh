@@ -26,3 +26,13 @@ if [ ! -f "$odbc/.complete" ]; then
   fi
   touch "$odbc/.complete"
 fi
+
+# The eval plots lay text out with a TrueType font (plotters bundles none).
+if [ ! -f /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf ]; then
+  echo "setup: installing fonts-dejavu-core (font for the eval plots)" >&2
+  if [ "$(id -u)" = 0 ]; then
+    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq fonts-dejavu-core >/dev/null
+  else
+    sudo apt-get update -qq && sudo DEBIAN_FRONTEND=noninteractive apt-get install -y -qq fonts-dejavu-core >/dev/null
+  fi
+fi

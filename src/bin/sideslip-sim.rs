@@ -127,6 +127,7 @@ fn run(args: Args) -> anyhow::Result<()> {
         vehicle: args.vehicle,
         sensors: args.sensors,
         dbc: args.dbc,
+        truth_rate_hz: 100.0,
     };
     let mut sim = scenario.build()?;
     tracing::info!(maneuver = %sim.describe(), tire = %tire, seed = args.seed, "simulating");

@@ -96,6 +96,9 @@ pub struct Scenario {
     pub sensors: Option<PathBuf>,
     /// DBC the frames are encoded with (None: the shipped one).
     pub dbc: Option<PathBuf>,
+    /// Truth rows per second (1000 gives one per simulator step, so truth exists at
+    /// every frame's instant, as datasets need).
+    pub truth_rate_hz: f64,
 }
 
 impl Scenario {
@@ -111,6 +114,7 @@ impl Scenario {
             vehicle: None,
             sensors: None,
             dbc: None,
+            truth_rate_hz: 100.0,
         }
     }
 
@@ -122,6 +126,7 @@ impl Scenario {
         };
         let config = SimConfig {
             duration_s: self.duration_s,
+            truth_rate_hz: self.truth_rate_hz,
             ..SimConfig::default()
         };
         let sensors = match &self.sensors {

@@ -1,4 +1,5 @@
-//! The offline tools behind the `sideslip` command.
+//! The offline tools behind the `sideslip` binary.
 
 pub mod capture;
 pub mod decode;
+pub mod replay;

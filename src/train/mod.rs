@@ -1,3 +1,7 @@
-//! Training of the NNLI network (datasets and the ensemble follow with issue #4).
+//! Training of the NNLI network: datasets from the simulator through the estimator's own
+//! feature stage, the Levenberg–Marquardt trainer, and the ensemble.
 
+pub mod ablation;
+pub mod dataset;
+pub mod ensemble;
 pub mod lm;

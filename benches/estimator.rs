@@ -1,0 +1,67 @@
+//! One estimate: an IMU (reference) frame through the assembler (decode, counter, CRC),
+//! the differentiators, normalisation and the shipped 5-member 11-18-1 ensemble, plus
+//! the SIDESLIP frame encode. Target (issue 4): at most 2 µs.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use sideslip::can::{Database, Frame};
+use sideslip::estimator::output_frame::OutputEncoder;
+use sideslip::estimator::{Model, Pipeline, SignalMap};
+use sideslip::sim::{MemorySink, Scenario};
+
+fn bench(c: &mut Criterion) {
+    let model = Model::load("models/default.json".as_ref()).expect("models/default.json");
+    let db = Database::parse(sideslip::sim::frames::SIDESLIP_DBC, "dbc/sideslip.dbc").unwrap();
+    let map =
+        SignalMap::sideslip_dbc(sideslip::vehicle::VehicleParams::default_sedan().steering_ratio);
+    let mut sc = Scenario::named("single-lane-change");
+    sc.duration_s = Some(3.0);
+    let mut sink = MemorySink::default();
+    sc.build().unwrap().run(&mut sink).unwrap();
+    let mut p = Pipeline::new(model, &map, &db).unwrap();
+    let mut out = OutputEncoder::new(&db, "SIDESLIP").unwrap();
+    for (t, f) in &sink.frames {
+        p.push(t.0, f);
+    }
+    // The frames of the last 10 ms, replayed with advancing stamps; one is the IMU frame.
+    let last = sink.frames.last().unwrap().0.0;
+    let period: Vec<(i64, Frame)> = sink
+        .frames
+        .iter()
+        .filter(|(t, _)| t.0 > last - 10_000_000)
+        .map(|(t, f)| (t.0 - (last - 10_000_000), *f))
+        .collect();
+    assert_eq!(
+        period.iter().filter(|(_, f)| f.id().raw() == 0x130).count(),
+        1
+    );
+    let mut base = last;
+    let mut g = c.benchmark_group("estimator");
+    g.bench_function(
+        "one estimate: IMU frame -> beta, sigma, status -> SIDESLIP frame",
+        |b| {
+            let imu = period.iter().find(|(_, f)| f.id().raw() == 0x130).unwrap();
+            b.iter(|| {
+                base += 10_000_000;
+                let e = p.push(base + imu.0, &imu.1).expect("reference frame");
+                out.encode(&e)
+            })
+        },
+    );
+    g.bench_function("one 10 ms period: 5 input frames -> 1 estimate", |b| {
+        b.iter(|| {
+            base += 10_000_000;
+            let mut n = 0;
+            for (dt, f) in &period {
+                if let Some(e) = p.push(base + dt, f) {
+                    out.encode(&e);
+                    n += 1;
+                }
+            }
+            n
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,0 +1,170 @@
+//! Plots like the paper's Figs. 7–8: β truth vs the estimates (with the NNLI's ±2σ
+//! band) above, the steering-wheel angle below, as SVG and PNG. plotters lays text out
+//! with a TrueType font even for SVG, and we do not bundle one: a system DejaVu Sans
+//! (Debian: fonts-dejavu-core) or $SIDESLIP_FONT is used; without one, plots are
+//! skipped with a warning.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use super::{ESTIMATORS, Trace};
+
+/// Fonts tried for PNG text, in order ($SIDESLIP_FONT first).
+const FONT_PATHS: [&str; 3] = [
+    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/TTF/DejaVuSans.ttf",
+    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+];
+
+/// Registers a font for the bitmap backend once; false when none is found.
+fn font_ready() -> bool {
+    static READY: OnceLock<bool> = OnceLock::new();
+    *READY.get_or_init(|| {
+        let env = std::env::var("SIDESLIP_FONT").ok();
+        for p in env.iter().map(String::as_str).chain(FONT_PATHS) {
+            if let Ok(bytes) = std::fs::read(p) {
+                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+                if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
+                    return true;
+                }
+            }
+        }
+        false
+    })
+}
+
+const COLORS: [RGBColor; 4] = [
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+];
+
+fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    tr: &Trace,
+    title: &str,
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    let (top, bottom) = root.split_vertically((root.dim_in_pixel().1 as f64 * 0.65) as u32);
+    let t_end = tr.t.last().copied().unwrap_or(1.0);
+    let range = |vs: &[&[f64]]| {
+        let (lo, hi) = vs
+            .iter()
+            .flat_map(|v| v.iter())
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                (a.min(x), b.max(x))
+            });
+        let pad = ((hi - lo) * 0.1).max(0.1);
+        (lo - pad)..(hi + pad)
+    };
+    let upper: Vec<f64> = tr.estimates[0]
+        .iter()
+        .zip(&tr.sigma)
+        .map(|(b, s)| b + 2.0 * s)
+        .collect();
+    let lower: Vec<f64> = tr.estimates[0]
+        .iter()
+        .zip(&tr.sigma)
+        .map(|(b, s)| b - 2.0 * s)
+        .collect();
+    let mut series: Vec<&[f64]> = vec![&tr.truth, &upper, &lower];
+    series.extend(tr.estimates.iter().map(|v| v.as_slice()));
+    let mut c = ChartBuilder::on(&top)
+        .caption(title, ("sans-serif", 20))
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(50)
+        .build_cartesian_2d(0.0..t_end, range(&series))
+        .map_err(e)?;
+    c.configure_mesh()
+        .y_desc("sideslip angle beta (deg)")
+        .draw()
+        .map_err(e)?;
+    let pts = |v: &[f64]| {
+        tr.t.iter()
+            .copied()
+            .zip(v.iter().copied())
+            .collect::<Vec<_>>()
+    };
+    let band: Vec<(f64, f64)> = pts(&upper)
+        .into_iter()
+        .chain(pts(&lower).into_iter().rev())
+        .collect();
+    c.draw_series(std::iter::once(Polygon::new(band, COLORS[0].mix(0.15))))
+        .map_err(e)?
+        .label("NNLI +-2 sigma")
+        .legend(|(x, y)| {
+            Rectangle::new([(x, y - 4), (x + 16, y + 4)], COLORS[0].mix(0.15).filled())
+        });
+    c.draw_series(LineSeries::new(pts(&tr.truth), BLACK.stroke_width(2)))
+        .map_err(e)?
+        .label("truth (simulator)")
+        .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], BLACK.stroke_width(2)));
+    for k in (0..ESTIMATORS.len()).rev() {
+        let color = COLORS[k];
+        c.draw_series(LineSeries::new(
+            pts(&tr.estimates[k]),
+            color.stroke_width(if k == 0 { 2 } else { 1 }),
+        ))
+        .map_err(e)?
+        .label(ESTIMATORS[k])
+        .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], color.stroke_width(2)));
+    }
+    c.configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(e)?;
+    let mut s = ChartBuilder::on(&bottom)
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(50)
+        .build_cartesian_2d(0.0..t_end, range(&[&tr.steering_wheel_deg]))
+        .map_err(e)?;
+    s.configure_mesh()
+        .x_desc("time (s)")
+        .y_desc("steering wheel (deg)")
+        .draw()
+        .map_err(e)?;
+    s.draw_series(LineSeries::new(
+        pts(&tr.steering_wheel_deg),
+        BLUE.stroke_width(2),
+    ))
+    .map_err(e)?;
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+/// Writes `DIR/STEM.svg` and `DIR/STEM.png`; returns the files written (none, with a
+/// warning, when no font is found).
+pub fn write(dir: &Path, stem: &str, tr: &Trace, title: &str) -> anyhow::Result<Vec<PathBuf>> {
+    if !font_ready() {
+        static WARNED: OnceLock<()> = OnceLock::new();
+        WARNED.get_or_init(|| {
+            tracing::warn!("no TrueType font found (install fonts-dejavu-core or set SIDESLIP_FONT=/path/to/font.ttf): plots skipped");
+        });
+        return Ok(Vec::new());
+    }
+    std::fs::create_dir_all(dir)
+        .map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", dir.display()))?;
+    let size = (1000, 700);
+    let svg = dir.join(format!("{stem}.svg"));
+    draw(SVGBackend::new(&svg, size).into_drawing_area(), tr, title)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", svg.display()))?;
+    let png = dir.join(format!("{stem}.png"));
+    draw(
+        BitMapBackend::new(&png, size).into_drawing_area(),
+        tr,
+        title,
+    )
+    .map_err(|e| anyhow::anyhow!("{}: {e}", png.display()))?;
+    Ok(vec![svg, png])
+}

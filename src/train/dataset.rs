@@ -1,0 +1,195 @@
+//! Datasets: simulator runs pushed through the estimator's own feature stage (sensor
+//! noise, bias and DBC quantisation included), one row per reference frame, with the
+//! true β at that frame's instant; and their CSV form (a header naming the inputs, then
+//! `beta_deg`), so another trainer can be compared on the very same data.
+
+use std::path::Path;
+
+use anyhow::{Context, bail};
+
+use crate::can::{Database, Frame, Timestamp};
+use crate::estimator::features::{InputName, InputSpec};
+use crate::estimator::{FeatureStage, SignalMap};
+use crate::sim::{Scenario, SimSink, TruthRow};
+
+/// Rows of features and targets.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Dataset {
+    /// Input names, in column order.
+    pub names: Vec<InputName>,
+    /// Features, row-major, SI units.
+    pub rows: Vec<f64>,
+    /// True β, deg.
+    pub targets: Vec<f64>,
+}
+
+impl Dataset {
+    /// An empty dataset with these columns.
+    pub fn new(names: Vec<InputName>) -> Dataset {
+        Dataset {
+            names,
+            ..Dataset::default()
+        }
+    }
+
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        self.targets.len()
+    }
+
+    /// True without rows.
+    pub fn is_empty(&self) -> bool {
+        self.targets.is_empty()
+    }
+
+    /// Row `i`.
+    pub fn row(&self, i: usize) -> &[f64] {
+        let n = self.names.len();
+        &self.rows[i * n..(i + 1) * n]
+    }
+
+    /// Appends the rows of `other` (same columns).
+    pub fn extend(&mut self, other: &Dataset) {
+        assert_eq!(self.names, other.names, "datasets with different columns");
+        self.rows.extend_from_slice(&other.rows);
+        self.targets.extend_from_slice(&other.targets);
+    }
+
+    /// Writes the CSV (atomically).
+    pub fn write_csv(&self, path: &Path) -> anyhow::Result<()> {
+        let file = crate::output::AtomicFile::create(path)?;
+        {
+            let mut w = csv::Writer::from_writer(file.writer()?);
+            let mut header: Vec<String> = self.names.iter().map(|n| n.to_string()).collect();
+            header.push("beta_deg".into());
+            w.write_record(&header)?;
+            let mut rec = Vec::with_capacity(header.len());
+            for i in 0..self.len() {
+                rec.clear();
+                rec.extend(self.row(i).iter().map(|v| v.to_string()));
+                rec.push(self.targets[i].to_string());
+                w.write_record(&rec)
+                    .with_context(|| format!("{}: write failed", path.display()))?;
+            }
+            w.flush()
+                .with_context(|| format!("{}: write failed", path.display()))?;
+        }
+        file.commit()
+    }
+
+    /// Reads a CSV written by [`write_csv`](Dataset::write_csv) (or by anyone else with
+    /// the same header); errors name the line and column.
+    pub fn read_csv(path: &Path) -> anyhow::Result<Dataset> {
+        let mut r = csv::Reader::from_path(path)
+            .with_context(|| format!("{}: cannot open", path.display()))?;
+        let header = r
+            .headers()
+            .with_context(|| format!("{}: cannot read the header", path.display()))?
+            .clone();
+        let cols: Vec<&str> = header.iter().collect();
+        if cols.last() != Some(&"beta_deg") || cols.len() < 2 {
+            bail!(
+                "{}: line 1: the header must name the inputs, then beta_deg as the last column; found {}",
+                path.display(),
+                cols.join(",")
+            );
+        }
+        let names = cols[..cols.len() - 1]
+            .iter()
+            .map(|c| c.parse::<InputName>())
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| anyhow::anyhow!("{}: line 1: {e}", path.display()))?;
+        let mut d = Dataset::new(names);
+        for (k, rec) in r.records().enumerate() {
+            let line = k + 2;
+            let rec = rec.with_context(|| format!("{}: line {line}", path.display()))?;
+            if rec.len() != cols.len() {
+                bail!(
+                    "{}: line {line}: {} fields, the header has {}",
+                    path.display(),
+                    rec.len(),
+                    cols.len()
+                );
+            }
+            for (c, field) in rec.iter().enumerate() {
+                let v: f64 = field
+                    .trim()
+                    .parse()
+                    .ok()
+                    .filter(|v: &f64| v.is_finite())
+                    .with_context(|| {
+                        format!(
+                            "{}: line {line}, column {}: expected a finite number, found {field:?}",
+                            path.display(),
+                            cols[c]
+                        )
+                    })?;
+                if c + 1 == cols.len() {
+                    d.targets.push(v);
+                } else {
+                    d.rows.push(v);
+                }
+            }
+        }
+        if d.is_empty() {
+            bail!("{}: no data rows", path.display());
+        }
+        Ok(d)
+    }
+}
+
+/// Feeds the simulator's frames through the feature stage and pairs each reference
+/// frame's features with the truth row of the same simulator step (the frames of a step
+/// are sent before its truth row; truth must be at 1 kHz).
+struct PairingSink<'a> {
+    stage: FeatureStage,
+    pending: Option<Vec<f64>>,
+    out: &'a mut Dataset,
+    every: usize,
+    ticks: usize,
+}
+
+impl SimSink for PairingSink<'_> {
+    fn frame(&mut self, timestamp: Timestamp, frame: &Frame) -> anyhow::Result<()> {
+        if let Some(tick) = self.stage.push(timestamp.0, frame) {
+            self.ticks += 1;
+            // Rows with a stale input (the first frames of a run) would teach nothing.
+            if !tick.stale && self.ticks.is_multiple_of(self.every) {
+                self.pending = Some(self.stage.features().to_vec());
+            }
+        }
+        Ok(())
+    }
+
+    fn truth(&mut self, row: &TruthRow) -> anyhow::Result<()> {
+        if let Some(f) = self.pending.take() {
+            self.out.rows.extend_from_slice(&f);
+            self.out.targets.push(row.beta_deg);
+        }
+        Ok(())
+    }
+}
+
+/// Simulates `scenario` (truth forced to 1 kHz) and collects every `every`-th reference
+/// frame's features for `specs` with the true β.
+pub fn from_scenario(
+    scenario: &Scenario,
+    specs: &[InputSpec],
+    map: &SignalMap,
+    db: &Database,
+    every: usize,
+) -> anyhow::Result<Dataset> {
+    let mut sc = scenario.clone();
+    sc.truth_rate_hz = 1000.0;
+    let mut sim = sc.build()?;
+    let mut out = Dataset::new(specs.iter().map(|s| s.name).collect());
+    let mut sink = PairingSink {
+        stage: FeatureStage::new(specs, map, db)?,
+        pending: None,
+        out: &mut out,
+        every: every.max(1),
+        ticks: 0,
+    };
+    sim.run(&mut sink)?;
+    Ok(out)
+}

@@ -1,0 +1,320 @@
+//! Training an ensemble from a config: the dataset from seeded simulator drives (or a
+//! CSV), one normalisation for all members (it is the model's training domain), and
+//! one LM-trained member per fold: the data are cut into blocks of consecutive samples
+//! (neighbours are nearly equal, so a random split would validate on the training
+//! data), the blocks shuffled into `nets` folds, and member k validated on fold k.
+
+use std::path::Path;
+
+use anyhow::Context;
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use serde::Deserialize;
+
+use super::dataset::{self, Dataset};
+use super::lm::{self, LmConfig, LmReport, Samples};
+use crate::can::Database;
+use crate::estimator::SignalMap;
+use crate::estimator::differentiator::DifferentiatorSpec;
+use crate::estimator::features::{InputName, InputSpec};
+use crate::estimator::mlp::{MAX_HIDDEN, MinMax, Mlp};
+use crate::estimator::model_file::{
+    self, Model, ModelInput, ModelOutput, NetReport, TrainingRecord,
+};
+use crate::sim::Scenario;
+use crate::vehicle::{TireModel, VehicleParams};
+
+/// Consecutive samples per fold block (2 s at 100 Hz).
+pub const FOLD_BLOCK: usize = 200;
+
+/// Where training data come from.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataConfig {
+    /// Number of training drives.
+    pub drives: usize,
+    /// Length of each, s.
+    pub drive_duration_s: f64,
+    /// Seed of the first drive (drive k uses first_seed + k).
+    pub first_seed: u64,
+    /// Tyre models, used in turn by the drives.
+    pub tires: Vec<TireModel>,
+    /// Keep every n-th reference frame.
+    pub every: usize,
+}
+
+/// config/train.toml.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Base seed of the members' initial weights and of the fold split.
+    pub seed: u64,
+    /// Ensemble members.
+    pub nets: usize,
+    /// Hidden neurons per member.
+    pub hidden: usize,
+    /// Inputs in network order.
+    pub inputs: Vec<InputName>,
+    /// Differentiator of every derivative input...
+    pub differentiator: DifferentiatorSpec,
+    /// ...except those named here (input name → differentiator).
+    #[serde(default)]
+    pub differentiator_overrides: std::collections::BTreeMap<String, DifferentiatorSpec>,
+    /// Out-of-domain margin (fraction of each input's span).
+    pub domain_margin: f64,
+    /// Levenberg–Marquardt settings.
+    pub lm: LmConfig,
+    /// Training data.
+    pub data: DataConfig,
+}
+
+impl TrainConfig {
+    /// Reads and checks a config file.
+    pub fn load(path: &Path) -> anyhow::Result<TrainConfig> {
+        let (c, _): (TrainConfig, _) = crate::config_file::read_toml(path)?;
+        c.check()
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        Ok(c)
+    }
+
+    /// The shipped config/train.toml.
+    pub fn shipped() -> TrainConfig {
+        let c: TrainConfig =
+            crate::config_file::parse_toml(SHIPPED, Path::new("config/train.toml"))
+                .expect("shipped config/train.toml parses");
+        c.check().expect("shipped config/train.toml is valid");
+        c
+    }
+
+    /// Range checks; the first problem.
+    pub fn check(&self) -> Result<(), String> {
+        if self.nets == 0 || self.nets > 64 {
+            return Err(format!("nets = {}: expected 1..=64", self.nets));
+        }
+        if self.hidden == 0 || self.hidden > MAX_HIDDEN {
+            return Err(format!(
+                "hidden = {}: expected 1..={MAX_HIDDEN}",
+                self.hidden
+            ));
+        }
+        if self.inputs.is_empty() {
+            return Err("inputs: empty".into());
+        }
+        for (i, n) in self.inputs.iter().enumerate() {
+            if self.inputs[..i].contains(n) {
+                return Err(format!("inputs: {n} is listed twice"));
+            }
+        }
+        for name in self.differentiator_overrides.keys() {
+            match name.parse::<InputName>() {
+                Ok(n) if n.derivative && self.inputs.contains(&n) => {}
+                _ => {
+                    return Err(format!(
+                        "differentiator_overrides: {name} is not a derivative in inputs"
+                    ));
+                }
+            }
+        }
+        if !(self.domain_margin >= 0.0 && self.domain_margin.is_finite()) {
+            return Err(format!(
+                "domain_margin = {}: expected >= 0",
+                self.domain_margin
+            ));
+        }
+        let d = &self.data;
+        if d.drives == 0
+            || !(d.drive_duration_s > 0.0 && d.drive_duration_s.is_finite())
+            || d.every == 0
+            || d.tires.is_empty()
+        {
+            return Err(
+                "data: drives, drive_duration_s and every must be positive and tires non-empty"
+                    .into(),
+            );
+        }
+        Ok(())
+    }
+
+    /// The input specs (derivatives get the configured differentiator).
+    pub fn specs(&self) -> Vec<InputSpec> {
+        self.inputs
+            .iter()
+            .map(|&name| InputSpec {
+                name,
+                differentiator: name.derivative.then(|| {
+                    self.differentiator_overrides
+                        .get(&name.to_string())
+                        .copied()
+                        .unwrap_or(self.differentiator)
+                }),
+            })
+            .collect()
+    }
+}
+
+/// The shipped training config.
+pub const SHIPPED: &str = include_str!("../../config/train.toml");
+
+/// Simulates the configured training drives and collects the dataset.
+pub fn simulate_dataset(
+    cfg: &TrainConfig,
+    params: &VehicleParams,
+    db: &Database,
+) -> anyhow::Result<Dataset> {
+    let map = SignalMap::sideslip_dbc(params.steering_ratio);
+    let specs = cfg.specs();
+    let mut all = Dataset::new(cfg.inputs.clone());
+    for k in 0..cfg.data.drives {
+        let mut sc = Scenario::named("training");
+        sc.seed = cfg.data.first_seed + k as u64;
+        sc.duration_s = Some(cfg.data.drive_duration_s);
+        sc.tire = cfg.data.tires[k % cfg.data.tires.len()];
+        let d = dataset::from_scenario(&sc, &specs, &map, db, cfg.data.every)
+            .with_context(|| format!("training drive {k} (seed {})", sc.seed))?;
+        all.extend(&d);
+    }
+    Ok(all)
+}
+
+/// What training produced, with the wall time.
+pub struct Trained {
+    /// The model.
+    pub model: Model,
+    /// Per-member LM reports (with timing).
+    pub reports: Vec<LmReport>,
+}
+
+/// Trains the ensemble on `data`; `progress(member, epoch, mse, mu)` after every epoch.
+pub fn train(
+    cfg: &TrainConfig,
+    data: &Dataset,
+    data_description: &str,
+    mut progress: impl FnMut(usize, usize, f64, f64),
+) -> anyhow::Result<Trained> {
+    cfg.check().map_err(anyhow::Error::msg)?;
+    if data.names != cfg.inputs {
+        let names = |v: &[InputName]| {
+            v.iter()
+                .map(|n| n.to_string())
+                .collect::<Vec<_>>()
+                .join(",")
+        };
+        anyhow::bail!(
+            "the data's columns ({}) are not the config's inputs ({})",
+            names(&data.names),
+            names(&cfg.inputs)
+        );
+    }
+    let n_in = cfg.inputs.len();
+    if data.len() < 10 * cfg.nets {
+        anyhow::bail!(
+            "{} samples are too few to train {} nets",
+            data.len(),
+            cfg.nets
+        );
+    }
+    let norm = MinMax::fit((0..data.len()).map(|i| data.row(i)));
+    let (ymin, ymax) = data
+        .targets
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &y| {
+            (a.min(y), b.max(y))
+        });
+    let out = MinMax {
+        min: vec![ymin],
+        max: vec![ymax],
+    };
+    // Normalised copies, computed once.
+    let mut x = Vec::with_capacity(data.rows.len());
+    for i in 0..data.len() {
+        x.extend(
+            data.row(i)
+                .iter()
+                .enumerate()
+                .map(|(c, v)| norm.apply(c, *v)),
+        );
+    }
+    let y: Vec<f64> = data.targets.iter().map(|v| out.apply(0, *v)).collect();
+    // Fold of each block.
+    let blocks = data.len().div_ceil(FOLD_BLOCK);
+    let mut order: Vec<usize> = (0..blocks).collect();
+    order.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed));
+    let mut fold = vec![0usize; blocks];
+    for (pos, b) in order.iter().enumerate() {
+        fold[*b] = pos % cfg.nets.max(2);
+    }
+    let mut nets = Vec::new();
+    let mut reports = Vec::new();
+    let mut net_reports = Vec::new();
+    for k in 0..cfg.nets {
+        let (mut tr, mut va) = (Samples::default(), Samples::default());
+        for i in 0..data.len() {
+            let s = if fold[i / FOLD_BLOCK] == k {
+                &mut va
+            } else {
+                &mut tr
+            };
+            s.inputs.extend_from_slice(&x[i * n_in..(i + 1) * n_in]);
+            s.targets.push(y[i]);
+        }
+        let seed = cfg.seed + 1 + k as u64;
+        let mut net = Mlp::random(
+            n_in,
+            cfg.hidden,
+            &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed),
+        );
+        let lm_cfg = cfg.lm.clone();
+        let report = lm::train(&mut net, &tr, &va, &lm_cfg, |e, mse, mu| {
+            progress(k, e, mse, mu)
+        });
+        // Normalised MSE → degrees: the output map scales by (max − min)/2.
+        let scale = 0.5 * (ymax - ymin);
+        net_reports.push(NetReport {
+            seed,
+            epochs: report.epochs,
+            best_epoch: report.best_epoch,
+            stop: report.stop,
+            train_mse: report.train_mse,
+            val_mse: report.val_mse,
+            val_rmse_deg: report.val_mse.sqrt() * scale,
+        });
+        nets.push(net);
+        reports.push(report);
+    }
+    let inputs = cfg
+        .specs()
+        .into_iter()
+        .enumerate()
+        .map(|(c, spec)| ModelInput {
+            spec,
+            min: norm.min[c],
+            max: norm.max[c],
+        })
+        .collect();
+    let model = Model {
+        format: model_file::FORMAT.into(),
+        version: model_file::VERSION,
+        description: format!(
+            "NNLI sideslip estimator: {} x {}-{}-1 tanh/linear ensemble trained by Levenberg-Marquardt",
+            cfg.nets, n_in, cfg.hidden
+        ),
+        inputs,
+        output: ModelOutput {
+            name: "beta_deg".into(),
+            min: ymin,
+            max: ymax,
+        },
+        domain_margin: cfg.domain_margin,
+        nets,
+        training: TrainingRecord {
+            seed: cfg.seed,
+            data: data_description.to_owned(),
+            samples: data.len(),
+            validation_fraction: 1.0 / cfg.nets.max(2) as f64,
+            max_epochs: cfg.lm.max_epochs,
+            nets: net_reports,
+        },
+    };
+    model.check().map_err(anyhow::Error::msg)?;
+    Ok(Trained { model, reports })
+}

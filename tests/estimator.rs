@@ -215,10 +215,11 @@ fn stale_out_of_domain_and_corrupt_inputs_are_flagged() {
     assert!(flagged > 150, "{flagged} out-of-domain estimates");
     // A corrupted CRC on one IMU frame: flagged in that estimate, values dropped.
     let mut p = Pipeline::new(shipped(), &map(), &db).unwrap();
-    let mut integrity = 0;
-    for (i, (t, f)) in input.iter().enumerate() {
+    let (mut integrity, mut imu_frames) = (0, 0);
+    for (t, f) in &input {
         let mut f = *f;
-        if f.id() == imu.id && i % 50 == 0 {
+        imu_frames += usize::from(f.id() == imu.id);
+        if f.id() == imu.id && imu_frames % 50 == 0 {
             let mut d = f.data().to_vec();
             d[2] ^= 0x10;
             f = Frame::new(f.id(), &d).unwrap();

@@ -168,6 +168,21 @@ mod tests {
                 assert!(noise_gain < 60.0, "{name}: noise gain {noise_gain}");
             }
         }
+        // The slow filter the shipped model uses on quantised/noisy signals: much less
+        // noise, much more lag (printed for the README; its first-order lag is known).
+        let slow = DifferentiatorSpec::FilteredDifference { tau_s: 0.3 };
+        for f in [0.5, 1.0, 2.0] {
+            let (gain, lag, noise_gain) = characterise(slow, f, 0.01);
+            eprintln!(
+                "filtered difference tau 300 ms: {f} Hz: gain {gain:.3}, phase lag {lag:.1} deg; noise gain {noise_gain:.1} /s"
+            );
+            let w = 2.0 * std::f64::consts::PI * f * 0.3;
+            assert!(
+                (lag - w.atan().to_degrees()).abs() < 4.0,
+                "lag {lag} at {f} Hz"
+            );
+            assert!(noise_gain < 5.0, "noise gain {noise_gain}");
+        }
     }
 
     #[test]

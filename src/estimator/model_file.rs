@@ -1,11 +1,12 @@
 //! The model file: everything the estimator needs to run a trained ensemble, as JSON.
 //!
-//! Format `sideslip-model`, version 1 (documented in docs/model-format.md):
+//! Format `sideslip-model`, version 1 (also described in README.md, "The model file"):
 //! - `inputs`: the network inputs in order, each with its differentiator (derivatives)
 //!   and its training-domain bounds `min`/`max` — which are also the mapminmax ranges;
 //! - `output`: the target's name and range (mapminmax of β in degrees);
 //! - `domain_margin`: fraction of each input's span it may leave its bounds before the
 //!   out-of-domain flag is raised (and the value is clamped to that edge);
+//! - `sigma_scale`: BETA_SIGMA is this times the members' spread;
 //! - `nets`: the ensemble members (n_in, n_hidden, flat params w1, b1, w2, b2);
 //! - `training`: how it was trained (seed, data, settings, per-net report);
 //! - `sha256`: hex SHA-256 of the compact JSON of everything else (keys sorted), checked
@@ -104,6 +105,9 @@ pub struct Model {
     pub output: ModelOutput,
     /// See the module doc.
     pub domain_margin: f64,
+    /// BETA_SIGMA = sigma_scale × the members' spread: fit at training so that ±2σ
+    /// covers 95 % of the members' out-of-fold errors (raw spread is overconfident).
+    pub sigma_scale: f64,
     /// Ensemble members.
     pub nets: Vec<Mlp>,
     /// Provenance.
@@ -266,6 +270,9 @@ impl Model {
                 o.min, o.max
             ));
         }
+        if !(self.sigma_scale.is_finite() && self.sigma_scale > 0.0) {
+            return Err(format!("sigma_scale {} must be > 0", self.sigma_scale));
+        }
         if !(self.domain_margin.is_finite() && self.domain_margin >= 0.0) {
             return Err(format!("domain_margin {} must be >= 0", self.domain_margin));
         }
@@ -349,6 +356,7 @@ mod tests {
                 max: 5.0,
             },
             domain_margin: 0.05,
+            sigma_scale: 1.0,
             nets: vec![Mlp::random(2, 3, &mut rng), Mlp::random(2, 3, &mut rng)],
             training: TrainingRecord {
                 seed: 1,

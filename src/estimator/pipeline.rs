@@ -108,7 +108,7 @@ pub struct Estimate {
     pub t_ns: i64,
     /// Ensemble mean, deg.
     pub beta_deg: f64,
-    /// Ensemble spread (sample standard deviation), deg.
+    /// Ensemble spread (sample standard deviation × the model's sigma_scale), deg.
     pub sigma_deg: f64,
     /// [`status`] bits.
     pub status: u8,
@@ -201,7 +201,7 @@ impl Pipeline {
         }
         let mean = sum / n;
         let sigma = if n > 1.0 {
-            ((sum2 - n * mean * mean) / (n - 1.0)).max(0.0).sqrt()
+            self.model.sigma_scale * ((sum2 - n * mean * mean) / (n - 1.0)).max(0.0).sqrt()
         } else {
             0.0
         };

@@ -3,9 +3,10 @@
 //!
 //! The drive is a chain of segments of 4–12 s, each with its own target speed
 //! (30–140 km/h, reached at up to 0.35·μ·g: acceleration and regeneration), friction
-//! (0.2–1.0), one to three steering tones (0.05–2 Hz) sized for 20–95 % of μ·g in a
-//! steady turn, and, in half of them, a left/right rear torque difference of up to
-//! ±300·μ N·m.
+//! (0.2–1.0), one to three steering tones (0.05–2 Hz) — or, in 30 % of them, a steering
+//! step (ramped in 0.15–1 s, then held) — sized for 20–98 % of μ·g in a steady turn
+//! (skewed toward the limit), and, in half of them, a left/right rear torque difference
+//! of up to ±300·μ N·m.
 
 use std::f64::consts::PI;
 
@@ -29,6 +30,8 @@ struct Segment {
     /// (frequency Hz, phase rad, weight)
     tones: Vec<(f64, f64, f64)>,
     yaw_torque_nm: f64,
+    /// Instead of the tones, a steering step: ramp time s and sign, then held.
+    step: Option<(f64, f64)>,
 }
 
 /// A random drive, reproducible from its seed.
@@ -78,7 +81,8 @@ impl TrainingDrive {
                 ay_fraction: if straight {
                     0.0
                 } else {
-                    rng.random_range(0.2..0.95)
+                    // Skewed toward the limit, where β is hardest to know.
+                    0.2 + 0.78 * rng.random_range(0.0f64..1.0).sqrt()
                 },
                 tones,
                 yaw_torque_nm: if rng.random_bool(0.5) {
@@ -86,6 +90,12 @@ impl TrainingDrive {
                 } else {
                     0.0
                 },
+                step: rng.random_bool(0.3).then(|| {
+                    (
+                        rng.random_range(0.15..1.0),
+                        if rng.random_bool(0.5) { 1.0 } else { -1.0 },
+                    )
+                }),
             });
             t += len;
         }
@@ -118,12 +128,20 @@ impl Maneuver for TrainingDrive {
         let v = speed(x).max(5.0);
         // Normalise the tone sum so its peak is about 1, then size it like the built-ins.
         let weight: f64 = seg.tones.iter().map(|t| t.2).sum();
-        let wave: f64 = seg
-            .tones
-            .iter()
-            .map(|(f, ph, w)| w * (2.0 * PI * f * s + ph).sin())
-            .sum::<f64>()
-            / weight.max(1e-9);
+        let wave: f64 = match seg.step {
+            // Smooth ramp from FADE_S on, then held until the segment fades out.
+            Some((ramp, sign)) => {
+                let u = ((s - FADE_S) / ramp).clamp(0.0, 1.0);
+                sign * u * u * (3.0 - 2.0 * u)
+            }
+            None => {
+                seg.tones
+                    .iter()
+                    .map(|(f, ph, w)| w * (2.0 * PI * f * s + ph).sin())
+                    .sum::<f64>()
+                    / weight.max(1e-9)
+            }
+        };
         let amplitude = self.params.steering_ratio
             * self
                 .params

@@ -57,7 +57,8 @@ pub struct TrainConfig {
     pub inputs: Vec<InputName>,
     /// Differentiator of every derivative input...
     pub differentiator: DifferentiatorSpec,
-    /// ...except those named here (input name → differentiator).
+    /// ...except those named here (input name → differentiator; names not among the
+    /// inputs are allowed, so the ablation can use them).
     #[serde(default)]
     pub differentiator_overrides: std::collections::BTreeMap<String, DifferentiatorSpec>,
     /// Out-of-domain margin (fraction of each input's span).
@@ -107,10 +108,10 @@ impl TrainConfig {
         }
         for name in self.differentiator_overrides.keys() {
             match name.parse::<InputName>() {
-                Ok(n) if n.derivative && self.inputs.contains(&n) => {}
+                Ok(n) if n.derivative => {}
                 _ => {
                     return Err(format!(
-                        "differentiator_overrides: {name} is not a derivative in inputs"
+                        "differentiator_overrides: {name} is not a derivative input name (d_...)"
                     ));
                 }
             }
@@ -281,6 +282,7 @@ pub fn train(
         nets.push(net);
         reports.push(report);
     }
+    let sigma_scale = calibrate_sigma(&nets, &x, n_in, &data.targets, &fold, &out);
     let inputs = cfg
         .specs()
         .into_iter()
@@ -305,6 +307,7 @@ pub fn train(
             max: ymax,
         },
         domain_margin: cfg.domain_margin,
+        sigma_scale,
         nets,
         training: TrainingRecord {
             seed: cfg.seed,
@@ -317,4 +320,41 @@ pub fn train(
     };
     model.check().map_err(anyhow::Error::msg)?;
     Ok(Trained { model, reports })
+}
+
+/// The factor that makes ±2 × scale × spread cover 95 % of the members' out-of-fold
+/// errors (each sample judged by the member that did not train on it; 1 for one net).
+fn calibrate_sigma(
+    nets: &[Mlp],
+    x: &[f64],
+    n_in: usize,
+    targets_deg: &[f64],
+    fold: &[usize],
+    out: &MinMax,
+) -> f64 {
+    if nets.len() < 2 {
+        return 1.0;
+    }
+    let n = x.len() / n_in;
+    let mut ratios: Vec<f64> = Vec::with_capacity(n);
+    let mut ys = vec![0.0; nets.len()];
+    for i in 0..n {
+        let xi = &x[i * n_in..(i + 1) * n_in];
+        for (y, net) in ys.iter_mut().zip(nets) {
+            *y = out.reverse(0, net.forward(xi));
+        }
+        let k = fold[i / FOLD_BLOCK];
+        if k >= nets.len() {
+            continue;
+        }
+        let mean = ys.iter().sum::<f64>() / ys.len() as f64;
+        let var = ys.iter().map(|y| (y - mean).powi(2)).sum::<f64>() / (ys.len() - 1) as f64;
+        ratios.push((ys[k] - targets_deg[i]).abs() / var.sqrt().max(1e-6));
+    }
+    if ratios.is_empty() {
+        return 1.0;
+    }
+    ratios.sort_by(f64::total_cmp);
+    let q = ratios[((ratios.len() - 1) as f64 * 0.95) as usize];
+    (q / 2.0).max(1.0)
 }

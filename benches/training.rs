@@ -3,18 +3,13 @@
 //! `cargo run --release --example lm_split` prints the Jacobian / JᵀJ / solve split.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use rand::{RngExt, SeedableRng};
+use rand::SeedableRng;
 use sideslip::estimator::mlp::Mlp;
 use sideslip::train::lm::{LmConfig, Samples, train};
 
 fn bench(c: &mut Criterion) {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-    let mut data = Samples::default();
-    for _ in 0..50_000 {
-        let x: Vec<f64> = (0..11).map(|_| rng.random_range(-1.0..1.0)).collect();
-        data.targets.push((x[0] * x[1]).sin() + 0.3 * x[2]);
-        data.inputs.extend(x);
-    }
+    let data = Samples::synthetic(50_000, &mut rng);
     let net0 = Mlp::random(11, 18, &mut rng);
     let cfg = LmConfig {
         max_epochs: 20,

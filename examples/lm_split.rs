@@ -1,17 +1,12 @@
 //! Where one Levenberg–Marquardt run's time goes: 20 epochs of an 11-18-1 net on
 //! 50,000 samples, split into Jacobian, JᵀJ and solve (the training bench's setup).
-use rand::{RngExt, SeedableRng};
+use rand::SeedableRng;
 use sideslip::estimator::mlp::Mlp;
 use sideslip::train::lm::{LmConfig, Samples, train};
 
 fn main() {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-    let mut data = Samples::default();
-    for _ in 0..50_000 {
-        let x: Vec<f64> = (0..11).map(|_| rng.random_range(-1.0..1.0)).collect();
-        data.targets.push((x[0] * x[1]).sin() + 0.3 * x[2]);
-        data.inputs.extend(x);
-    }
+    let data = Samples::synthetic(50_000, &mut rng);
     let mut net = Mlp::random(11, 18, &mut rng);
     let epochs = 20;
     let cfg = LmConfig {

@@ -7,6 +7,7 @@
 
 pub mod can;
 pub mod config_file;
+pub mod daemon;
 pub mod estimator;
 pub mod eval;
 pub mod maneuver;

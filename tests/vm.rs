@@ -178,3 +178,141 @@ fn capture_filters_in_the_kernel_stamps_frames_and_survives_the_interface() {
         assert!((a - b).abs() < 1e-3, "capture stamp {a} vs candump {b}");
     }
 }
+
+/// Live β against the truth CSV of the same run: SIDESLIP frame k answers IMU frame k,
+/// sent at simulated time 5 ms + k·10 ms (config/sensors.toml); truth is at 100 Hz.
+fn live_rmse(betas: &[f64], truth_csv: &Path) -> (f64, usize) {
+    let mut r = csv::Reader::from_path(truth_csv).unwrap();
+    let h = r.headers().unwrap().clone();
+    let (ti, bi) = (
+        h.iter().position(|c| c == "t").unwrap(),
+        h.iter().position(|c| c == "beta_deg").unwrap(),
+    );
+    let rows: Vec<(f64, f64)> = r
+        .records()
+        .map(|rec| {
+            let rec = rec.unwrap();
+            (rec[ti].parse().unwrap(), rec[bi].parse().unwrap())
+        })
+        .collect();
+    let (mut s2, mut n) = (0.0, 0);
+    for (k, b) in betas.iter().enumerate() {
+        let t = 0.005 + 0.01 * k as f64;
+        let i = (t / 0.01).floor() as usize;
+        if t < sideslip::eval::WARM_UP_S || i + 1 >= rows.len() {
+            continue;
+        }
+        let w = (t - rows[i].0) / (rows[i + 1].0 - rows[i].0);
+        let truth = rows[i].1 + w * (rows[i + 1].1 - rows[i].1);
+        s2 += (b - truth).powi(2);
+        n += 1;
+    }
+    ((s2 / n as f64).sqrt(), n)
+}
+
+#[test]
+fn daemon_estimates_live_reloads_safely_and_its_output_replays_exactly() {
+    use sideslip::can::candump::LogReader;
+    build_release();
+    let (out, text, _keep) = run_vm("daemon_live");
+    assert!(
+        text.contains("daemon exit 0"),
+        "SIGTERM must exit 0:\n{text}"
+    );
+    assert!(
+        text.contains("reload rejected; keeping the running config"),
+        "{text}"
+    );
+    assert!(text.contains("stats"), "no stats line:\n{text}");
+    let bus = out.join("bus.log");
+    let mut inputs = 0;
+    let mut captured = Vec::new();
+    let mut r = LogReader::open(&bus).unwrap();
+    while let Some(f) = r.next_frame().unwrap() {
+        if f.frame.id().raw() == 0x2B0 {
+            captured.push(f.frame.data().to_vec());
+        } else {
+            inputs += 1;
+        }
+    }
+    // 8 s single lane change + 3 s step steer: IMU frames at 5 ms + k·10 ms; the other
+    // messages also at t = 0 and the wheel speeds at the end instant too.
+    assert_eq!(
+        captured.len(),
+        800 + 300,
+        "one SIDESLIP frame per IMU frame"
+    );
+    assert_eq!(inputs, 4001 + 1501);
+    // The same input frames through `sideslip replay`: the same payloads, byte for byte.
+    let replayed = out.join("replayed.log");
+    let o = Command::new(env!("CARGO_BIN_EXE_sideslip"))
+        .args(["replay", "--log"])
+        .arg(&bus)
+        .arg("--out")
+        .arg(&replayed)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut r = LogReader::open(&replayed).unwrap();
+    let mut again = Vec::new();
+    while let Some(f) = r.next_frame().unwrap() {
+        again.push(f.frame.data().to_vec());
+    }
+    assert_eq!(again.len(), captured.len());
+    let differing = captured.iter().zip(&again).filter(|(a, b)| a != b).count();
+    assert_eq!(
+        differing, 0,
+        "{differing} SIDESLIP payloads differ from the replay"
+    );
+    // cantools decodes our frames; its BETA gives the live RMSE of the lane change.
+    let side = out.join("sideslip-only.log");
+    let text_log = std::fs::read_to_string(&bus).unwrap();
+    std::fs::write(
+        &side,
+        text_log
+            .lines()
+            .filter(|l| l.contains(" 2B0#"))
+            .map(|l| format!("{l}\n"))
+            .collect::<String>(),
+    )
+    .unwrap();
+    let e2e = Command::new("python3")
+        .args(["tests/cantools/check_e2e.py", "dbc/sideslip.dbc"])
+        .arg(&side)
+        .output()
+        .unwrap();
+    assert!(
+        e2e.status.success(),
+        "{}",
+        String::from_utf8_lossy(&e2e.stdout)
+    );
+    let o = Command::new("python3")
+        .args(["tests/cantools/sideslip_frames.py", "dbc/sideslip.dbc"])
+        .arg(&side)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows: Vec<Vec<f64>> = String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .map(|l| l.split_whitespace().map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), captured.len());
+    let betas: Vec<f64> = rows[..800].iter().map(|r| r[0]).collect();
+    let valid = rows[..800].iter().filter(|r| r[2] == 1.0).count();
+    let (live, n) = live_rmse(&betas, &out.join("truth.csv"));
+    let case = sideslip::eval::paper_cases().remove(0);
+    assert_eq!(case.maneuver, "single-lane-change");
+    let model = sideslip::estimator::Model::load(Path::new("models/default.json")).unwrap();
+    let db = sideslip::can::Database::load("dbc/sideslip.dbc").unwrap();
+    let params = sideslip::vehicle::VehicleParams::default_sedan();
+    let (offline, _) = sideslip::eval::run_case(&case, &model, &params, &db, 1).unwrap();
+    eprintln!(
+        "live RMSE {live:.4} deg over {n} frames ({valid} of 800 VALID) vs offline eval {:.4} deg",
+        offline.rmse_deg[0]
+    );
+    assert!(
+        (live - offline.rmse_deg[0]).abs() <= 0.1 * offline.rmse_deg[0],
+        "live {live} vs offline {}",
+        offline.rmse_deg[0]
+    );
+}

@@ -1,0 +1,133 @@
+//! `sideslipd`: the sideslip soft sensor as a service on a SocketCAN interface.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use clap::Parser;
+use sideslip::can::bus::SocketCanBus;
+use sideslip::daemon::config::DEFAULT_PATH;
+use sideslip::daemon::run::pipeline_ids;
+use sideslip::daemon::{Loaded, run};
+use tokio::signal::unix::{SignalKind, signal};
+use tokio_util::sync::CancellationToken;
+
+/// sysexits.h EX_CONFIG: systemd shows it, and Restart=on-failure with
+/// RestartPreventExitStatus=78 does not loop on a broken config.
+const EX_CONFIG: u8 = 78;
+
+#[derive(Parser, Debug)]
+#[command(
+    version,
+    about = "The sideslip soft sensor: estimates body sideslip from CAN frames and publishes it"
+)]
+struct Args {
+    /// Configuration file.
+    #[arg(long, default_value = DEFAULT_PATH)]
+    config: PathBuf,
+    /// Check this configuration (files, signal map, model) and exit: 0 clean, 78 not.
+    #[arg(long, value_name = "FILE")]
+    check_config: Option<PathBuf>,
+}
+
+fn report(problems: &[String]) {
+    for p in problems {
+        eprintln!("sideslipd: config error: {p}");
+    }
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    if let Some(path) = args.check_config {
+        return match Loaded::load(&path) {
+            Ok(l) => {
+                println!(
+                    "{}: ok (interface {}, model {} with inputs {})",
+                    path.display(),
+                    l.config.interface,
+                    l.config.model.display(),
+                    l.model.input_names().join(",")
+                );
+                ExitCode::SUCCESS
+            }
+            Err(problems) => {
+                report(&problems);
+                ExitCode::from(EX_CONFIG)
+            }
+        };
+    }
+    let loaded = match Loaded::load(&args.config) {
+        Ok(l) => l,
+        Err(problems) => {
+            report(&problems);
+            return ExitCode::from(EX_CONFIG);
+        }
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(&loaded.config.log_level));
+    // Under systemd, journald stamps each line itself.
+    let journald = std::env::var_os("JOURNAL_STREAM").is_some();
+    let fmt = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(false)
+        .with_target(false);
+    if journald {
+        fmt.without_time().init();
+    } else {
+        fmt.init();
+    }
+    let rt = match tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+    {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("sideslipd: error: cannot start the runtime: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    rt.block_on(async move {
+        let shutdown = CancellationToken::new();
+        let (reload_tx, reload_rx) = tokio::sync::mpsc::channel(4);
+        let (Ok(mut term), Ok(mut int), Ok(mut hup)) = (
+            signal(SignalKind::terminate()),
+            signal(SignalKind::interrupt()),
+            signal(SignalKind::hangup()),
+        ) else {
+            eprintln!("sideslipd: error: cannot install signal handlers");
+            return ExitCode::FAILURE;
+        };
+        let token = shutdown.clone();
+        tokio::spawn(async move {
+            loop {
+                tokio::select! {
+                    _ = term.recv() => { token.cancel(); break; }
+                    _ = int.recv() => { token.cancel(); break; }
+                    _ = hup.recv() => { let _ = reload_tx.try_send(()); }
+                }
+            }
+        });
+        // The interface may not exist yet at boot (a USB adapter, a late vcan): wait.
+        let name = loaded.config.interface.clone();
+        let ids = pipeline_ids(&loaded);
+        let mut warned = false;
+        let bus = loop {
+            match SocketCanBus::open_filtered(&name, &ids) {
+                Ok(b) => break b,
+                Err(e) => {
+                    if !warned {
+                        tracing::warn!(error = %e, "cannot open the interface; retrying every second");
+                        warned = true;
+                    }
+                    tokio::select! {
+                        _ = shutdown.cancelled() => return ExitCode::SUCCESS,
+                        _ = tokio::time::sleep(Duration::from_secs(1)) => {}
+                    }
+                }
+            }
+        };
+        run(loaded, bus, shutdown, reload_rx).await;
+        ExitCode::SUCCESS
+    })
+}

@@ -1,0 +1,176 @@
+//! sideslipd's configuration: the interface, the DBC, the model, the signal map and the
+//! output message, loaded and cross-checked as a whole so `--check-config` and a start
+//! or reload report every problem at once.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::can::Database;
+use crate::estimator::output_frame::OutputEncoder;
+use crate::estimator::{Model, Pipeline, SignalMap};
+
+/// Default config path of the installed service.
+pub const DEFAULT_PATH: &str = "/etc/sideslip/sideslipd.toml";
+
+/// config/sideslipd.toml.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DaemonConfig {
+    /// CAN interface, e.g. can0.
+    pub interface: String,
+    /// DBC of the input and output frames (relative paths: to the working directory).
+    pub dbc: PathBuf,
+    /// Model file.
+    #[serde(default = "default_model")]
+    pub model: PathBuf,
+    /// Message the estimates are sent in.
+    #[serde(default = "default_output")]
+    pub output_message: String,
+    /// tracing filter, e.g. `info` or `sideslip=debug`.
+    #[serde(default = "default_log_level")]
+    pub log_level: String,
+    /// Seconds between stats lines (0: none).
+    #[serde(default = "default_stats")]
+    pub stats_interval_s: f64,
+    /// Which signals feed the estimator.
+    pub signals: SignalMap,
+}
+
+fn default_model() -> PathBuf {
+    "models/default.json".into()
+}
+fn default_output() -> String {
+    "SIDESLIP".into()
+}
+fn default_log_level() -> String {
+    "info".into()
+}
+fn default_stats() -> f64 {
+    10.0
+}
+
+/// A config with its DBC and model loaded and checked against each other.
+#[derive(Clone, Debug)]
+pub struct Loaded {
+    /// The config.
+    pub config: DaemonConfig,
+    /// Its DBC.
+    pub db: Database,
+    /// Its model.
+    pub model: Model,
+    /// The file it came from.
+    pub path: PathBuf,
+}
+
+impl Loaded {
+    /// A fresh pipeline and output encoder for this config.
+    pub fn pipeline(&self) -> (Pipeline, OutputEncoder) {
+        let p = Pipeline::new(self.model.clone(), &self.config.signals, &self.db)
+            .expect("checked by Loaded::load");
+        let e = OutputEncoder::new(&self.db, &self.config.output_message)
+            .expect("checked by Loaded::load");
+        (p, e)
+    }
+
+    /// Loads `path` and everything it names; every problem found, each naming its file
+    /// and key.
+    pub fn load(path: &Path) -> Result<Loaded, Vec<String>> {
+        let (config, _): (DaemonConfig, _) =
+            crate::config_file::read_toml(path).map_err(|e| vec![e.to_string()])?;
+        let at = path.display().to_string();
+        let mut problems = Vec::new();
+        if config.interface.is_empty() || config.interface.len() > 15 {
+            problems.push(format!(
+                "{at}: interface = {:?}: expected a network interface name (1 to 15 characters)",
+                config.interface
+            ));
+        }
+        if !(config.stats_interval_s >= 0.0 && config.stats_interval_s.is_finite()) {
+            problems.push(format!(
+                "{at}: stats_interval_s = {}: expected >= 0",
+                config.stats_interval_s
+            ));
+        }
+        if let Err(e) = tracing_subscriber::EnvFilter::try_new(&config.log_level) {
+            problems.push(format!("{at}: log_level = {:?}: {e}", config.log_level));
+        }
+        let db = match Database::load(&config.dbc) {
+            Ok(db) => Some(db),
+            Err(e) => {
+                problems.push(format!("{at}: dbc: {e}"));
+                None
+            }
+        };
+        let model = match Model::load(&config.model) {
+            Ok(m) => Some(m),
+            Err(e) => {
+                problems.push(format!("{at}: model: {e}"));
+                None
+            }
+        };
+        if let Some(db) = &db {
+            for p in config.signals.problems(db) {
+                problems.push(format!("{at}: signals.{p}"));
+            }
+            if let Err(e) = OutputEncoder::new(db, &config.output_message) {
+                problems.push(format!("{at}: output_message: {e}"));
+            }
+        }
+        if problems.is_empty()
+            && let (Some(db), Some(model)) = (&db, &model)
+            && let Err(e) = Pipeline::new(model.clone(), &config.signals, db)
+        {
+            problems.push(format!("{at}: the model does not fit the signal map: {e}"));
+        }
+        match (problems.is_empty(), db, model) {
+            (true, Some(db), Some(model)) => Ok(Loaded {
+                config,
+                db,
+                model,
+                path: path.to_owned(),
+            }),
+            _ => Err(problems),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_bench_config_loads_and_bad_ones_list_every_problem() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let ok = Loaded::load(&root.join("config/sideslipd.toml")).expect("shipped config");
+        assert_eq!(ok.config.interface, "vcan0");
+        let text = std::fs::read_to_string(root.join("config/sideslipd.toml")).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let bad = text
+            .replace("models/default.json", "models/missing.json")
+            .replace("IMU.AY", "IMU.LATERAL")
+            .replace(
+                "output_message = \"SIDESLIP\"",
+                "output_message = \"BETA_OUT\"",
+            );
+        let p = dir.path().join("bad.toml");
+        std::fs::write(&p, bad).unwrap();
+        let problems = Loaded::load(&p).unwrap_err();
+        let all = problems.join("\n");
+        assert!(
+            all.contains("model: cannot read model file models/missing.json"),
+            "{all}"
+        );
+        assert!(
+            all.contains("signals.ay: message IMU has no signal LATERAL"),
+            "{all}"
+        );
+        assert!(
+            all.contains("output_message: output message BETA_OUT is not in the DBC"),
+            "{all}"
+        );
+        std::fs::write(&p, format!("{text}\nsurprise = 1\n")).unwrap();
+        let all = Loaded::load(&p).unwrap_err().join("\n");
+        assert!(all.contains("unknown field `surprise`"), "{all}");
+    }
+}

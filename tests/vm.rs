@@ -316,3 +316,152 @@ fn daemon_estimates_live_reloads_safely_and_its_output_replays_exactly() {
         offline.rmse_deg[0]
     );
 }
+
+#[test]
+fn daemon_survives_bus_trouble_silenced_and_corrupt_inputs_and_a_flood() {
+    use sideslip::can::candump::LogReader;
+    use sideslip::estimator::pipeline::status;
+    build_release();
+    let (out, text, _keep) = run_vm("daemon_faults");
+    assert!(text.contains("daemon exit 0"), "{text}");
+    assert!(text.matches("interface lost").count() >= 2, "{text}");
+    // (time s, id, payload) of everything captured.
+    let mut all = Vec::new();
+    let mut r = LogReader::open(out.join("bus.log")).unwrap();
+    while let Some(f) = r.next_frame().unwrap() {
+        all.push((
+            f.timestamp.as_secs_f64(),
+            f.frame.id().raw(),
+            f.frame.data().to_vec(),
+        ));
+    }
+    let marker = |m: u8| {
+        all.iter()
+            .position(|(_, id, d)| *id == 0x7F0 && d.first() == Some(&m))
+            .unwrap_or_else(|| panic!("marker {m} not captured"))
+    };
+    let (b, c, end) = (marker(1), marker(2), marker(3));
+    let is_input = |id: u32| [0x0A0, 0x0C0, 0x130, 0x1A1, 0x1A2].contains(&id);
+    let out_frames = |range: std::ops::Range<usize>| -> Vec<(f64, bool, u8)> {
+        all[range]
+            .iter()
+            // (the flood of phase C may also hit ID 2B0, with any length)
+            .filter(|(_, id, d)| *id == 0x2B0 && d.len() == 8)
+            .map(|(t, _, d)| (*t, d[3] & 0x10 != 0, d[4]))
+            .collect()
+    };
+    // A: two gaps in the inputs (down, deleted); no output during them; after each, the
+    // first estimate is flagged stale and VALID is back within 1 s of inputs returning.
+    let a: Vec<&(f64, u32, Vec<u8>)> = all[..b].iter().filter(|(_, id, _)| is_input(*id)).collect();
+    let gaps: Vec<(f64, f64)> = a
+        .windows(2)
+        .filter(|w| w[1].0 - w[0].0 > 1.0)
+        .map(|w| (w[0].0, w[1].0))
+        .collect();
+    assert_eq!(
+        gaps.len(),
+        2,
+        "expected the down and the delete gaps: {gaps:?}"
+    );
+    let outs = out_frames(0..b);
+    for (from, to) in &gaps {
+        assert!(
+            !outs.iter().any(|(t, _, _)| t > &(from + 0.05) && t < to),
+            "output during the gap {from}..{to}"
+        );
+        let after: Vec<_> = outs.iter().filter(|(t, _, _)| t >= to).collect();
+        assert!(
+            !after[0].1 && after[0].2 & status::STALE != 0,
+            "first estimate after the gap: {:?}",
+            after[0]
+        );
+        let back = after
+            .iter()
+            .find(|(_, valid, _)| *valid)
+            .expect("VALID again");
+        eprintln!(
+            "gap of {:.2} s: VALID again {:.3} s after inputs returned",
+            to - from,
+            back.0 - to
+        );
+        assert!(
+            back.0 - to <= 1.0,
+            "VALID only {:.3} s after inputs returned",
+            back.0 - to
+        );
+    }
+    // B: INVERTER_RR silent 2..3 s into the log: STALE within its 50 ms timeout (plus one
+    // IMU period); corrupted IMU CRCs 4..5 s: INTEGRITY on every estimate there.
+    let t0 = all[b..c].iter().find(|(_, id, _)| is_input(*id)).unwrap().0;
+    let outs = out_frames(b..c);
+    let first_stale = outs
+        .iter()
+        .find(|(t, _, s)| *t > t0 + 1.99 && s & status::STALE != 0)
+        .expect("stale after silencing");
+    eprintln!(
+        "INVERTER_RR silenced: STALE after {:.1} ms",
+        (first_stale.0 - t0 - 2.0) * 1e3
+    );
+    assert!(
+        first_stale.0 - (t0 + 2.0) <= 0.065,
+        "STALE after {:.3} s",
+        first_stale.0 - t0 - 2.0
+    );
+    assert!(
+        outs.iter()
+            .filter(|(t, _, _)| *t > t0 + 2.1 && *t < t0 + 2.95)
+            .all(|(_, valid, s)| !valid && s & status::STALE != 0)
+    );
+    let corrupt: Vec<_> = outs
+        .iter()
+        .filter(|(t, _, _)| *t > t0 + 4.02 && *t < t0 + 4.98)
+        .collect();
+    assert!(
+        corrupt.len() > 80,
+        "{} estimates in the corrupt window",
+        corrupt.len()
+    );
+    assert!(corrupt.iter().all(|(_, _, s)| s & status::INTEGRITY != 0));
+    let clean: Vec<_> = outs.iter().filter(|(t, _, _)| *t > t0 + 5.3).collect();
+    assert!(
+        clean.iter().any(|(_, valid, s)| *valid && *s == 0),
+        "VALID after the corruption ends"
+    );
+    // C: flood of random frames: estimates keep coming, the daemon counts the junk.
+    let flood = all[c..end]
+        .iter()
+        .filter(|(_, id, _)| !is_input(*id) && *id != 0x2B0)
+        .count();
+    let outs = out_frames(c..end);
+    eprintln!(
+        "flood: {flood} other frames captured, {} estimates",
+        outs.len()
+    );
+    // The capture itself cannot keep up with cangen under TCG (its socket overflows), so
+    // this is a sample of the 50,000; the daemon's counts below show what reached it.
+    assert!(flood > 1_000, "flood too small: {flood}");
+    assert!(
+        outs.len() > 250,
+        "only {} estimates during the flood",
+        outs.len()
+    );
+    let stopped = text
+        .lines()
+        .find(|l| l.contains(" stopped "))
+        .expect("final counts");
+    eprintln!("{stopped}");
+    // Unrelated IDs never reach the daemon (kernel filters); flood frames that hit a
+    // mapped ID with a wrong length or CRC, and phase B's corrupt CRCs, are counted.
+    for field in ["wrong_length=", "crc_errors="] {
+        let n: u64 = stopped
+            .split(field)
+            .nth(1)
+            .and_then(|s| s.split_whitespace().next())
+            .and_then(|s| s.parse().ok())
+            .unwrap_or_else(|| panic!("no {field} in {stopped}"));
+        assert!(
+            n > 0,
+            "{field}{n}: the flood and the corrupt CRCs must be counted"
+        );
+    }
+}

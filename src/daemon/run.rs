@@ -138,7 +138,9 @@ pub async fn run(
                     let received = Instant::now();
                     *stats.frames.entry(frame.id()).or_default() += 1;
                     in_fault = false;
-                    let t = clock.map(ts.0, received);
+                    // Microseconds, the resolution of candump logs: a capture of the
+                    // inputs then replays to the very same SIDESLIP payloads.
+                    let t = clock.map(ts.0 - ts.0.rem_euclid(1000), received);
                     stats.clock_steps = clock.steps;
                     if let Some(e) = pipeline.push(t, &frame) {
                         stats.estimates += 1;
@@ -175,7 +177,22 @@ pub async fn run(
         }
     }
     let _ = sd_notify::notify(&[NotifyState::Stopping]);
-    tracing::info!(estimates = stats.estimates, sent = stats.sent, "stopped");
+    let c = pipeline.stage().assembler().counts();
+    tracing::info!(
+        estimates = stats.estimates,
+        valid = stats.valid,
+        sent = stats.sent,
+        unsent = stats.unsent,
+        accepted = c.accepted,
+        ignored = c.ignored,
+        wrong_length = c.wrong_length,
+        crc_errors = c.crc_errors,
+        counter_errors = c.counter_errors,
+        not_finite = c.not_finite,
+        outages = stats.outages,
+        faults = stats.faults,
+        "stopped"
+    );
     stats
 }
 

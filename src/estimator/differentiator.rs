@@ -38,6 +38,8 @@ pub struct Differentiator {
     d: f64,
     /// Levant: the previous input sample (the input is interpolated between samples).
     u: f64,
+    /// Time differentiated since the last (re-)seed, s.
+    since_seed: f64,
 }
 
 impl Differentiator {
@@ -49,7 +51,23 @@ impl Differentiator {
             x: 0.0,
             d: 0.0,
             u: 0.0,
+            since_seed: 0.0,
         }
+    }
+
+    /// Time after a (re-)seed until the estimate has converged: 2τ for the filtered
+    /// difference (86 % of a step), 50 ms for Levant's (finite-time convergence).
+    pub fn settle_time(&self) -> f64 {
+        match self.spec {
+            DifferentiatorSpec::FilteredDifference { tau_s } => 2.0 * tau_s,
+            DifferentiatorSpec::Levant { .. } => 0.05,
+        }
+    }
+
+    /// True once the estimate has converged since the last (re-)seed: before, it still
+    /// holds the slope from before a gap (or none), and must not be trusted.
+    pub fn settled(&self) -> bool {
+        self.last_t.is_some() && self.since_seed >= self.settle_time()
     }
 
     /// The settings.
@@ -69,10 +87,12 @@ impl Differentiator {
                 self.x = x;
                 self.u = x;
                 self.last_t = Some(t);
+                self.since_seed = 0.0;
             }
             return self.d;
         }
         self.last_t = Some(t);
+        self.since_seed += dt;
         match self.spec {
             DifferentiatorSpec::FilteredDifference { tau_s } => {
                 let raw = (x - self.x) / dt;
@@ -202,7 +222,17 @@ mod tests {
             assert_eq!(d.update(-8.0, 4.0), before);
             assert_eq!(d.update(3600.0, 4.0), before);
             assert_eq!(d.update(3600.01, f64::NAN), before);
+            assert!(
+                !d.settled(),
+                "a re-seeded differentiator holds an old slope"
+            );
             let after = d.update(3600.02, 4.0 + 0.02 * 2.0);
+            let mut t = 3600.02;
+            while !d.settled() {
+                t += 0.01;
+                d.update(t, 4.0 + (t - 3600.0) * 2.0);
+                assert!(t < 3601.0, "{spec:?} never settles");
+            }
             assert!(
                 after.is_finite() && (after - before).abs() < 5.0,
                 "{spec:?}: {after}"

@@ -276,6 +276,14 @@ impl FeatureBuilder {
         }
     }
 
+    /// True while some derivative has not converged since its last (re-)seed (the start,
+    /// or a gap in its signal): its value is not yet to be trusted.
+    pub fn settling(&self) -> bool {
+        self.inputs
+            .iter()
+            .any(|(_, d)| d.as_ref().is_some_and(|d| !d.settled()))
+    }
+
     /// Writes the raw (un-normalised) features into `out`.
     pub fn features(&self, a: &Assembler, out: &mut [f64]) {
         for (o, (name, d)) in out.iter_mut().zip(&self.inputs) {

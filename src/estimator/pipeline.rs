@@ -13,7 +13,8 @@ use super::signal_map::{MapError, SignalMap};
 
 /// STATUS bits of the SIDESLIP frame (see dbc/sideslip.dbc).
 pub mod status {
-    /// An input signal is older than its timeout.
+    /// An input signal is older than its timeout, or a derivative input has not yet
+    /// converged after the start or a gap in its signal.
     pub const STALE: u8 = 1 << 0;
     /// An input is outside the model's training domain (clamped to its edge).
     pub const OUT_OF_DOMAIN: u8 = 1 << 1;
@@ -43,7 +44,7 @@ pub enum PipelineError {
 pub struct Tick {
     /// Its timestamp, ns.
     pub t_ns: i64,
-    /// Some input's quantity is stale.
+    /// Some input's quantity is stale, or a derivative has not converged since a gap.
     pub stale: bool,
     /// Integrity flags since the previous tick.
     pub flags: InputFlags,
@@ -85,7 +86,7 @@ impl FeatureStage {
         self.builder.features(&self.assembler, &mut self.features);
         Some(Tick {
             t_ns,
-            stale: self.assembler.stale(t_ns) & self.needed != 0,
+            stale: self.assembler.stale(t_ns) & self.needed != 0 || self.builder.settling(),
             flags: self.assembler.take_flags(),
         })
     }

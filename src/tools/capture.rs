@@ -20,8 +20,8 @@ pub struct CaptureStats {
     pub restored: u64,
 }
 
-/// Captures from `interface` (only `ids` when not empty) for `duration` (or until the
-/// count `max_frames` is reached), writing candump lines to `out`.
+/// Captures from `interface` (only `ids` when not empty) for `duration`, until the count
+/// `max_frames` is reached, or until SIGINT/SIGTERM, writing candump lines to `out`.
 pub async fn capture(
     interface: &str,
     ids: &[CanId],
@@ -33,16 +33,28 @@ pub async fn capture(
     let mut log = LogWriter::new(out);
     let mut stats = CaptureStats::default();
     let deadline = duration.map(|d| tokio::time::Instant::now() + d);
+    // SIGINT/SIGTERM end the capture like the deadline does: the buffered tail of the
+    // log is written, not lost with the process.
+    use tokio::signal::unix::{SignalKind, signal};
+    let (mut int, mut term) = (
+        signal(SignalKind::interrupt())?,
+        signal(SignalKind::terminate())?,
+    );
     loop {
         if max_frames.is_some_and(|m| stats.frames >= m) {
             break;
         }
-        let event = match deadline {
-            Some(d) => match tokio::time::timeout_at(d, bus.recv()).await {
-                Ok(e) => e,
-                Err(_) => break,
-            },
-            None => bus.recv().await,
+        let until = async {
+            match deadline {
+                Some(d) => tokio::time::sleep_until(d).await,
+                None => std::future::pending().await,
+            }
+        };
+        let event = tokio::select! {
+            e = bus.recv() => e,
+            _ = until => break,
+            _ = int.recv() => break,
+            _ = term.recv() => break,
         };
         match event {
             BusEvent::Frame(ts, frame) => {

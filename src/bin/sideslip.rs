@@ -341,8 +341,6 @@ fn run(args: Args) -> anyhow::Result<()> {
                 "{} samples; one member per candidate, {epochs} epochs, fold 0 validation",
                 all.len()
             );
-            let base = cfg.inputs[..7].to_vec();
-            let _ = base;
             sideslip::train::ablation::forward_selection(&cfg, &all, rounds, |t| {
                 println!(
                     "round {}: val RMSE {:.4} deg with +{}",

@@ -19,6 +19,7 @@ use super::clock::StampClock;
 use super::config::Loaded;
 use crate::can::CanId;
 use crate::can::bus::{BusEvent, SendError, SocketCanBus};
+use crate::estimator::assembler::Assembler;
 
 /// Counts since the start (the stats line, the tests).
 #[derive(Clone, Debug, Default)]
@@ -198,5 +199,7 @@ pub async fn run(
 
 /// The IDs the pipeline listens to (the kernel filters).
 pub fn pipeline_ids(loaded: &Loaded) -> Vec<CanId> {
-    loaded.pipeline().0.stage().assembler().ids()
+    Assembler::new(&loaded.config.signals, &loaded.db)
+        .expect("checked by Loaded::load")
+        .ids()
 }

@@ -6,8 +6,8 @@
 use crate::can::{Database, Frame};
 
 use super::assembler::{Assembler, InputFlags};
-use super::features::{FeatureBuilder, InputSpec};
-use super::mlp::MAX_HIDDEN;
+use super::features::{Channel, FeatureBuilder, InputSpec};
+use super::mlp::MinMax;
 use super::model_file::Model;
 use super::signal_map::{MapError, SignalMap};
 
@@ -96,6 +96,11 @@ impl FeatureStage {
         &self.features
     }
 
+    /// The current value of a channel, computed as for the features.
+    pub fn channel(&self, channel: Channel) -> f64 {
+        self.builder.channel(channel, &self.assembler)
+    }
+
     /// The assembler (latest values, counts).
     pub fn assembler(&self) -> &Assembler {
         &self.assembler
@@ -122,8 +127,11 @@ pub struct Estimate {
 pub struct Pipeline {
     stage: FeatureStage,
     model: Model,
-    /// Per input: (min, span, lowest accepted, highest accepted).
-    bounds: Vec<(f64, f64, f64, f64)>,
+    /// mapminmax of the inputs and of β: the trainer's own [`MinMax`].
+    input_norm: MinMax,
+    output_norm: MinMax,
+    /// Per input: lowest and highest value accepted as inside the training domain.
+    accept: Vec<(f64, f64)>,
     normalised: Vec<f64>,
 }
 
@@ -131,28 +139,27 @@ impl Pipeline {
     /// The pipeline for `model` reading the signals `map` points at in `db`.
     pub fn new(model: Model, map: &SignalMap, db: &Database) -> Result<Pipeline, PipelineError> {
         model.check().map_err(PipelineError::Inputs)?;
-        if let Some(n) = model.nets.iter().find(|n| n.n_hidden > MAX_HIDDEN) {
-            return Err(PipelineError::Inputs(format!(
-                "{} hidden neurons",
-                n.n_hidden
-            )));
-        }
         let specs: Vec<InputSpec> = model.inputs.iter().map(|i| i.spec).collect();
         let stage = FeatureStage::new(&specs, map, db)?;
         let m = model.domain_margin;
-        let bounds = model
+        let accept = model
             .inputs
             .iter()
-            .map(|i| {
-                let span = i.max - i.min;
-                (i.min, span, i.min - m * span, i.max + m * span)
-            })
+            .map(|i| (i.min - m * (i.max - i.min), i.max + m * (i.max - i.min)))
             .collect();
         Ok(Pipeline {
             normalised: vec![0.0; specs.len()],
+            input_norm: MinMax {
+                min: model.inputs.iter().map(|i| i.min).collect(),
+                max: model.inputs.iter().map(|i| i.max).collect(),
+            },
+            output_norm: MinMax {
+                min: vec![model.output.min],
+                max: vec![model.output.max],
+            },
             stage,
             model,
-            bounds,
+            accept,
         })
     }
 
@@ -173,30 +180,24 @@ impl Pipeline {
         if tick.flags.integrity_error {
             st |= status::INTEGRITY;
         }
-        for (k, (x, &(min, span, lo, hi))) in
-            self.stage.features.iter().zip(&self.bounds).enumerate()
-        {
-            let mut x = *x;
-            if !(x >= lo && x <= hi) {
-                // Outside the domain (or NaN): flagged, and the network sees the edge.
+        for (k, (x, &(lo, hi))) in self.stage.features.iter().zip(&self.accept).enumerate() {
+            self.normalised[k] = if x.is_nan() {
+                // Flagged, and the network sees the middle of the domain.
                 st |= status::OUT_OF_DOMAIN;
-                x = if x.is_nan() {
-                    min + 0.5 * span
-                } else {
-                    x.clamp(lo, hi)
-                };
-            }
-            self.normalised[k] = if span > 0.0 {
-                2.0 * (x - min) / span - 1.0
-            } else {
                 0.0
+            } else {
+                if !(*x >= lo && *x <= hi) {
+                    // Outside the domain: flagged, and the network sees the edge.
+                    st |= status::OUT_OF_DOMAIN;
+                }
+                self.input_norm.apply(k, x.clamp(lo, hi))
             };
         }
         let out = &self.model.output;
         let n = self.model.nets.len() as f64;
         let (mut sum, mut sum2) = (0.0, 0.0);
         for net in &self.model.nets {
-            let y = (net.forward(&self.normalised) + 1.0) * 0.5 * (out.max - out.min) + out.min;
+            let y = self.output_norm.reverse(0, net.forward(&self.normalised));
             sum += y;
             sum2 += y * y;
         }

@@ -137,21 +137,20 @@ pub struct CaseResult {
     pub samples: usize,
 }
 
-struct EvalSink<'a> {
+struct EvalSink {
     pipeline: Pipeline,
-    map: &'a SignalMap,
     observers: (KinematicIntegrator, LinearBicycleKf, TwoTrackEkf),
     pending: Option<(f64, [f64; 4], f64, bool)>,
     t0: Option<i64>,
     trace: Trace,
 }
 
-impl SimSink for EvalSink<'_> {
+impl SimSink for EvalSink {
     fn frame(&mut self, timestamp: Timestamp, frame: &Frame) -> anyhow::Result<()> {
         let t0 = *self.t0.get_or_insert(timestamp.0);
         if let Some(e) = self.pipeline.push(timestamp.0, frame) {
             let t = (timestamp.0 - t0) as f64 * 1e-9;
-            let m = Measurements::from_assembler(t, self.pipeline.stage().assembler(), self.map);
+            let m = Measurements::from_stage(t, self.pipeline.stage());
             let est = [
                 e.beta_deg,
                 self.observers.0.update(&m),
@@ -197,7 +196,6 @@ pub fn run_case(
     let map = SignalMap::sideslip_dbc(params.steering_ratio);
     let mut sink = EvalSink {
         pipeline: Pipeline::new(model.clone(), &map, db)?,
-        map: &map,
         observers: (
             KinematicIntegrator::default(),
             LinearBicycleKf::new(params),

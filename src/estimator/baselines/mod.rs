@@ -10,8 +10,9 @@ pub use ekf::TwoTrackEkf;
 pub use integrator::KinematicIntegrator;
 pub use linear_kf::LinearBicycleKf;
 
-use super::assembler::Assembler;
-use super::signal_map::{Quantity, SignalMap};
+use super::FeatureStage;
+use super::features::Channel;
+use super::signal_map::Quantity;
 
 /// What the baselines see at a reference instant (SI units).
 #[derive(Copy, Clone, Debug, Default, PartialEq)]
@@ -35,18 +36,21 @@ pub struct Measurements {
 }
 
 impl Measurements {
-    /// The latest assembled values at `t` seconds.
-    pub fn from_assembler(t: f64, a: &Assembler, map: &SignalMap) -> Measurements {
-        let vx =
-            map.vx_wheels.iter().map(|q| a.value(*q)).sum::<f64>() / map.vx_wheels.len() as f64;
+    /// The latest values of `stage` at `t` seconds: its channels exactly as the network
+    /// inputs are computed, plus the raw wheel speeds.
+    pub fn from_stage(t: f64, stage: &FeatureStage) -> Measurements {
+        let a = stage.assembler();
         Measurements {
             t,
-            vx,
-            ax: a.value(Quantity::Ax),
-            ay: a.value(Quantity::Ay),
-            yaw_rate: a.value(Quantity::YawRate),
-            delta: a.value(Quantity::SteeringWheel) / map.steering_ratio,
-            torque: [a.value(Quantity::TorqueRl), a.value(Quantity::TorqueRr)],
+            vx: stage.channel(Channel::Vx),
+            ax: stage.channel(Channel::Ax),
+            ay: stage.channel(Channel::Ay),
+            yaw_rate: stage.channel(Channel::YawRate),
+            delta: stage.channel(Channel::Delta),
+            torque: [
+                stage.channel(Channel::TorqueRl),
+                stage.channel(Channel::TorqueRr),
+            ],
             wheel: [
                 a.value(Quantity::WheelFl),
                 a.value(Quantity::WheelFr),

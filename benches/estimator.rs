@@ -1,8 +1,9 @@
 //! One estimate: an IMU (reference) frame through the assembler (decode, counter, CRC),
 //! the differentiators, normalisation and the shipped 5-member 11-18-1 ensemble, plus
-//! the SIDESLIP frame encode. Target (issue 4): at most 2 µs.
+//! the SIDESLIP frame encode. Target (issue 4): at most 2 µs. And the daemon's
+//! pipeline over a whole log, in frames/s (issue 5).
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use sideslip::can::{Database, Frame};
 use sideslip::estimator::output_frame::OutputEncoder;
 use sideslip::estimator::{Model, Pipeline, SignalMap};
@@ -59,6 +60,34 @@ fn bench(c: &mut Criterion) {
             }
             n
         })
+    });
+    g.finish();
+
+    // The daemon's whole pipeline fed from memory: every frame of an 8 s lane change
+    // (4,001 input frames, real counters and CRCs) decoded, assembled, estimated on each
+    // IMU frame and encoded. Target (issue 5): at least 1 M input frames/s.
+    let mut sc = Scenario::named("single-lane-change");
+    sc.duration_s = Some(8.0);
+    let mut sink = MemorySink::default();
+    sc.build().unwrap().run(&mut sink).unwrap();
+    let frames = sink.frames;
+    let fresh = Pipeline::new(p.model().clone(), &map, &db).unwrap();
+    let mut g = c.benchmark_group("daemon");
+    g.throughput(Throughput::Elements(frames.len() as u64));
+    g.bench_function("pipeline from memory: 8 s of input frames", |b| {
+        b.iter_batched_ref(
+            || fresh.clone(),
+            |p| {
+                let mut n = 0;
+                for (t, f) in &frames {
+                    if let Some(e) = p.push(t.0, f) {
+                        n += out.encode(&e).len();
+                    }
+                }
+                n
+            },
+            BatchSize::SmallInput,
+        )
     });
     g.finish();
 }

@@ -10,6 +10,7 @@ pub mod config_file;
 pub mod daemon;
 pub mod estimator;
 pub mod eval;
+pub mod fuzzing;
 pub mod maneuver;
 pub mod output;
 pub mod sensors;

@@ -1,51 +1,81 @@
-//! The shipped unit: systemd's own offline security rating and verifier.
+//! The shipped unit, alone and with the metrics drop-in: systemd's own offline
+//! security rating and verifier.
 
+use std::path::Path;
 use std::process::Command;
 
-#[test]
-fn unit_rates_at_most_1_5_and_verifies_clean() {
-    let o = Command::new("systemd-analyze")
-        .args(["security", "--offline=true", "systemd/sideslipd.service"])
-        .output()
-        .expect("systemd-analyze (tests/setup.sh installs systemd)");
-    let text = String::from_utf8_lossy(&o.stdout);
-    let line = text
-        .lines()
-        .find(|l| l.contains("Overall exposure level"))
-        .unwrap_or_else(|| {
-            panic!(
-                "no rating in:\n{text}{}",
-                String::from_utf8_lossy(&o.stderr)
-            )
-        });
-    let score: f64 = line
-        .split(':')
-        .nth(1)
-        .and_then(|s| s.split_whitespace().next())
-        .and_then(|s| s.parse().ok())
-        .unwrap_or_else(|| panic!("cannot read {line}"));
-    eprintln!("{line}");
-    assert!(score <= 1.5, "{line}");
-    // verify wants ExecStart and WorkingDirectory to exist: point them at this build.
+/// The unit (and, if asked, the metrics drop-in) in a unit folder of their own, with
+/// ExecStart and WorkingDirectory pointed at this build (verify wants them to exist).
+fn unit_dir(with_metrics: bool) -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
     let unit = std::fs::read_to_string("systemd/sideslipd.service")
         .unwrap()
         .replace("/usr/local/bin/sideslipd", env!("CARGO_BIN_EXE_sideslipd"))
         .replace("/usr/local/share/sideslip", env!("CARGO_MANIFEST_DIR"));
-    let path = dir.path().join("sideslipd.service");
-    std::fs::write(&path, unit).unwrap();
+    std::fs::write(dir.path().join("sideslipd.service"), unit).unwrap();
+    if with_metrics {
+        let d = dir.path().join("sideslipd.service.d");
+        std::fs::create_dir(&d).unwrap();
+        std::fs::copy("systemd/sideslipd-metrics.conf", d.join("metrics.conf")).unwrap();
+    }
+    dir
+}
+
+fn analyze(dir: &Path, args: &[&str]) -> (bool, String) {
+    // The trailing colon keeps systemd's own unit path after ours.
     let o = Command::new("systemd-analyze")
-        .arg("verify")
-        .arg(&path)
+        .args(args)
+        .arg("sideslipd.service")
+        .env("SYSTEMD_UNIT_PATH", format!("{}:", dir.display()))
         .output()
-        .unwrap();
+        .expect("systemd-analyze (tests/setup.sh installs systemd)");
     let out = format!(
         "{}{}",
         String::from_utf8_lossy(&o.stdout),
         String::from_utf8_lossy(&o.stderr)
     );
+    (o.status.success(), out)
+}
+
+fn rating(dir: &Path) -> f64 {
+    let (_, text) = analyze(dir, &["security", "--offline=true"]);
+    let line = text
+        .lines()
+        .find(|l| l.contains("Overall exposure level"))
+        .unwrap_or_else(|| panic!("no rating in:\n{text}"));
+    eprintln!("{line}");
+    line.split(':')
+        .nth(1)
+        .and_then(|s| s.split_whitespace().next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("cannot read {line}"))
+}
+
+fn assert_verifies_clean(dir: &Path) {
+    let (ok, out) = analyze(dir, &["verify"]);
     assert!(
-        o.status.success() && out.trim().is_empty(),
+        ok && out.trim().is_empty(),
         "systemd-analyze verify:\n{out}"
     );
+}
+
+#[test]
+fn unit_rates_at_most_1_5_and_verifies_clean() {
+    let dir = unit_dir(false);
+    let score = rating(dir.path());
+    assert!(score <= 1.5, "{score}");
+    assert_verifies_clean(dir.path());
+}
+
+#[test]
+fn metrics_drop_in_opens_loopback_only_and_keeps_the_rating() {
+    let dir = unit_dir(true);
+    let score = rating(dir.path());
+    assert!(score <= 1.5, "{score}");
+    let (_, text) = analyze(dir.path(), &["security", "--offline=true"]);
+    assert!(
+        text.contains("allow list with only localhost entries"),
+        "the drop-in did not apply:\n{text}"
+    );
+    assert_verifies_clean(dir.path());
 }

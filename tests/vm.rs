@@ -224,7 +224,65 @@ fn daemon_estimates_live_reloads_safely_and_its_output_replays_exactly() {
         "{text}"
     );
     assert!(text.contains("stats"), "no stats line:\n{text}");
+    // Resources over the 8 s run at the real rate, measured in the TCG guest (an
+    // emulated CPU, several times slower than the host's).
+    let res = std::fs::read_to_string(out.join("resources.txt")).unwrap();
+    let field = |name: &str| -> Vec<f64> {
+        res.lines()
+            .find(|l| l.starts_with(name))
+            .unwrap_or_else(|| panic!("no {name} in {res}"))
+            .split_whitespace()
+            .filter_map(|w| w.parse().ok())
+            .collect()
+    };
+    let (ticks, wall) = (field("cpu_ticks")[0], field("cpu_ticks"));
+    let cpu = ticks / 100.0 / (wall[2] - wall[1]);
+    let (rss, hwm) = (field("VmRSS")[0], field("VmHWM")[0]);
+    eprintln!(
+        "sideslipd at 100 Hz in the VM: {:.2} % of a core ({ticks} ticks in {:.2} s), RSS {rss} kB, peak {hwm} kB",
+        cpu * 100.0,
+        wall[2] - wall[1]
+    );
+    assert!(hwm > 0.0 && wall[2] - wall[1] > 7.0, "{res}");
+    // The Prometheus endpoint (metrics_listen in the scenario's config) served the
+    // lane change's counts: 800 estimates, one per IMU frame.
+    let metrics = std::fs::read_to_string(out.join("metrics.txt")).expect("metrics scraped");
+    for line in [
+        "sideslipd_estimates_total 800",
+        "sideslipd_frames_sent_total 800",
+        "sideslipd_frames_received_total{id=\"0x130\"} 800",
+        "sideslipd_latency_us_count 800",
+    ] {
+        assert!(metrics.contains(line), "no `{line}` in\n{metrics}");
+    }
     let bus = out.join("bus.log");
+    // The emulation factor: the same five replays natively, timed the same way.
+    let guest = field("replay_wall_s");
+    let started = std::time::Instant::now();
+    for _ in 0..5 {
+        let st = Command::new(env!("CARGO_BIN_EXE_sideslip"))
+            .args(["replay", "--log"])
+            .arg(&bus)
+            .args(["--out", "/dev/null"])
+            .output()
+            .unwrap();
+        assert!(st.status.success());
+    }
+    let factor = (guest[1] - guest[0]) / started.elapsed().as_secs_f64();
+    let latency: Vec<(f64, f64)> = text
+        .lines()
+        .filter(|l| l.contains(" stats ") && !l.contains("estimates=0 "))
+        .filter_map(|l| {
+            let v = |k: &str| l.split(k).nth(1)?.split_whitespace().next()?.parse().ok();
+            Some((v("latency_p50_us=")?, v("latency_p99_us=")?))
+        })
+        .collect();
+    eprintln!(
+        "emulation factor (5 x sideslip replay, guest/host): {factor:.1}x; latency in the guest p50/p99 per stats line: {latency:?} us; scaled to the host: CPU {:.3} %, worst p99 {:.1} us",
+        cpu * 100.0 / factor,
+        latency.iter().map(|l| l.1).fold(0.0, f64::max) / factor
+    );
+    assert!(!latency.is_empty(), "no latency in the stats lines");
     let mut inputs = 0;
     let mut captured = Vec::new();
     let mut r = LogReader::open(&bus).unwrap();
@@ -335,9 +393,11 @@ fn daemon_survives_bus_trouble_silenced_and_corrupt_inputs_and_a_flood() {
             f.frame.data().to_vec(),
         ));
     }
+    // Markers: 7F0#0m before the flood, 7F0#A50m after it (less likely to be
+    // mimicked by a random flood frame).
     let marker = |m: u8| {
         all.iter()
-            .position(|(_, id, d)| *id == 0x7F0 && d.first() == Some(&m))
+            .position(|(_, id, d)| *id == 0x7F0 && (d[..] == [m] || d[..] == [0xA5, m]))
             .unwrap_or_else(|| panic!("marker {m} not captured"))
     };
     let (b, c, end) = (marker(1), marker(2), marker(3));
@@ -445,10 +505,72 @@ fn daemon_survives_bus_trouble_silenced_and_corrupt_inputs_and_a_flood() {
         "only {} estimates during the flood",
         outs.len()
     );
+    // D: error frames (error-passive, bus-off, restarted): one warning for the episode,
+    // one line summing it up when frames flow again, VALID within 1 s of the inputs.
+    let (d, e, f) = (marker(4), marker(5), marker(6));
+    let warned: Vec<&str> = text
+        .lines()
+        .filter(|l| l.contains("WARN") && l.contains("bus fault"))
+        .collect();
+    assert_eq!(warned.len(), 1, "one warning per episode: {warned:?}");
+    let over = text
+        .lines()
+        .find(|l| l.contains("bus fault episode over"))
+        .expect("episode summed up");
+    eprintln!("{}\n{over}", warned[0]);
+    for want in ["error_frames=5", "ErrorPassive", "BusOff", "Restarted"] {
+        assert!(over.contains(want), "no {want} in {over}");
+    }
+    let first_in = all[d..e].iter().find(|(_, id, _)| is_input(*id)).unwrap().0;
+    let back = out_frames(d..e)
+        .into_iter()
+        .find(|(_, valid, _)| *valid)
+        .expect("VALID after the bus fault");
+    eprintln!(
+        "after bus-off: VALID {:.3} s after inputs returned",
+        back.0 - first_in
+    );
+    assert!(back.0 - first_in <= 1.0);
+    // E: inputs at ten times their rate: every IMU frame still gets its estimate.
+    let imu = all[e..f].iter().filter(|(_, id, _)| *id == 0x130).count();
+    let outs = out_frames(e..f).len();
+    eprintln!("10x burst: {imu} IMU frames, {outs} estimates");
+    assert!(
+        imu >= 450 && outs as f64 >= 0.95 * imu as f64,
+        "{imu} IMU, {outs} out"
+    );
+    // F: the receive stamps stepped back 1 h and forward 2 h: the daemon re-bases its
+    // clock, and the estimates go on VALID within a second (100 IMU periods).
+    let (back_step, fwd_step, f_end) = (marker(7), marker(8), marker(9));
+    for (what, range) in [("back", back_step..fwd_step), ("forward", fwd_step..f_end)] {
+        let outs = out_frames(range);
+        assert!(
+            outs.len() > 100,
+            "{} estimates after the step {what}",
+            outs.len()
+        );
+        let k = outs
+            .iter()
+            .position(|(_, valid, _)| *valid)
+            .expect("VALID after the step");
+        let invalid = outs.iter().filter(|(_, valid, _)| !valid).count();
+        eprintln!(
+            "clock stepped {what}: {} estimates, first VALID is #{k}, {invalid} not VALID",
+            outs.len()
+        );
+        assert!(k < 100, "first VALID only at #{k} after the step {what}");
+    }
     let stopped = text
         .lines()
         .find(|l| l.contains(" stopped "))
         .expect("final counts");
+    let steps: u64 = stopped
+        .split("clock_steps=")
+        .nth(1)
+        .and_then(|s| s.split_whitespace().next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("no clock_steps in {stopped}"));
+    assert!(steps >= 2, "clock_steps={steps}: both steps must be seen");
     eprintln!("{stopped}");
     // Unrelated IDs never reach the daemon (kernel filters); flood frames that hit a
     // mapped ID with a wrong length or CRC, and phase B's corrupt CRCs, are counted.

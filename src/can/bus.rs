@@ -98,6 +98,9 @@ pub struct SocketCanBus {
     last_reopen: Option<std::time::Instant>,
     /// A `Lost` was reported and no `Restored` yet.
     lost: bool,
+    /// When the receive side next reads the interface's state from sysfs: on a timer,
+    /// not per frame (two sysfs reads per frame were most of the daemon's CPU time).
+    next_link_check: tokio::time::Instant,
 }
 
 /// How often a lost interface is looked for again.
@@ -253,6 +256,7 @@ impl SocketCanBus {
             ifindex: None,
             filters: ids.to_vec(),
             last_reopen: None,
+            next_link_check: tokio::time::Instant::now(),
             lost: false,
         };
         bus.socket = Some(bus.make_socket().map_err(|source| OpenError::Socket {
@@ -367,27 +371,31 @@ impl SocketCanBus {
                 tokio::time::sleep(REOPEN_INTERVAL).await;
                 continue;
             }
-            match link(&self.name) {
-                Link::Up(i) if Some(i) == self.ifindex => {
-                    if self.lost {
-                        self.lost = false;
-                        return BusEvent::Restored;
+            let now = tokio::time::Instant::now();
+            if now >= self.next_link_check {
+                self.next_link_check = now + LINK_CHECK_INTERVAL;
+                match link(&self.name) {
+                    Link::Up(i) if Some(i) == self.ifindex => {
+                        if self.lost {
+                            self.lost = false;
+                            return BusEvent::Restored;
+                        }
                     }
-                }
-                Link::Down => {
-                    if !self.lost {
-                        self.lost = true;
-                        return BusEvent::Lost(format!("{} is down", self.name));
+                    Link::Down => {
+                        if !self.lost {
+                            self.lost = true;
+                            return BusEvent::Lost(format!("{} is down", self.name));
+                        }
                     }
-                }
-                // Gone, or re-created with a new index: this socket is dead.
-                _ => {
-                    let was_lost = self.lost;
-                    self.lose();
-                    if !was_lost {
-                        return BusEvent::Lost(format!("{} was removed", self.name));
+                    // Gone, or re-created with a new index: this socket is dead.
+                    _ => {
+                        let was_lost = self.lost;
+                        self.lose();
+                        if !was_lost {
+                            return BusEvent::Lost(format!("{} was removed", self.name));
+                        }
+                        continue;
                     }
-                    continue;
                 }
             }
             let sock = self.socket.as_ref().expect("checked above");
@@ -410,7 +418,7 @@ impl SocketCanBus {
                         }
                     }
                 },
-                _ = tokio::time::sleep(LINK_CHECK_INTERVAL) => {}
+                _ = tokio::time::sleep_until(self.next_link_check) => {}
             }
         }
     }

@@ -73,7 +73,11 @@ fn parse_timestamp(s: &str) -> Result<Timestamp, LineError> {
         nanos = nanos * 10 + i64::from(c - b'0');
     }
     nanos *= 10i64.pow(9 - frac.len() as u32);
-    Ok(Timestamp(secs * 1_000_000_000 + nanos))
+    // Nanoseconds in an i64 reach the year 2262; beyond that is not a capture.
+    secs.checked_mul(1_000_000_000)
+        .and_then(|ns| ns.checked_add(nanos))
+        .map(Timestamp)
+        .ok_or_else(|| bad(format!("timestamp `{s}` is beyond the year 2262")))
 }
 
 /// Parses the `ID#DATA` part, as can-utils' `parse_canframe` does.
@@ -431,6 +435,15 @@ mod tests {
         assert_eq!(l.timestamp, Timestamp(1_700_000_000_123_456_789));
         assert_eq!(l.interface, "can1");
         assert_eq!(l.frame.id(), CanId::Extended(0x1234_5678));
+    }
+
+    #[test]
+    fn timestamps_beyond_i64_nanoseconds_are_refused() {
+        // Found by the candump_log fuzz target: 12 digits of seconds overflowed.
+        let e = parse_line("(999999999999.000000) vcan0 123#00").unwrap_err();
+        assert!(e.to_string().contains("beyond the year 2262"), "{e}");
+        assert!(parse_line("(9223372036.854775807) vcan0 123#00").is_ok());
+        assert!(parse_line("(9223372036.854775808) vcan0 123#00").is_err());
     }
 
     #[test]

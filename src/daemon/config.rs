@@ -2,6 +2,7 @@
 //! output message, loaded and cross-checked as a whole so `--check-config` and a start
 //! or reload report every problem at once.
 
+use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
@@ -33,6 +34,9 @@ pub struct DaemonConfig {
     /// Seconds between stats lines (0: none).
     #[serde(default = "default_stats")]
     pub stats_interval_s: f64,
+    /// Prometheus scrape endpoint, e.g. `127.0.0.1:9464`; loopback only; absent: off.
+    #[serde(default)]
+    pub metrics_listen: Option<SocketAddr>,
     /// Which signals feed the estimator.
     pub signals: SignalMap,
 }
@@ -78,6 +82,19 @@ impl Loaded {
     pub fn load(path: &Path) -> Result<Loaded, Vec<String>> {
         let (config, _): (DaemonConfig, _) =
             crate::config_file::read_toml(path).map_err(|e| vec![e.to_string()])?;
+        let db = Database::load(&config.dbc).map_err(|e| e.to_string());
+        let model = Model::load(&config.model).map_err(|e| e.to_string());
+        Self::check(config, path, db, model)
+    }
+
+    /// Cross-checks a parsed config with the outcome of loading its DBC and model
+    /// (split from [`Loaded::load`] so the fuzz target skips the file reads).
+    pub fn check(
+        config: DaemonConfig,
+        path: &Path,
+        db: Result<Database, String>,
+        model: Result<Model, String>,
+    ) -> Result<Loaded, Vec<String>> {
         let at = path.display().to_string();
         let mut problems = Vec::new();
         if config.interface.is_empty() || config.interface.len() > 15 {
@@ -92,23 +109,22 @@ impl Loaded {
                 config.stats_interval_s
             ));
         }
+        if let Some(addr) = config.metrics_listen
+            && !addr.ip().is_loopback()
+        {
+            problems.push(format!(
+                "{at}: metrics_listen = \"{addr}\": expected a loopback address such as 127.0.0.1:9464 (the endpoint has no authentication)"
+            ));
+        }
         if let Err(e) = tracing_subscriber::EnvFilter::try_new(&config.log_level) {
             problems.push(format!("{at}: log_level = {:?}: {e}", config.log_level));
         }
-        let db = match Database::load(&config.dbc) {
-            Ok(db) => Some(db),
-            Err(e) => {
-                problems.push(format!("{at}: dbc: {e}"));
-                None
-            }
-        };
-        let model = match Model::load(&config.model) {
-            Ok(m) => Some(m),
-            Err(e) => {
-                problems.push(format!("{at}: model: {e}"));
-                None
-            }
-        };
+        let db = db
+            .map_err(|e| problems.push(format!("{at}: dbc: {e}")))
+            .ok();
+        let model = model
+            .map_err(|e| problems.push(format!("{at}: model: {e}")))
+            .ok();
         if let Some(db) = &db {
             for p in config.signals.problems(db) {
                 problems.push(format!("{at}: signals.{p}"));

@@ -17,8 +17,9 @@ use tokio_util::sync::CancellationToken;
 
 use super::clock::StampClock;
 use super::config::Loaded;
+use super::metrics::Metrics;
 use crate::can::CanId;
-use crate::can::bus::{BusEvent, SendError, SocketCanBus};
+use crate::can::bus::{BusEvent, BusFault, SendError, SocketCanBus};
 use crate::estimator::assembler::Assembler;
 
 /// Counts since the start (the stats line, the tests).
@@ -42,6 +43,25 @@ pub struct RunStats {
     pub reloads: (u64, u64),
     /// Clock steps of the receive stamps.
     pub clock_steps: u64,
+}
+
+/// Error frames since the last data frame: logged when the first arrives and summed up
+/// when frames flow again, so a controller stuck in bus-off does not flood the journal.
+#[derive(Default)]
+struct FaultEpisode {
+    frames: u64,
+    faults: Vec<BusFault>,
+}
+
+impl FaultEpisode {
+    fn add(&mut self, faults: Vec<BusFault>) {
+        self.frames += 1;
+        for f in faults {
+            if !self.faults.contains(&f) {
+                self.faults.push(f);
+            }
+        }
+    }
 }
 
 /// Reference frame in → SIDESLIP frame handed to the socket, µs, since the last stats line.
@@ -74,7 +94,7 @@ pub async fn run(
     let mut stats = RunStats::default();
     let mut clock = StampClock::default();
     let mut latency = Latency::default();
-    let mut in_fault = false;
+    let mut episode: Option<FaultEpisode> = None;
     let stats_every = Duration::from_secs_f64(loaded.config.stats_interval_s.max(0.0));
     let mut stats_tick = tokio::time::interval(if stats_every.is_zero() {
         Duration::from_secs(3600 * 24)
@@ -85,6 +105,8 @@ pub async fn run(
     let watchdog = sd_notify::watchdog_enabled();
     let mut watchdog_tick =
         tokio::time::interval(watchdog.map_or(Duration::from_secs(3600), |d| d / 2));
+    let mut metrics = start_metrics(&loaded);
+    let mut metrics_tick = tokio::time::interval(Duration::from_secs(1));
     let _ = sd_notify::notify(&[NotifyState::Ready]);
     tracing::info!(interface = %loaded.config.interface, model = %loaded.config.model.display(), inputs = ?loaded.model.input_names(), "running");
     loop {
@@ -105,6 +127,10 @@ pub async fn run(
                                 }
                             }
                         }
+                        if new.config.metrics_listen != loaded.config.metrics_listen {
+                            drop(metrics.take()); // frees the old port first
+                            metrics = start_metrics(&new);
+                        }
                         loaded = new;
                         (pipeline, encoder) = loaded.pipeline();
                         stats.reloads.0 += 1;
@@ -122,6 +148,11 @@ pub async fn run(
             _ = watchdog_tick.tick(), if watchdog.is_some() => {
                 let _ = sd_notify::notify(&[NotifyState::Watchdog]);
             }
+            _ = metrics_tick.tick(), if metrics.is_some() => {
+                if let Some(m) = &mut metrics {
+                    m.publish(&stats, &pipeline.stage().assembler().counts());
+                }
+            }
             _ = stats_tick.tick(), if !stats_every.is_zero() => {
                 let (p50, p99) = latency.take_percentiles();
                 let c = pipeline.stage().assembler().counts();
@@ -138,7 +169,9 @@ pub async fn run(
                 BusEvent::Frame(ts, frame) => {
                     let received = Instant::now();
                     *stats.frames.entry(frame.id()).or_default() += 1;
-                    in_fault = false;
+                    if let Some(ep) = episode.take() {
+                        tracing::info!(interface = %loaded.config.interface, error_frames = ep.frames, faults = ?ep.faults, "bus fault episode over: frames flow again");
+                    }
                     // Microseconds, the resolution of candump logs: a capture of the
                     // inputs then replays to the very same SIDESLIP payloads.
                     let t = clock.map(ts.0 - ts.0.rem_euclid(1000), received);
@@ -150,7 +183,11 @@ pub async fn run(
                         match bus.try_send(&out) {
                             Ok(()) => {
                                 stats.sent += 1;
-                                latency.0.push(received.elapsed().as_secs_f64() * 1e6);
+                                let us = received.elapsed().as_secs_f64() * 1e6;
+                                latency.0.push(us);
+                                if let Some(m) = &mut metrics {
+                                    m.latency(us);
+                                }
                             }
                             Err(SendError::Unavailable { source, .. }) => {
                                 stats.unsent += 1;
@@ -160,13 +197,16 @@ pub async fn run(
                         }
                     }
                 }
-                BusEvent::Fault(_, faults) => {
-                    if !in_fault {
-                        in_fault = true;
+                BusEvent::Fault(_, faults) => match &mut episode {
+                    Some(ep) => ep.add(faults),
+                    None => {
                         stats.faults += 1;
                         tracing::warn!(interface = %loaded.config.interface, faults = ?faults, "bus fault");
+                        let mut ep = FaultEpisode::default();
+                        ep.add(faults);
+                        episode = Some(ep);
                     }
-                }
+                },
                 BusEvent::Lost(why) => {
                     stats.outages += 1;
                     tracing::warn!(interface = %loaded.config.interface, reason = %why, "interface lost; waiting for it to come back");
@@ -192,9 +232,19 @@ pub async fn run(
         not_finite = c.not_finite,
         outages = stats.outages,
         faults = stats.faults,
+        clock_steps = stats.clock_steps,
         "stopped"
     );
     stats
+}
+
+/// The metrics endpoint if the config asks for one; a port that cannot be bound is
+/// logged and the daemon runs on without it (the estimates matter more).
+fn start_metrics(loaded: &Loaded) -> Option<Metrics> {
+    let addr = loaded.config.metrics_listen?;
+    Metrics::start(addr)
+        .map_err(|e| tracing::error!(error = %e, "metrics endpoint not started"))
+        .ok()
 }
 
 /// The IDs the pipeline listens to (the kernel filters).

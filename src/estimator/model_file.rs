@@ -162,6 +162,18 @@ fn hash_of(value: &serde_json::Value) -> String {
     digest.iter().map(|b| format!("{b:02x}")).collect()
 }
 
+/// Sets the `sha256` field of JSON object text to the hash of the rest, so a test or
+/// fuzzer can edit a model file and reach the checks behind the hash; `None` if the
+/// text is not a JSON object.
+pub fn rehash(text: &str) -> Option<String> {
+    let mut v: serde_json::Value = serde_json::from_str(text).ok()?;
+    let obj = v.as_object_mut()?;
+    obj.remove("sha256");
+    let h = hash_of(&v);
+    v.as_object_mut()?.insert("sha256".into(), h.into());
+    serde_json::to_string(&v).ok()
+}
+
 impl Model {
     /// The file text: pretty JSON with the hash.
     pub fn to_json(&self) -> String {

@@ -1,5 +1,6 @@
 # sideslipd through bus trouble, a silenced sensor, corrupted inputs and a flood.
-# Phases are marked on the bus with frames of ID 7F0 (data 01, 02, 03) for the analysis.
+# Then bus error frames, a 10x burst of the inputs, and the wall clock stepped both ways.
+# Phases are marked on the bus with frames of ID 7F0 (data 01..03, then A504..A509).
 sideslip capture --interface vcan0 > "$OUT/bus.log" 2> "$OUT/capture.err" &
 cap=$!
 sideslipd --config config/sideslipd.toml 2> "$OUT/daemon.err" &
@@ -40,6 +41,37 @@ sleep 0.5
 cangen vcan0 -i -g 0 -I r -L r -D r -n 50000 2> "$OUT/cangen.err"
 wait $sim
 cansend vcan0 7F0#03
+# D: error frames as a controller reports them (vcan has no controller, so they are
+# injected; 8 hex digits with CAN_ERR_FLAG make cansend write an error frame):
+# error-passive (CAN_ERR_CRTL, RX then TX passive), bus-off twice, restarted. Then the
+# inputs again.
+sleep 0.5
+cansend vcan0 20000004#0010000000000000
+cansend vcan0 20000004#0020000000000000
+cansend vcan0 20000040#0000000000000000
+cansend vcan0 20000040#0000000000000000
+cansend vcan0 20000100#0000000000000000
+cansend vcan0 7F0#A504
+sideslip-sim --maneuver circle --duration 3 --interface vcan0 2> "$OUT/sim-d.err"
+# E: the inputs in a burst, ten times their rate.
+cansend vcan0 7F0#A505
+sideslip-sim --maneuver circle --duration 5 --speedup 10 --interface vcan0 2> "$OUT/sim-e.err"
+cat "$OUT/sim-e.err"
+sleep 0.5
+# F: the wall clock (the kernel's receive stamps) stepped back an hour, then forward
+# two, while the inputs flow.
+cansend vcan0 7F0#A506
+sideslip-sim --maneuver circle --duration 7 --interface vcan0 2> "$OUT/sim-f.err" &
+sim=$!
+candump -n 1 vcan0,130:7FF > /dev/null   # the simulator sizes its maneuver first
+sleep 1
+date -s "@$(( $(date +%s) - 3600 ))" > /dev/null
+cansend vcan0 7F0#A507
+sleep 2
+date -s "@$(( $(date +%s) + 7200 ))" > /dev/null
+cansend vcan0 7F0#A508
+wait $sim
+cansend vcan0 7F0#A509
 sleep 2.5
 kill -TERM $d
 wait $d

@@ -1,13 +1,22 @@
 # sideslip-sim live -> sideslipd -> candump on vcan0; a broken config on SIGHUP is
 # rejected and the old one keeps running; SIGTERM stops it with exit 0.
-cp config/sideslipd.toml /tmp/d.toml
+{ echo 'metrics_listen = "127.0.0.1:9464"'; cat config/sideslipd.toml; } > /tmp/d.toml
 sed -i 's/^stats_interval_s = .*/stats_interval_s = 2.0/' /tmp/d.toml
 candump -L vcan0 > "$OUT/bus.log" &
 cap=$!
 sideslipd --config /tmp/d.toml 2> "$OUT/daemon.err" &
 d=$!
 sleep 1
+# CPU time (utime + stime, in USER_HZ = 100 ticks) and wall time over the 8 s run at
+# the real rate (100 Hz IMU, 500 input frames/s), and the resident memory after it.
+ticks() { awk '{ print $14 + $15 }' /proc/$d/stat; }
+c0=$(ticks); w0=$(cut -d' ' -f1 /proc/uptime)
 sideslip-sim --maneuver single-lane-change --interface vcan0 --truth "$OUT/truth.csv" 2> "$OUT/sim.err"
+c1=$(ticks); w1=$(cut -d' ' -f1 /proc/uptime)
+echo "cpu_ticks $((c1 - c0)) wall_s $w0 $w1" > "$OUT/resources.txt"
+grep -E '^(VmRSS|VmHWM)' /proc/$d/status >> "$OUT/resources.txt"
+sleep 1.2
+wget -q -O "$OUT/metrics.txt" http://127.0.0.1:9464/metrics || echo "metrics: wget failed"
 echo "this is = not [toml" > /tmp/d.toml
 kill -HUP $d
 sleep 0.5
@@ -18,5 +27,10 @@ wait $d
 rc=$?
 sleep 0.2
 kill $cap
+# How much slower the emulated CPU runs our user-space code: five replays of the capture.
+r0=$(cut -d' ' -f1 /proc/uptime)
+for i in 1 2 3 4 5; do sideslip replay --log "$OUT/bus.log" --out /tmp/r.log 2> /dev/null; done
+r1=$(cut -d' ' -f1 /proc/uptime)
+echo "replay_wall_s $r0 $r1" >> "$OUT/resources.txt"
 cat "$OUT/daemon.err"
 echo "daemon exit $rc"

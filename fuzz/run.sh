@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# Runs every fuzz target for SECONDS (default 600) one after the other, then
+# minimises each corpus (fuzz/corpus/<target>/, replayed by tests/fuzz_corpora.rs).
+# A crash stops the run and leaves its input in fuzz/artifacts/<target>/.
+#   bash fuzz/run.sh [SECONDS] [TARGET...]
+set -euo pipefail
+cd "$(dirname "$0")"
+secs=${1:-600}
+shift || true
+targets=("$@")
+[ ${#targets[@]} -gt 0 ] || targets=(candump_log dbc_decode pipeline_frames daemon_config model_file)
+export RUSTC_BOOTSTRAP=1
+cargo fuzz build
+for t in "${targets[@]}"; do
+    echo "== $t: ${secs} s"
+    cargo fuzz run "$t" "corpus/$t" -- -max_total_time="$secs" -rss_limit_mb=2048 -print_final_stats=1 2>&1 |
+        grep -E '^#[0-9]+.*(DONE|NEW)|^stat::|Done [0-9]+ runs|ERROR|panicked' | tail -12
+    cargo fuzz cmin "$t" "corpus/$t" 2>&1 | grep -E 'MERGE-OUTER: [0-9]+ new files' || true
+done

@@ -1,0 +1,144 @@
+//! The optional Prometheus scrape endpoint (`metrics_listen` in the config; off by
+//! default). metrics-exporter-prometheus serves the text format over HTTP; the daemon
+//! copies its counts into it once a second, so the frame path never touches it, and
+//! records each frame's latency into a summary (p50/p90/p99 over a sliding window).
+
+use std::net::SocketAddr;
+use std::time::Duration;
+
+use metrics_exporter_prometheus::{PrometheusBuilder, PrometheusRecorder};
+
+use super::run::RunStats;
+use crate::estimator::assembler::InputCounts;
+
+/// A running endpoint.
+pub struct Metrics {
+    recorder: PrometheusRecorder,
+    task: tokio::task::JoinHandle<()>,
+    latency: Vec<f64>,
+}
+
+impl Metrics {
+    /// Binds `addr` and serves it on the current tokio runtime.
+    pub fn start(addr: SocketAddr) -> Result<Metrics, String> {
+        let (recorder, exporter) = PrometheusBuilder::new()
+            .with_http_listener(addr)
+            .set_quantiles(&[0.5, 0.9, 0.99])
+            .and_then(|b| b.set_bucket_duration(Duration::from_secs(10)))
+            .and_then(|b| b.build())
+            .map_err(|e| format!("metrics endpoint {addr}: {e}"))?;
+        let task = tokio::spawn(async move {
+            if let Err(e) = exporter.await {
+                tracing::error!(error = ?e, "metrics endpoint stopped");
+            }
+        });
+        tracing::info!(listen = %addr, "metrics endpoint up");
+        Ok(Metrics {
+            recorder,
+            task,
+            latency: Vec::new(),
+        })
+    }
+
+    /// Notes one frame's latency, µs (published with the next [`Metrics::publish`]).
+    #[inline]
+    pub fn latency(&mut self, us: f64) {
+        self.latency.push(us);
+    }
+
+    /// Publishes the counts.
+    pub fn publish(&mut self, stats: &RunStats, inputs: &InputCounts) {
+        use metrics::{counter, gauge, histogram};
+        let latency = std::mem::take(&mut self.latency);
+        metrics::with_local_recorder(&self.recorder, || {
+            for (id, n) in &stats.frames {
+                counter!("sideslipd_frames_received_total", "id" => format!("0x{id}")).absolute(*n);
+            }
+            counter!("sideslipd_estimates_total").absolute(stats.estimates);
+            counter!("sideslipd_estimates_valid_total").absolute(stats.valid);
+            counter!("sideslipd_frames_sent_total").absolute(stats.sent);
+            counter!("sideslipd_frames_unsent_total").absolute(stats.unsent);
+            counter!("sideslipd_bus_fault_episodes_total").absolute(stats.faults);
+            counter!("sideslipd_interface_outages_total").absolute(stats.outages);
+            counter!("sideslipd_clock_steps_total").absolute(stats.clock_steps);
+            counter!("sideslipd_reloads_total", "result" => "applied").absolute(stats.reloads.0);
+            counter!("sideslipd_reloads_total", "result" => "rejected").absolute(stats.reloads.1);
+            for (why, n) in [
+                ("ignored", inputs.ignored),
+                ("wrong_length", inputs.wrong_length),
+                ("crc", inputs.crc_errors),
+                ("not_finite", inputs.not_finite),
+            ] {
+                counter!("sideslipd_input_frames_dropped_total", "reason" => why).absolute(n);
+            }
+            counter!("sideslipd_input_counter_errors_total").absolute(inputs.counter_errors);
+            gauge!("sideslipd_up").set(1.0);
+            let h = histogram!("sideslipd_latency_us");
+            for us in latency {
+                h.record(us);
+            }
+        });
+    }
+}
+
+impl Drop for Metrics {
+    fn drop(&mut self) {
+        self.task.abort();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::io::{Read, Write};
+
+    use super::*;
+    use crate::can::CanId;
+
+    fn scrape(addr: SocketAddr) -> String {
+        let mut s = std::net::TcpStream::connect(addr).expect("connect");
+        s.write_all(b"GET /metrics HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n")
+            .unwrap();
+        let mut body = String::new();
+        s.read_to_string(&mut body).unwrap();
+        body
+    }
+
+    #[tokio::test(flavor = "current_thread")]
+    async fn the_endpoint_serves_the_counts_in_the_text_format() {
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        let addr: SocketAddr = ([127, 0, 0, 1], port).into();
+        let mut m = Metrics::start(addr).expect("binds");
+        let mut stats = RunStats::default();
+        stats.frames.insert(CanId::standard(0x130).unwrap(), 1234);
+        stats.estimates = 1234;
+        stats.valid = 1200;
+        let inputs = InputCounts {
+            crc_errors: 7,
+            ..Default::default()
+        };
+        for us in [10.0, 20.0, 30.0] {
+            m.latency(us);
+        }
+        m.publish(&stats, &inputs);
+        let body = tokio::task::spawn_blocking(move || scrape(addr))
+            .await
+            .unwrap();
+        assert!(body.starts_with("HTTP/1.1 200"), "{body}");
+        for line in [
+            "sideslipd_estimates_total 1234",
+            "sideslipd_estimates_valid_total 1200",
+            "sideslipd_frames_received_total{id=\"0x130\"} 1234",
+            "sideslipd_input_frames_dropped_total{reason=\"crc\"} 7",
+            "sideslipd_latency_us_count 3",
+        ] {
+            assert!(body.contains(line), "no `{line}` in\n{body}");
+        }
+        // A second endpoint on the same port is refused with the address named.
+        let e = Metrics::start(addr).err().expect("port taken");
+        assert!(e.contains(&addr.to_string()), "{e}");
+    }
+}

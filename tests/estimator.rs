@@ -294,3 +294,42 @@ fn eval_on_the_paper_maneuvers_beats_the_linear_kalman_filter() {
         assert!(r.rmse_deg.iter().all(|v| v.is_finite()));
     }
 }
+
+#[test]
+fn values_that_overflow_after_scaling_are_dropped_counted_and_flagged() {
+    // A legal map (factor finite and non-zero) whose factor overflows any |AX| > 1 to
+    // infinity: those values must not reach the features.
+    let db = db();
+    let imu = db.message_by_name("IMU").unwrap().clone();
+    let ax = imu.signal("AX").unwrap().clone();
+    let mut m = map();
+    m.ax.factor = f64::MAX;
+    assert!(m.problems(&db).is_empty(), "{:?}", m.problems(&db));
+    let mut p = Pipeline::new(shipped(), &m, &db).unwrap();
+    let input = frames("single-lane-change", 3.0);
+    let (mut overflowing, mut flagged) = (0, 0);
+    for (k, (t, f)) in input.iter().enumerate() {
+        let f = if f.id() == imu.id && k % 7 == 0 {
+            overflowing += 1;
+            reseal(&db, f, |d| ax.encode(d, 5.0).unwrap())
+        } else if f.id() == imu.id {
+            reseal(&db, f, |d| ax.encode(d, 0.0).unwrap())
+        } else {
+            *f
+        };
+        if let Some(e) = p.push(*t, &f) {
+            assert!(e.beta_deg.is_finite(), "{e:?}");
+            // INTEGRITY flags the estimate; the last good AX is held meanwhile.
+            flagged += usize::from(e.status & status::INTEGRITY != 0);
+        }
+        assert!(
+            p.features().iter().all(|x| x.is_finite()),
+            "{:?}",
+            p.features()
+        );
+    }
+    let c = p.stage().assembler().counts();
+    assert!(overflowing > 20, "{overflowing}");
+    assert_eq!(c.not_finite as usize, overflowing);
+    assert_eq!(flagged, overflowing);
+}

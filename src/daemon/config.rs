@@ -185,6 +185,16 @@ mod tests {
             all.contains("output_message: output message BETA_OUT is not in the DBC"),
             "{all}"
         );
+        let exposed = format!("metrics_listen = \"0.0.0.0:9464\"\n{text}");
+        std::fs::write(&p, exposed).unwrap();
+        let all = Loaded::load(&p).unwrap_err().join("\n");
+        assert!(
+            all.contains("metrics_listen = \"0.0.0.0:9464\": expected a loopback address"),
+            "{all}"
+        );
+        let local = format!("metrics_listen = \"[::1]:9464\"\n{text}");
+        std::fs::write(&p, local).unwrap();
+        assert!(Loaded::load(&p).is_ok());
         std::fs::write(&p, format!("{text}\nsurprise = 1\n")).unwrap();
         let all = Loaded::load(&p).unwrap_err().join("\n");
         assert!(all.contains("unknown field `surprise`"), "{all}");

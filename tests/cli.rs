@@ -292,3 +292,81 @@ fn missing_or_non_can_interfaces_are_refused() {
         assert!(stderr(&o).contains(want), "{}", stderr(&o));
     }
 }
+
+fn daemon(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_sideslipd"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn sideslipd_check_config_exits_0_or_78_listing_every_problem() {
+    let o = daemon(&["--check-config", "config/sideslipd.toml"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("config/sideslipd.toml: ok"));
+    let d = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string("config/sideslipd.toml").unwrap();
+    let bad = write(
+        d.path(),
+        "bad.toml",
+        &text
+            .replace("models/default.json", "models/nope.json")
+            .replace("IMU.YAW_RATE", "IMU.YAW")
+            .replace("timeout_ms = 50.0 }  # km/h", "timeout_ms = -1.0 }  # km/h"),
+    );
+    // --check-config and a start refuse it alike, with every problem and EX_CONFIG.
+    for args in [["--check-config", &bad], ["--config", &bad]] {
+        let o = daemon(&args);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(78), "{args:?}: {err}");
+        for want in [
+            "model: cannot read model file models/nope.json",
+            "signals.yaw_rate: message IMU has no signal YAW",
+            "timeout_ms must be positive, got -1",
+        ] {
+            assert!(err.contains(want), "{args:?}: no `{want}` in\n{err}");
+        }
+    }
+    let o = daemon(&["--check-config", "/nonexistent/sideslipd.toml"]);
+    assert_eq!(o.status.code(), Some(78));
+    assert!(
+        stderr(&o).contains("/nonexistent/sideslipd.toml: cannot read"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+#[test]
+fn sideslipd_waits_for_a_missing_interface_and_stops_on_sigterm() {
+    // No such interface here (this kernel has no CAN at all): the daemon must wait for
+    // it, not exit, and SIGTERM must still stop it with exit 0.
+    let d = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string("config/sideslipd.toml").unwrap();
+    let cfg = write(
+        d.path(),
+        "d.toml",
+        &text.replace("interface = \"vcan0\"", "interface = \"vcan9\""),
+    );
+    let child = Command::new(env!("CARGO_BIN_EXE_sideslipd"))
+        .args(["--config", &cfg])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    assert!(
+        Command::new("kill")
+            .args(["-TERM", &child.id().to_string()])
+            .status()
+            .unwrap()
+            .success()
+    );
+    let o = child.wait_with_output().unwrap();
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    assert_eq!(
+        err.matches("cannot open the interface; retrying").count(),
+        1,
+        "one warning while waiting:\n{err}"
+    );
+}

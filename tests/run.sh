@@ -9,5 +9,5 @@ cargo fmt --check
 cargo clippy --release --all-targets -- -D warnings
 # The fuzz targets still build (running them needs cargo-fuzz: fuzz/run.sh); their
 # corpora are replayed by tests/fuzz_corpora.rs below.
-cargo check --manifest-path fuzz/Cargo.toml --quiet
+(cd fuzz && cargo check --quiet)
 cargo test --release

@@ -88,11 +88,6 @@ pub fn pipeline_frames(data: &[u8]) {
     let mut pipeline = Pipeline::new(s.model.clone(), &s.config.signals, &s.db).expect("shipped");
     let mut encoder = OutputEncoder::new(&s.db, "SIDESLIP").expect("shipped");
     let sideslip = s.db.message_by_name("SIDESLIP").expect("shipped").id;
-    let defined = status::STALE
-        | status::OUT_OF_DOMAIN
-        | status::SATURATED
-        | status::COUNTER
-        | status::INTEGRITY;
     let mut t_ns: i64 = 1_000_000_000;
     let mut rest = data;
     while let [dt, id_hi, id_lo, len, tail @ ..] = rest {
@@ -104,7 +99,7 @@ pub fn pipeline_frames(data: &[u8]) {
             .expect("11 bits");
         let frame = Frame::new(id, payload).expect("at most 8 bytes");
         if let Some(e) = pipeline.push(t_ns, &frame) {
-            assert_eq!(e.status & !defined, 0, "{e:?}");
+            assert_eq!(e.status & !status::ALL, 0, "{e:?}");
             assert_eq!(e.valid, e.status & status::INVALIDATING == 0, "{e:?}");
             assert!(!e.valid || e.beta_deg.is_finite(), "{e:?}");
             assert_eq!(encoder.encode(&e).id(), sideslip);

@@ -1,11 +1,12 @@
 //! The optional Prometheus scrape endpoint (`metrics_listen` in the config; off by
 //! default). metrics-exporter-prometheus serves the text format over HTTP; the daemon
-//! copies its counts into it once a second, so the frame path never touches it, and
-//! records each frame's latency into a summary (p50/p90/p99 over a sliding window).
+//! copies its counts into it once a second, so the frame path touches it only to record
+//! each frame's latency into a summary (p50/p90/p99 over a sliding window).
 
 use std::net::SocketAddr;
 use std::time::Duration;
 
+use metrics::Histogram;
 use metrics_exporter_prometheus::{PrometheusBuilder, PrometheusRecorder};
 
 use super::run::RunStats;
@@ -15,7 +16,7 @@ use crate::estimator::assembler::InputCounts;
 pub struct Metrics {
     recorder: PrometheusRecorder,
     task: tokio::task::JoinHandle<()>,
-    latency: Vec<f64>,
+    latency: Histogram,
 }
 
 impl Metrics {
@@ -33,23 +34,24 @@ impl Metrics {
             }
         });
         tracing::info!(listen = %addr, "metrics endpoint up");
+        let latency =
+            metrics::with_local_recorder(&recorder, || metrics::histogram!("sideslipd_latency_us"));
         Ok(Metrics {
             recorder,
             task,
-            latency: Vec::new(),
+            latency,
         })
     }
 
-    /// Notes one frame's latency, µs (published with the next [`Metrics::publish`]).
+    /// Records one frame's latency, µs.
     #[inline]
-    pub fn latency(&mut self, us: f64) {
-        self.latency.push(us);
+    pub fn latency(&self, us: f64) {
+        self.latency.record(us);
     }
 
     /// Publishes the counts.
-    pub fn publish(&mut self, stats: &RunStats, inputs: &InputCounts) {
-        use metrics::{counter, gauge, histogram};
-        let latency = std::mem::take(&mut self.latency);
+    pub fn publish(&self, stats: &RunStats, inputs: &InputCounts) {
+        use metrics::{counter, gauge};
         metrics::with_local_recorder(&self.recorder, || {
             for (id, n) in &stats.frames {
                 counter!("sideslipd_frames_received_total", "id" => format!("0x{id}")).absolute(*n);
@@ -73,10 +75,6 @@ impl Metrics {
             }
             counter!("sideslipd_input_counter_errors_total").absolute(inputs.counter_errors);
             gauge!("sideslipd_up").set(1.0);
-            let h = histogram!("sideslipd_latency_us");
-            for us in latency {
-                h.record(us);
-            }
         });
     }
 }
@@ -111,7 +109,7 @@ mod tests {
             .unwrap()
             .port();
         let addr: SocketAddr = ([127, 0, 0, 1], port).into();
-        let mut m = Metrics::start(addr).expect("binds");
+        let m = Metrics::start(addr).expect("binds");
         let mut stats = RunStats::default();
         stats.frames.insert(CanId::standard(0x130).unwrap(), 1234);
         stats.estimates = 1234;

@@ -149,7 +149,7 @@ pub async fn run(
                 let _ = sd_notify::notify(&[NotifyState::Watchdog]);
             }
             _ = metrics_tick.tick(), if metrics.is_some() => {
-                if let Some(m) = &mut metrics {
+                if let Some(m) = &metrics {
                     m.publish(&stats, &pipeline.stage().assembler().counts());
                 }
             }
@@ -185,7 +185,7 @@ pub async fn run(
                                 stats.sent += 1;
                                 let us = received.elapsed().as_secs_f64() * 1e6;
                                 latency.0.push(us);
-                                if let Some(m) = &mut metrics {
+                                if let Some(m) = &metrics {
                                     m.latency(us);
                                 }
                             }

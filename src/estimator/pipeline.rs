@@ -26,6 +26,8 @@ pub mod status {
     pub const INTEGRITY: u8 = 1 << 4;
     /// Bits that clear VALID.
     pub const INVALIDATING: u8 = STALE | OUT_OF_DOMAIN | SATURATED;
+    /// Every defined bit.
+    pub const ALL: u8 = STALE | OUT_OF_DOMAIN | SATURATED | COUNTER | INTEGRITY;
 }
 
 /// The pipeline cannot be built.

@@ -11,7 +11,7 @@ use sideslip::sim::{MemorySink, Scenario};
 
 fn bench(c: &mut Criterion) {
     let model = Model::load("models/default.json".as_ref()).expect("models/default.json");
-    let db = Database::parse(sideslip::sim::frames::SIDESLIP_DBC, "dbc/sideslip.dbc").unwrap();
+    let db = Database::parse(sideslip::assets::SIDESLIP_DBC, "dbc/sideslip.dbc").unwrap();
     let map =
         SignalMap::sideslip_dbc(sideslip::vehicle::VehicleParams::default_sedan().steering_ratio);
     let mut sc = Scenario::named("single-lane-change");

@@ -5,6 +5,7 @@
 //! bus ([`can`]). The estimator side reads those frames back and estimates β.
 #![deny(missing_docs)]
 
+pub mod assets;
 pub mod can;
 pub mod config_file;
 pub mod daemon;

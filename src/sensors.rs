@@ -34,7 +34,7 @@ pub struct SensorConfig {
 }
 
 /// The shipped sensor file, compiled in.
-pub const DEFAULT_TOML: &str = include_str!("../config/sensors.toml");
+pub use crate::assets::SENSORS_TOML as DEFAULT_TOML;
 
 /// A sensor file that cannot be used.
 pub type SensorConfigError = ConfigError;

@@ -81,7 +81,7 @@ proptest! {
     /// A DBC with bytes flipped, cut or duplicated loads or fails with an error; it never panics.
     #[test]
     fn mangled_dbc_never_panics(pos in 0usize..4000, len in 0usize..40, byte in any::<u8>()) {
-        let text = sideslip::sim::frames::SIDESLIP_DBC;
+        let text = sideslip::assets::SIDESLIP_DBC;
         let mut b = text.as_bytes().to_vec();
         let p = pos % b.len();
         let e = (p + len).min(b.len());

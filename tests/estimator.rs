@@ -16,7 +16,7 @@ use sideslip::train::ensemble::{self, TrainConfig, simulate_dataset};
 use sideslip::vehicle::VehicleParams;
 
 fn db() -> Database {
-    Database::parse(sideslip::sim::frames::SIDESLIP_DBC, "dbc/sideslip.dbc").unwrap()
+    Database::parse(sideslip::assets::SIDESLIP_DBC, "dbc/sideslip.dbc").unwrap()
 }
 
 fn map() -> SignalMap {

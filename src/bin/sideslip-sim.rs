@@ -32,8 +32,8 @@ struct Args {
     #[arg(long)]
     mu: Option<f64>,
     /// Tyre model of the truth.
-    #[arg(long, default_value = "dugoff", value_parser = ["dugoff", "magic-formula"])]
-    tire: String,
+    #[arg(long, value_enum, default_value_t = TireModel::Dugoff)]
+    tire: TireModel,
     /// Seed for sensor noise/bias and the training drive.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -112,7 +112,7 @@ fn run(args: Args) -> anyhow::Result<()> {
     if !(args.speedup > 0.0 && args.speedup.is_finite()) {
         anyhow::bail!("--speedup {}: must be a positive number", args.speedup);
     }
-    let tire: TireModel = args.tire.parse().map_err(anyhow::Error::msg)?;
+    let tire = args.tire;
     let scenario = Scenario {
         maneuver: match (&args.maneuver, &args.maneuver_file) {
             (Some(n), _) => ManeuverSource::Named(n.clone()),

@@ -1,29 +1,24 @@
-//! `sideslip`: offline tools of the sideslip soft sensor.
+//! `sideslip`: offline tools of the sideslip soft sensor. Arguments in, the library's
+//! tools run, their reports printed, errors mapped to an exit code.
 
-use std::io::{BufReader, BufWriter};
+use std::io::{BufReader, BufWriter, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
+use sideslip::can::bus::SocketCanBus;
+use sideslip::can::candump::LogReader;
 use sideslip::can::{CanId, Database};
-use sideslip::estimator::features::{CHANNELS, InputName, MEASURED};
 use sideslip::estimator::{Model, SignalMap};
-use sideslip::eval;
 use sideslip::output::AtomicFile;
 use sideslip::tools::capture::capture;
 use sideslip::tools::decode::decode_log;
+use sideslip::tools::eval::{EvalOptions, evaluate};
 use sideslip::tools::replay::replay;
-use sideslip::train::dataset::Dataset;
-use sideslip::train::ensemble::{self, TrainConfig, simulate_dataset};
+use sideslip::tools::train::{self, TrainOverrides};
 use sideslip::vehicle::VehicleParams;
-use std::time::Instant;
-
-fn shipped_db() -> Database {
-    Database::parse(sideslip::sim::frames::SIDESLIP_DBC, "dbc/sideslip.dbc")
-        .expect("shipped DBC is valid")
-}
 
 #[derive(Parser, Debug)]
 #[command(version, about = "Offline tools of the sideslip soft sensor")]
@@ -41,10 +36,10 @@ enum Command {
         #[arg(long)]
         interface: String,
         /// Only these identifiers (hex, e.g. 0A0,130; 8 digits for extended), filtered in the kernel.
-        #[arg(long, value_delimiter = ',')]
-        ids: Vec<String>,
+        #[arg(long, value_delimiter = ',', value_parser = parse_id)]
+        ids: Vec<CanId>,
         /// Stop after this many seconds.
-        #[arg(long)]
+        #[arg(long, value_parser = parse_seconds)]
         duration: Option<f64>,
         /// Stop after this many frames.
         #[arg(long)]
@@ -122,7 +117,7 @@ enum Command {
         /// DBC of the input and output frames.
         #[arg(long, default_value = "dbc/sideslip.dbc")]
         dbc: PathBuf,
-        /// Output candump log.
+        /// Output candump log (`-`: standard output).
         #[arg(long)]
         out: PathBuf,
     },
@@ -131,9 +126,9 @@ enum Command {
         /// Training config (its data, seed, hidden, differentiator).
         #[arg(long, default_value = "config/train.toml")]
         config: PathBuf,
-        /// Override lm.max_epochs.
-        #[arg(long, default_value_t = 100)]
-        epochs: usize,
+        /// Override lm.max_epochs (each candidate's training).
+        #[arg(long)]
+        epochs: Option<usize>,
         /// Derivatives to choose.
         #[arg(long, default_value_t = 4)]
         rounds: usize,
@@ -142,31 +137,28 @@ enum Command {
 
 const DEFAULT_MODEL: &str = "models/default.json";
 
-fn parse_id(s: &str) -> anyhow::Result<CanId> {
-    let v = u32::from_str_radix(s, 16)
-        .map_err(|_| anyhow::anyhow!("--ids: `{s}` is not a hex CAN identifier"))?;
+fn parse_id(s: &str) -> Result<CanId, String> {
+    let v = u32::from_str_radix(s, 16).map_err(|_| format!("`{s}` is not a hex CAN identifier"))?;
     match s.len() {
-        1..=3 => CanId::standard(v).ok_or_else(|| anyhow::anyhow!("--ids: {s} exceeds 0x7FF")),
-        8 => CanId::extended(v).ok_or_else(|| anyhow::anyhow!("--ids: {s} exceeds 29 bits")),
-        _ => anyhow::bail!("--ids: `{s}`: give 3 hex digits (standard) or 8 (extended)"),
+        1..=3 => CanId::standard(v).ok_or_else(|| format!("{s} exceeds 0x7FF")),
+        8 => CanId::extended(v).ok_or_else(|| format!("{s} exceeds 29 bits")),
+        _ => Err(format!(
+            "`{s}`: give 3 hex digits (standard) or 8 (extended)"
+        )),
+    }
+}
+
+fn parse_seconds(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(d) if d > 0.0 && d.is_finite() => Ok(d),
+        _ => Err(format!("`{s}`: expected a positive number of seconds")),
     }
 }
 
 fn run(args: Args) -> anyhow::Result<()> {
     match args.command {
         Command::Dataset { config, out } => {
-            let cfg = TrainConfig::load(&config)?;
-            let t = Instant::now();
-            let d = simulate_dataset(&cfg, &VehicleParams::default_sedan(), &shipped_db())?;
-            d.write_csv(&out)?;
-            eprintln!(
-                "{} rows of {} inputs written to {} in {:.1} s",
-                d.len(),
-                d.names.len(),
-                out.display(),
-                t.elapsed().as_secs_f64()
-            );
-            Ok(())
+            eprintln!("{}", train::dataset(&config, &out)?);
         }
         Command::Train {
             config,
@@ -177,75 +169,34 @@ fn run(args: Args) -> anyhow::Result<()> {
             seed,
             out,
         } => {
-            let mut cfg = TrainConfig::load(&config)?;
-            if let Some(e) = epochs {
-                cfg.lm.max_epochs = e;
-            }
-            if let Some(h) = hidden {
-                cfg.hidden = h;
-            }
-            if let Some(n) = nets {
-                cfg.nets = n;
-            }
-            if let Some(s) = seed {
-                cfg.seed = s;
-            }
-            let t = Instant::now();
-            let (d, what) = match &data {
-                Some(p) => (Dataset::read_csv(p)?, format!("CSV {}", p.display())),
-                None => (
-                    simulate_dataset(&cfg, &VehicleParams::default_sedan(), &shipped_db())?,
-                    format!(
-                        "{} training drives of {} s, seeds {}.., tyres {:?}, every {} IMU frame(s)",
-                        cfg.data.drives,
-                        cfg.data.drive_duration_s,
-                        cfg.data.first_seed,
-                        cfg.data.tires,
-                        cfg.data.every
-                    ),
-                ),
-            };
-            eprintln!(
-                "{} samples ({what}) in {:.1} s",
-                d.len(),
-                t.elapsed().as_secs_f64()
-            );
-            let bar = ProgressBar::new((cfg.nets * cfg.lm.max_epochs) as u64);
+            let bar = ProgressBar::new(0);
             bar.set_style(
                 ProgressStyle::with_template(
                     "{elapsed_precise} [{bar:30}] {pos}/{len} epochs {msg}",
                 )?
                 .progress_chars("=> "),
             );
-            let max_epochs = cfg.lm.max_epochs as u64;
-            let trained = ensemble::train(&cfg, &d, &what, |k, e, mse, mu| {
-                bar.set_position(k as u64 * max_epochs + e as u64);
+            let overrides = TrainOverrides {
+                epochs,
+                hidden,
+                nets,
+                seed,
+            };
+            let report = train::train(&config, data.as_deref(), &overrides, |p| {
+                bar.set_length((p.nets * p.max_epochs) as u64);
+                bar.set_position((p.net * p.max_epochs + p.epoch) as u64);
                 bar.set_message(format!(
-                    "net {}/{}: epoch {e}, mse {mse:.3e}, mu {mu:.0e}",
-                    k + 1,
-                    cfg.nets
+                    "net {}/{}: epoch {}, mse {:.3e}, mu {:.0e}",
+                    p.net + 1,
+                    p.nets,
+                    p.epoch,
+                    p.mse,
+                    p.mu
                 ));
             })?;
             bar.finish_and_clear();
-            for (k, r) in trained.model.training.nets.iter().enumerate() {
-                eprintln!(
-                    "net {}: {} epochs ({:?}, best {}), training MSE {:.4e}, validation MSE {:.4e} (RMSE {:.3} deg)",
-                    k + 1,
-                    r.epochs,
-                    r.stop,
-                    r.best_epoch,
-                    r.train_mse,
-                    r.val_mse,
-                    r.val_rmse_deg
-                );
-            }
-            trained.model.save(&out)?;
-            eprintln!(
-                "wrote {} in {:.1} s wall time",
-                out.display(),
-                t.elapsed().as_secs_f64()
-            );
-            Ok(())
+            report.model.save(&out)?;
+            eprintln!("{report}\nwrote {}", out.display());
         }
         Command::Eval {
             model,
@@ -254,49 +205,17 @@ fn run(args: Args) -> anyhow::Result<()> {
             plots,
             seed,
         } => {
-            let m = Model::load(&model)?;
-            let params = VehicleParams::default_sedan();
-            let db = shipped_db();
-            let cases = if paper {
-                eval::paper_cases()
-            } else {
-                eval::all_cases()
-            };
-            let mut results = Vec::new();
-            let mut files = Vec::new();
-            for case in &cases {
-                let (r, trace) = eval::run_case(case, &m, &params, &db, seed)?;
-                files.extend(eval::plots::write(
-                    &plots,
-                    &case.stem(),
-                    &trace,
-                    &case.label(),
-                )?);
-                results.push(r);
-            }
-            let targets = eval::report::targets(&results);
+            let report = evaluate(&EvalOptions {
+                model,
+                paper,
+                plots,
+                seed,
+            })?;
             if json {
-                let v =
-                    serde_json::json!({ "model": model, "results": results, "targets": targets });
-                println!("{}", serde_json::to_string_pretty(&v)?);
+                println!("{}", serde_json::to_string_pretty(&report)?);
             } else {
-                print!("{}", eval::report::table(&results));
-                println!();
-                for t in &targets {
-                    println!(
-                        "[{}] {}{}",
-                        if t.met { "met" } else { "MISSED" },
-                        t.name,
-                        if t.met {
-                            String::new()
-                        } else {
-                            format!(": {}", t.detail)
-                        }
-                    );
-                }
-                println!("\nplots: {} files in {}", files.len(), plots.display());
+                print!("{report}");
             }
-            Ok(())
         }
         Command::Replay {
             log,
@@ -307,41 +226,27 @@ fn run(args: Args) -> anyhow::Result<()> {
             let m = Model::load(&model)?;
             let db = Database::load(&dbc)?;
             let map = SignalMap::sideslip_dbc(VehicleParams::default_sedan().steering_ratio);
-            let file = AtomicFile::create(&out)?;
-            let stats = replay(&log, m, &map, &db, "SIDESLIP", file.writer()?)?;
-            file.commit()?;
-            let c = stats.inputs;
-            eprintln!(
-                "{} frames in, {} SIDESLIP frames out ({} valid); inputs: {} used, {} ignored, {} wrong length, {} CRC errors, {} counter errors",
-                stats.frames,
-                stats.estimates,
-                stats.valid,
-                c.accepted,
-                c.ignored,
-                c.wrong_length,
-                c.crc_errors,
-                c.counter_errors
-            );
-            Ok(())
+            let reader = LogReader::open(&log)?;
+            let stats = if out.as_os_str() == "-" {
+                let stdout = std::io::stdout();
+                let w = BufWriter::with_capacity(1 << 16, stdout.lock());
+                let (stats, mut w) = replay(reader, m, &map, &db, "SIDESLIP", w)?;
+                w.flush().context("cannot write standard output")?;
+                stats
+            } else {
+                let file = AtomicFile::create(&out)?;
+                let (stats, _) = replay(reader, m, &map, &db, "SIDESLIP", file.writer()?)?;
+                file.commit()?;
+                stats
+            };
+            eprintln!("{stats}");
         }
         Command::Ablation {
             config,
             epochs,
             rounds,
         } => {
-            let mut cfg = TrainConfig::load(&config)?;
-            cfg.lm.max_epochs = epochs;
-            cfg.inputs = MEASURED
-                .iter()
-                .copied()
-                .chain(CHANNELS.iter().map(|c| InputName::rate(*c)))
-                .collect();
-            let all = simulate_dataset(&cfg, &VehicleParams::default_sedan(), &shipped_db())?;
-            eprintln!(
-                "{} samples; one member per candidate, {epochs} epochs, fold 0 validation",
-                all.len()
-            );
-            sideslip::train::ablation::forward_selection(&cfg, &all, rounds, |t| {
+            let samples = train::ablation(&config, epochs, rounds, |t| {
                 println!(
                     "round {}: val RMSE {:.4} deg with +{}",
                     t.round,
@@ -349,7 +254,7 @@ fn run(args: Args) -> anyhow::Result<()> {
                     t.inputs.last().map(String::as_str).unwrap_or("")
                 );
             })?;
-            Ok(())
+            eprintln!("{samples} samples; one member per candidate, fold 0 validation");
         }
         Command::Capture {
             interface,
@@ -357,38 +262,28 @@ fn run(args: Args) -> anyhow::Result<()> {
             duration,
             count,
         } => {
-            let ids = ids
-                .iter()
-                .map(|s| parse_id(s))
-                .collect::<anyhow::Result<Vec<_>>>()?;
-            if let Some(d) = duration
-                && !(d > 0.0 && d.is_finite())
-            {
-                anyhow::bail!("--duration {d}: must be a positive number of seconds");
-            }
             let rt = tokio::runtime::Builder::new_current_thread()
                 .enable_all()
                 .build()?;
             let stdout = std::io::stdout();
             let out = BufWriter::new(stdout.lock());
-            let stats = rt.block_on(capture(
-                &interface,
-                &ids,
-                duration.map(std::time::Duration::from_secs_f64),
-                count,
-                out,
-            ))?;
-            eprintln!(
-                "captured {} frames on {interface}; {} error frames; interface restored {} times",
-                stats.frames, stats.faults, stats.restored
-            );
-            Ok(())
+            let stats = rt.block_on(async {
+                let bus = SocketCanBus::open_filtered(&interface, &ids)?;
+                capture(
+                    bus,
+                    duration.map(std::time::Duration::from_secs_f64),
+                    count,
+                    out,
+                )
+                .await
+            })?;
+            eprintln!("{stats}");
         }
         Command::Decode { dbc, log } => {
             let db = Database::load(&dbc)?;
             let stdout = std::io::stdout();
             let mut out = BufWriter::with_capacity(1 << 16, stdout.lock());
-            let stats: sideslip::tools::decode::DecodeStats = match log.as_deref() {
+            let stats = match log.as_deref() {
                 None => decode_log(&db, std::io::stdin().lock(), "-", &mut out)?,
                 Some(p) if p.as_os_str() == "-" => {
                     decode_log(&db, std::io::stdin().lock(), "-", &mut out)?
@@ -404,18 +299,11 @@ fn run(args: Args) -> anyhow::Result<()> {
                     )?
                 }
             };
-            std::io::Write::flush(&mut out).context("cannot write output")?;
-            eprintln!(
-                "decoded {} frames; skipped {} with IDs not in {}, {} remote/error frames, {} shorter than their message",
-                stats.decoded,
-                stats.unknown_id,
-                dbc.display(),
-                stats.not_data,
-                stats.too_short
-            );
-            Ok(())
+            out.flush().context("cannot write output")?;
+            eprintln!("{stats}");
         }
     }
+    Ok(())
 }
 
 fn main() -> ExitCode {

@@ -2,18 +2,15 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Duration;
 
 use clap::Parser;
-use sideslip::can::bus::SocketCanBus;
+use sideslip::can::bus::SocketCan;
 use sideslip::daemon::config::DEFAULT_PATH;
-use sideslip::daemon::run::pipeline_ids;
-use sideslip::daemon::{Loaded, run};
-use tokio::signal::unix::{SignalKind, signal};
-use tokio_util::sync::CancellationToken;
+use sideslip::daemon::{Control, Loaded, serve};
 
 /// sysexits.h EX_CONFIG: systemd shows it, and Restart=on-failure with
-/// RestartPreventExitStatus=78 does not loop on a broken config.
+/// RestartPreventExitStatus=78 does not loop on a broken config (or an interface that
+/// can never work).
 const EX_CONFIG: u8 = 78;
 
 #[derive(Parser, Debug)]
@@ -88,46 +85,19 @@ fn main() -> ExitCode {
         }
     };
     rt.block_on(async move {
-        let shutdown = CancellationToken::new();
-        let (reload_tx, reload_rx) = tokio::sync::mpsc::channel(4);
-        let (Ok(mut term), Ok(mut int), Ok(mut hup)) = (
-            signal(SignalKind::terminate()),
-            signal(SignalKind::interrupt()),
-            signal(SignalKind::hangup()),
-        ) else {
-            eprintln!("sideslipd: error: cannot install signal handlers");
-            return ExitCode::FAILURE;
-        };
-        let token = shutdown.clone();
-        tokio::spawn(async move {
-            loop {
-                tokio::select! {
-                    _ = term.recv() => { token.cancel(); break; }
-                    _ = int.recv() => { token.cancel(); break; }
-                    _ = hup.recv() => { let _ = reload_tx.try_send(()); }
-                }
-            }
-        });
-        // The interface may not exist yet at boot (a USB adapter, a late vcan): wait.
-        let name = loaded.config.interface.clone();
-        let ids = pipeline_ids(&loaded);
-        let mut warned = false;
-        let bus = loop {
-            match SocketCanBus::open_filtered(&name, &ids) {
-                Ok(b) => break b,
-                Err(e) => {
-                    if !warned {
-                        tracing::warn!(error = %e, "cannot open the interface; retrying every second");
-                        warned = true;
-                    }
-                    tokio::select! {
-                        _ = shutdown.cancelled() => return ExitCode::SUCCESS,
-                        _ = tokio::time::sleep(Duration::from_secs(1)) => {}
-                    }
-                }
+        let control = match Control::from_signals() {
+            Ok((_, c)) => c,
+            Err(e) => {
+                eprintln!("sideslipd: error: cannot install signal handlers: {e}");
+                return ExitCode::FAILURE;
             }
         };
-        run(loaded, bus, shutdown, reload_rx).await;
-        ExitCode::SUCCESS
+        match serve(loaded, SocketCan, control).await {
+            Ok(_) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("sideslipd: error: {e}");
+                ExitCode::from(EX_CONFIG)
+            }
+        }
     })
 }

@@ -104,7 +104,7 @@ pub enum Mux {
 }
 
 /// One decoded signal definition.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Signal {
     /// Name as in the DBC.
     pub name: String,
@@ -273,7 +273,7 @@ impl Signal {
 }
 
 /// One message definition.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Message {
     /// Identifier.
     pub id: CanId,
@@ -347,7 +347,7 @@ impl Message {
 }
 
 /// A loaded DBC: messages by identifier.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Database {
     /// The file it came from (for messages).
     pub path: PathBuf,

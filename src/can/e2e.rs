@@ -19,8 +19,9 @@ pub struct Protection {
     pub crc: usize,
     /// Byte offset of the CRC.
     crc_byte: usize,
-    /// Counter modulus (2^bits).
-    modulus: u64,
+    /// Counter mask (2^bits − 1; all ones for a 64-bit counter, whose modulus 2^64
+    /// does not fit a u64).
+    mask: u64,
 }
 
 /// A message whose counter/CRC signals are missing or unusable.
@@ -88,7 +89,7 @@ impl Protection {
             counter: ci,
             crc: ki,
             crc_byte: set[0],
-            modulus: 1u64 << message.signals[ci].layout.size().min(63),
+            mask: u64::MAX >> (64 - message.signals[ci].layout.size().clamp(1, 64)),
         })
     }
 
@@ -105,7 +106,7 @@ impl Protection {
     /// Writes `counter` (taken modulo the field size) and then the CRC into `data`.
     pub fn seal(&self, message: &Message, data: &mut [u8], counter: u64) {
         let c = message.signals[self.counter].layout;
-        c.insert(data, counter % self.modulus);
+        c.insert(data, counter & self.mask);
         let crc = self.crc_of(data);
         if let Some(b) = data.get_mut(self.crc_byte) {
             *b = crc;
@@ -118,7 +119,7 @@ impl Protection {
         let crc_error = data.get(self.crc_byte) != Some(&self.crc_of(data));
         let counter = message.signals[self.counter].layout.extract(data);
         let counter_error = match (counter, *last_counter) {
-            (Some(now), Some(prev)) => now != (prev + 1) % self.modulus,
+            (Some(now), Some(prev)) => now != prev.wrapping_add(1) & self.mask,
             (None, _) => true,
             (Some(_), None) => false,
         };
@@ -137,5 +138,38 @@ mod tests {
     #[test]
     fn crc8_sae_j1850_check_value() {
         assert_eq!(CRC8.checksum(b"123456789"), 0x4B);
+    }
+
+    fn message_with_counter(bits: u32) -> Message {
+        let dbc = format!(
+            "VERSION \"\"\nBS_:\nBU_: A\nBO_ 16 M: 16 A\n SG_ CNT : 0|{bits}@1+ (1,0) [0|0] \"\" A\n SG_ CRC : 64|8@1+ (1,0) [0|0] \"\" A\n"
+        );
+        crate::can::Database::parse(&dbc, "m.dbc")
+            .unwrap()
+            .message_by_name("M")
+            .unwrap()
+            .clone()
+    }
+
+    #[test]
+    fn counters_wrap_at_their_width_up_to_64_bits() {
+        for bits in [1u32, 4, 8, 63, 64] {
+            let m = message_with_counter(bits);
+            let p = Protection::find(&m, "CNT", "CRC").unwrap();
+            let max = u64::MAX >> (64 - bits);
+            let mut last = None;
+            for c in [max - 1, max, max.wrapping_add(1) & max, 1] {
+                let mut data = m.zeroed();
+                p.seal(&m, &mut data, c);
+                let check = p.check(&m, &data, &mut last);
+                assert!(!check.crc_error, "{bits} bits, counter {c}");
+                assert!(!check.counter_error, "{bits} bits: {c} follows the previous");
+                assert_eq!(last, Some(c & max));
+            }
+            // A skipped value is an error, also across the wrap.
+            let mut data = m.zeroed();
+            p.seal(&m, &mut data, 3);
+            assert!(p.check(&m, &data, &mut last).counter_error, "{bits} bits");
+        }
     }
 }

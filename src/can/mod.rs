@@ -11,6 +11,7 @@ pub mod candump;
 pub mod dbc;
 pub mod e2e;
 pub mod frame;
+pub mod stamp_clock;
 
 pub use dbc::{Database, Message, Signal};
 pub use frame::{CanId, Frame, FrameKind, TimedFrame, Timestamp};

@@ -77,6 +77,13 @@ impl Loaded {
         (p, e)
     }
 
+    /// The IDs the pipeline reads (the kernel-side filters).
+    pub fn filter_ids(&self) -> Vec<crate::can::CanId> {
+        crate::estimator::assembler::Assembler::new(&self.config.signals, &self.db)
+            .expect("checked by Loaded::load")
+            .ids()
+    }
+
     /// Loads `path` and everything it names; every problem found, each naming its file
     /// and key.
     pub fn load(path: &Path) -> Result<Loaded, Vec<String>> {

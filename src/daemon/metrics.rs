@@ -9,7 +9,7 @@ use std::time::Duration;
 use metrics::Histogram;
 use metrics_exporter_prometheus::{PrometheusBuilder, PrometheusRecorder};
 
-use super::run::RunStats;
+use super::stats::RunStats;
 use crate::estimator::assembler::InputCounts;
 
 /// A running endpoint.
@@ -63,8 +63,8 @@ impl Metrics {
             counter!("sideslipd_bus_fault_episodes_total").absolute(stats.faults);
             counter!("sideslipd_interface_outages_total").absolute(stats.outages);
             counter!("sideslipd_clock_steps_total").absolute(stats.clock_steps);
-            counter!("sideslipd_reloads_total", "result" => "applied").absolute(stats.reloads.0);
-            counter!("sideslipd_reloads_total", "result" => "rejected").absolute(stats.reloads.1);
+            counter!("sideslipd_reloads_total", "result" => "applied").absolute(stats.reloads.applied);
+            counter!("sideslipd_reloads_total", "result" => "rejected").absolute(stats.reloads.rejected);
             for (why, n) in [
                 ("ignored", inputs.ignored),
                 ("wrong_length", inputs.wrong_length),

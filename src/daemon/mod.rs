@@ -1,9 +1,12 @@
-//! sideslipd: the estimator as a service on a SocketCAN interface.
+//! sideslipd: the estimator as a service on a CAN bus.
 
-pub mod clock;
 pub mod config;
+pub mod control;
 pub mod metrics;
 pub mod run;
+pub mod stats;
 
 pub use config::{DaemonConfig, Loaded};
-pub use run::{RunStats, run};
+pub use control::Control;
+pub use run::{run, serve};
+pub use stats::RunStats;

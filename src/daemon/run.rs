@@ -1,98 +1,80 @@
-//! The daemon's loop: frames from the bus through the pipeline, each estimate's
-//! SIDESLIP frame written back at once; bus trouble logged once per episode and
-//! survived; reload on request (a bad new config is rejected and the old one kept);
-//! stats lines; systemd notifications (no-ops outside systemd).
+//! The daemon's loop: frames from the bus through the frame step (pipeline and output
+//! encoder), each estimate's frame written back at once; bus trouble logged once per
+//! episode and survived; reload on request (loaded off the loop; a bad new config is
+//! rejected and the old one kept); stats lines; systemd notifications (no-ops outside
+//! systemd). Generic over the [`Bus`], so tests run it in-process on a memory bus.
 //!
-//! The output follows the reference frame: one SIDESLIP frame per IMU frame. While
+//! The output follows the reference frame: one output frame per reference frame. While
 //! other inputs are missing it keeps that rate with STALE set and VALID clear; while the
 //! reference itself is missing it stops, and resumes with the reference — an estimate
 //! needs an instant to be for, and a consumer detects the silence by its own timeout
 //! as it does for any CAN signal.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use rustc_hash::FxHashMap;
 use sd_notify::NotifyState;
-use tokio_util::sync::CancellationToken;
+use tokio::time::Instant;
 
-use super::clock::StampClock;
 use super::config::Loaded;
+use super::control::Control;
 use super::metrics::Metrics;
+use super::stats::{FaultEpisode, Latency, RunStats};
 use crate::can::CanId;
-use crate::can::bus::{BusEvent, BusFault, SendError, SocketCanBus};
-use crate::estimator::assembler::Assembler;
+use crate::can::bus::{Bus, BusEvent, Connect, OpenError, SendError};
+use crate::estimator::frame_step::FrameStep;
 
-/// Counts since the start (the stats line, the tests).
-#[derive(Clone, Debug, Default)]
-pub struct RunStats {
-    /// Frames received, per ID.
-    pub frames: FxHashMap<CanId, u64>,
-    /// Estimates made.
-    pub estimates: u64,
-    /// Of which VALID.
-    pub valid: u64,
-    /// SIDESLIP frames handed to the socket.
-    pub sent: u64,
-    /// SIDESLIP frames that could not be sent.
-    pub unsent: u64,
-    /// Bus fault episodes (error frames) seen.
-    pub faults: u64,
-    /// Times the interface was lost.
-    pub outages: u64,
-    /// Reloads applied / rejected.
-    pub reloads: (u64, u64),
-    /// Clock steps of the receive stamps.
-    pub clock_steps: u64,
-}
+/// How often a missing interface is looked for at start.
+pub const OPEN_RETRY: Duration = Duration::from_secs(1);
 
-/// Error frames since the last data frame: logged when the first arrives and summed up
-/// when frames flow again, so a controller stuck in bus-off does not flood the journal.
-#[derive(Default)]
-struct FaultEpisode {
-    frames: u64,
-    faults: Vec<BusFault>,
-}
-
-impl FaultEpisode {
-    fn add(&mut self, faults: Vec<BusFault>) {
-        self.frames += 1;
-        for f in faults {
-            if !self.faults.contains(&f) {
-                self.faults.push(f);
+/// Opens the configured interface and runs until told to stop (or a finite bus ends).
+/// An interface that does not exist yet is waited for, with one warning; one that can
+/// never work (not CAN, no permission) is an error at once.
+pub async fn serve<C: Connect>(
+    loaded: Loaded,
+    mut connect: C,
+    control: Control,
+) -> Result<RunStats, OpenError> {
+    let ids = loaded.filter_ids();
+    let mut warned = false;
+    let bus = loop {
+        match connect.open(&loaded.config.interface, &ids) {
+            Ok(b) => break b,
+            Err(e) if e.is_permanent() => return Err(e),
+            Err(e) => {
+                if !warned {
+                    tracing::warn!(error = %e, "cannot open the interface; retrying every second");
+                    warned = true;
+                }
+                tokio::select! {
+                    _ = control.shutdown.cancelled() => return Ok(RunStats::default()),
+                    _ = tokio::time::sleep(OPEN_RETRY) => {}
+                }
             }
         }
-    }
+    };
+    Ok(run(loaded, bus, connect, control).await)
 }
 
-/// Reference frame in → SIDESLIP frame handed to the socket, µs, since the last stats line.
-#[derive(Default)]
-struct Latency(Vec<f64>);
-
-impl Latency {
-    fn take_percentiles(&mut self) -> (f64, f64) {
-        let v = &mut self.0;
-        if v.is_empty() {
-            return (0.0, 0.0);
-        }
-        v.sort_by(f64::total_cmp);
-        let p = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
-        let r = (p(0.5), p(0.99));
-        v.clear();
-        r
-    }
+/// What the loop keeps across reloads.
+struct State<C: Connect> {
+    loaded: Loaded,
+    ids: Vec<CanId>,
+    bus: C::Bus,
+    connect: C,
+    step: FrameStep,
+    metrics: Option<Metrics>,
+    stats: RunStats,
 }
 
-/// Runs until `shutdown` is cancelled; every message on `reload` reloads the config
-/// from its file. Returns the counts.
-pub async fn run(
-    mut loaded: Loaded,
-    mut bus: SocketCanBus,
-    shutdown: CancellationToken,
-    mut reload: tokio::sync::mpsc::Receiver<()>,
+/// Runs on `bus` (opened by `connect` for `loaded`'s interface and filter IDs) until
+/// `control` says stop or the bus ends. Returns the counts.
+pub async fn run<C: Connect>(
+    loaded: Loaded,
+    bus: C::Bus,
+    connect: C,
+    mut control: Control,
 ) -> RunStats {
-    let (mut pipeline, mut encoder) = loaded.pipeline();
-    let mut stats = RunStats::default();
-    let mut clock = StampClock::default();
+    let (pipeline, encoder) = loaded.pipeline();
     let mut latency = Latency::default();
     let mut episode: Option<FaultEpisode> = None;
     let stats_every = Duration::from_secs_f64(loaded.config.stats_interval_s.max(0.0));
@@ -105,137 +87,182 @@ pub async fn run(
     let watchdog = sd_notify::watchdog_enabled();
     let mut watchdog_tick =
         tokio::time::interval(watchdog.map_or(Duration::from_secs(3600), |d| d / 2));
-    let mut metrics = start_metrics(&loaded);
     let mut metrics_tick = tokio::time::interval(Duration::from_secs(1));
+    let mut s = State {
+        ids: loaded.filter_ids(),
+        metrics: start_metrics(&loaded),
+        loaded,
+        bus,
+        connect,
+        step: FrameStep::new(pipeline, encoder),
+        stats: RunStats::default(),
+    };
+    let mut pending: Option<tokio::task::JoinHandle<Result<Loaded, Vec<String>>>> = None;
     let _ = sd_notify::notify(&[NotifyState::Ready]);
-    tracing::info!(interface = %loaded.config.interface, model = %loaded.config.model.display(), inputs = ?loaded.model.input_names(), "running");
+    tracing::info!(interface = %s.loaded.config.interface, model = %s.loaded.config.model.display(), inputs = ?s.loaded.model.input_names(), "running");
     loop {
         tokio::select! {
-            _ = shutdown.cancelled() => break,
-            Some(()) = reload.recv() => {
+            _ = control.shutdown.cancelled() => break,
+            Some(()) = control.reload.recv(), if pending.is_none() => {
                 let _ = sd_notify::notify(&[NotifyState::Reloading]);
-                match Loaded::load(&loaded.path) {
-                    Ok(new) => {
-                        if new.config.interface != loaded.config.interface || new.config.signals != loaded.config.signals {
-                            match SocketCanBus::open_filtered(&new.config.interface, &pipeline_ids(&new)) {
-                                Ok(b) => bus = b,
-                                Err(e) => {
-                                    stats.reloads.1 += 1;
-                                    tracing::error!(error = %e, "reload rejected: cannot open the new interface; keeping the running config");
-                                    let _ = sd_notify::notify(&[NotifyState::Ready]);
-                                    continue;
-                                }
-                            }
-                        }
-                        if new.config.metrics_listen != loaded.config.metrics_listen {
-                            drop(metrics.take()); // frees the old port first
-                            metrics = start_metrics(&new);
-                        }
-                        loaded = new;
-                        (pipeline, encoder) = loaded.pipeline();
-                        stats.reloads.0 += 1;
-                        tracing::info!(path = %loaded.path.display(), model = %loaded.config.model.display(), "reloaded");
-                    }
-                    Err(problems) => {
-                        stats.reloads.1 += 1;
+                // File reads, SHA-256 and the DBC parse take milliseconds: off the loop,
+                // so frames keep flowing meanwhile.
+                let path = s.loaded.path.clone();
+                pending = Some(tokio::task::spawn_blocking(move || Loaded::load(&path)));
+            }
+            done = async { pending.as_mut().expect("guarded").await }, if pending.is_some() => {
+                pending = None;
+                match done {
+                    Ok(Ok(new)) => s.apply(new),
+                    Ok(Err(problems)) => {
+                        s.stats.reloads.rejected += 1;
                         for p in &problems {
                             tracing::error!(problem = %p, "reload rejected; keeping the running config");
                         }
                     }
+                    Err(e) => {
+                        s.stats.reloads.rejected += 1;
+                        tracing::error!(error = %e, "reload rejected: loading failed; keeping the running config");
+                    }
                 }
+                control.reloads.send_replace(s.stats.reloads);
                 let _ = sd_notify::notify(&[NotifyState::Ready]);
             }
             _ = watchdog_tick.tick(), if watchdog.is_some() => {
                 let _ = sd_notify::notify(&[NotifyState::Watchdog]);
             }
-            _ = metrics_tick.tick(), if metrics.is_some() => {
-                if let Some(m) = &metrics {
-                    m.publish(&stats, &pipeline.stage().assembler().counts());
+            _ = metrics_tick.tick(), if s.metrics.is_some() => {
+                if let Some(m) = &s.metrics {
+                    m.publish(&s.stats, &s.step.pipeline().stage().assembler().counts());
                 }
             }
             _ = stats_tick.tick(), if !stats_every.is_zero() => {
-                let (p50, p99) = latency.take_percentiles();
-                let c = pipeline.stage().assembler().counts();
-                let mut per_id: Vec<String> = stats.frames.iter().map(|(id, n)| format!("{id}:{n}")).collect();
+                let l = latency.take();
+                let c = s.step.pipeline().stage().assembler().counts();
+                let st = &s.stats;
+                let mut per_id: Vec<String> = st.frames.iter().map(|(id, n)| format!("{id}:{n}")).collect();
                 per_id.sort();
                 tracing::info!(
-                    frames = %per_id.join(" "), estimates = stats.estimates, valid = stats.valid,
-                    sent = stats.sent, unsent = stats.unsent, ignored = c.ignored, wrong_length = c.wrong_length,
+                    frames = %per_id.join(" "), estimates = st.estimates, valid = st.valid,
+                    sent = st.sent, unsent = st.unsent, ignored = c.ignored, wrong_length = c.wrong_length,
                     crc_errors = c.crc_errors, counter_errors = c.counter_errors, not_finite = c.not_finite,
-                    latency_p50_us = p50, latency_p99_us = p99, clock_steps = clock.steps, "stats"
+                    latency_p50_us = l.p50, latency_p99_us = l.p99, clock_steps = st.clock_steps, "stats"
                 );
             }
-            event = bus.recv() => match event {
+            event = s.bus.recv() => match event {
                 BusEvent::Frame(ts, frame) => {
                     let received = Instant::now();
-                    *stats.frames.entry(frame.id()).or_default() += 1;
+                    *s.stats.frames.entry(frame.id()).or_default() += 1;
                     if let Some(ep) = episode.take() {
-                        tracing::info!(interface = %loaded.config.interface, error_frames = ep.frames, faults = ?ep.faults, "bus fault episode over: frames flow again");
+                        tracing::info!(interface = %s.loaded.config.interface, error_frames = ep.frames, faults = ?ep.faults, "bus fault episode over: frames flow again");
                     }
-                    // Microseconds, the resolution of candump logs: a capture of the
-                    // inputs then replays to the very same SIDESLIP payloads.
-                    let t = clock.map(ts.0 - ts.0.rem_euclid(1000), received);
-                    stats.clock_steps = clock.steps;
-                    if let Some(e) = pipeline.push(t, &frame) {
-                        stats.estimates += 1;
-                        stats.valid += u64::from(e.valid);
-                        let out = encoder.encode(&e);
-                        match bus.try_send(&out) {
+                    let stamps = s.bus.stamps();
+                    let out = s.step.step(stamps, ts, received.into_std(), &frame);
+                    s.stats.clock_steps = s.step.clock_steps();
+                    if let Some(out) = out {
+                        s.stats.estimates += 1;
+                        s.stats.valid += u64::from(out.estimate.valid);
+                        match s.bus.try_send(&out.frame) {
                             Ok(()) => {
-                                stats.sent += 1;
+                                s.stats.sent += 1;
                                 let us = received.elapsed().as_secs_f64() * 1e6;
-                                latency.0.push(us);
-                                if let Some(m) = &metrics {
+                                latency.record(us);
+                                if let Some(m) = &s.metrics {
                                     m.latency(us);
                                 }
                             }
                             Err(SendError::Unavailable { source, .. }) => {
-                                stats.unsent += 1;
-                                tracing::debug!(error = %source, "SIDESLIP frame not sent");
+                                s.stats.unsent += 1;
+                                tracing::debug!(error = %source, "output frame not sent");
                             }
-                            Err(e) => tracing::error!(error = %e, "SIDESLIP frame not encodable"),
+                            Err(e) => tracing::error!(error = %e, "output frame not encodable"),
                         }
                     }
                 }
                 BusEvent::Fault(_, faults) => match &mut episode {
                     Some(ep) => ep.add(faults),
                     None => {
-                        stats.faults += 1;
-                        tracing::warn!(interface = %loaded.config.interface, faults = ?faults, "bus fault");
+                        s.stats.faults += 1;
+                        tracing::warn!(interface = %s.loaded.config.interface, faults = ?faults, "bus fault");
                         let mut ep = FaultEpisode::default();
                         ep.add(faults);
                         episode = Some(ep);
                     }
                 },
                 BusEvent::Lost(why) => {
-                    stats.outages += 1;
-                    tracing::warn!(interface = %loaded.config.interface, reason = %why, "interface lost; waiting for it to come back");
+                    s.stats.outages += 1;
+                    tracing::warn!(interface = %s.loaded.config.interface, reason = %why, "interface lost; waiting for it to come back");
                 }
                 BusEvent::Restored => {
-                    tracing::info!(interface = %loaded.config.interface, "interface back");
+                    tracing::info!(interface = %s.loaded.config.interface, "interface back");
+                }
+                BusEvent::End => {
+                    tracing::info!(interface = %s.loaded.config.interface, "end of input");
+                    break;
                 }
             }
         }
     }
     let _ = sd_notify::notify(&[NotifyState::Stopping]);
-    let c = pipeline.stage().assembler().counts();
+    let c = s.step.pipeline().stage().assembler().counts();
+    let st = &s.stats;
     tracing::info!(
-        estimates = stats.estimates,
-        valid = stats.valid,
-        sent = stats.sent,
-        unsent = stats.unsent,
+        estimates = st.estimates,
+        valid = st.valid,
+        sent = st.sent,
+        unsent = st.unsent,
         accepted = c.accepted,
         ignored = c.ignored,
         wrong_length = c.wrong_length,
         crc_errors = c.crc_errors,
         counter_errors = c.counter_errors,
         not_finite = c.not_finite,
-        outages = stats.outages,
-        faults = stats.faults,
-        clock_steps = stats.clock_steps,
+        outages = st.outages,
+        faults = st.faults,
+        clock_steps = st.clock_steps,
+        reloads = st.reloads.applied,
         "stopped"
     );
-    stats
+    s.stats
+}
+
+impl<C: Connect> State<C> {
+    /// Applies a loaded new config: a new bus when the interface or the filter IDs
+    /// changed (else a reference frame with a new ID would never pass the old filters),
+    /// a fresh pipeline only when the model, the DBC or the signal map changed (else
+    /// the differentiators keep their state and VALID does not drop), and the output
+    /// counter goes on in every case.
+    fn apply(&mut self, new: Loaded) {
+        let ids = new.filter_ids();
+        if new.config.interface != self.loaded.config.interface || ids != self.ids {
+            match self.connect.open(&new.config.interface, &ids) {
+                Ok(b) => {
+                    tracing::info!(interface = %new.config.interface, ids = ?ids, "bus reopened with the new filters");
+                    self.bus = b;
+                    self.ids = ids;
+                }
+                Err(e) => {
+                    self.stats.reloads.rejected += 1;
+                    tracing::error!(error = %e, "reload rejected: cannot open the new interface; keeping the running config");
+                    return;
+                }
+            }
+        }
+        if new.config.metrics_listen != self.loaded.config.metrics_listen {
+            drop(self.metrics.take()); // frees the old port first
+            self.metrics = start_metrics(&new);
+        }
+        let keep = new.model == self.loaded.model
+            && new.db == self.loaded.db
+            && new.config.signals == self.loaded.config.signals;
+        let (pipeline, encoder) = new.pipeline();
+        self.step
+            .reconfigure(if keep { None } else { Some(pipeline) }, encoder);
+        self.loaded = new;
+        self.stats.reloads.applied += 1;
+        self.stats.reloads.kept_state += u64::from(keep);
+        tracing::info!(path = %self.loaded.path.display(), model = %self.loaded.config.model.display(), pipeline_kept = keep, "reloaded");
+    }
 }
 
 /// The metrics endpoint if the config asks for one; a port that cannot be bound is
@@ -245,11 +272,4 @@ fn start_metrics(loaded: &Loaded) -> Option<Metrics> {
     Metrics::start(addr)
         .map_err(|e| tracing::error!(error = %e, "metrics endpoint not started"))
         .ok()
-}
-
-/// The IDs the pipeline listens to (the kernel filters).
-pub fn pipeline_ids(loaded: &Loaded) -> Vec<CanId> {
-    Assembler::new(&loaded.config.signals, &loaded.db)
-        .expect("checked by Loaded::load")
-        .ids()
 }

@@ -229,7 +229,7 @@ impl Assembler {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::frames::SIDESLIP_DBC;
+    use crate::assets::SIDESLIP_DBC;
 
     fn setup() -> (Database, Assembler) {
         let db = Database::parse(SIDESLIP_DBC, "sideslip.dbc").unwrap();

@@ -6,7 +6,8 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Largest gap between samples that is still differentiated across, s.
+/// Largest gap between samples that is still differentiated across by default, s (the
+/// pipeline sets each differentiator's gap to its signal's staleness timeout instead).
 pub const MAX_DT_S: f64 = 0.5;
 
 /// Which differentiator, with its settings (stored in the model file).
@@ -40,6 +41,8 @@ pub struct Differentiator {
     u: f64,
     /// Time differentiated since the last (re-)seed, s.
     since_seed: f64,
+    /// A longer gap between samples re-seeds, s.
+    max_gap_s: f64,
 }
 
 impl Differentiator {
@@ -52,7 +55,15 @@ impl Differentiator {
             d: 0.0,
             u: 0.0,
             since_seed: 0.0,
+            max_gap_s: MAX_DT_S,
         }
+    }
+
+    /// The same, re-seeding after gaps longer than `max_gap_s`: a slope taken across a
+    /// gap in which the signal was stale is not the signal's derivative.
+    pub fn with_max_gap(mut self, max_gap_s: f64) -> Differentiator {
+        self.max_gap_s = max_gap_s;
+        self
     }
 
     /// Time after a (re-)seed until the estimate has converged: 2τ for the filtered
@@ -81,7 +92,7 @@ impl Differentiator {
             Some(t0) => t - t0,
             None => f64::NAN,
         };
-        if !(dt > 0.0 && dt <= MAX_DT_S && x.is_finite()) {
+        if !(dt > 0.0 && dt <= self.max_gap_s && x.is_finite()) {
             // First sample, a gap, or time going backwards: re-seed, keep the last slope.
             if x.is_finite() {
                 self.x = x;

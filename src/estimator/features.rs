@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use super::assembler::{Accepted, Assembler};
 use super::differentiator::{Differentiator, DifferentiatorSpec};
-use super::signal_map::{Quantity, SignalMap};
+use super::signal_map::{QUANTITIES, Quantity, SignalMap};
 
 /// A measured channel, SI units.
 #[derive(Copy, Clone, Debug, PartialEq, Eq, Hash)]
@@ -203,12 +203,27 @@ impl FeatureBuilder {
                 )),
             })
             .collect::<Result<_, _>>()?;
-        Ok(FeatureBuilder {
+        let mut b = FeatureBuilder {
             inputs,
             vx_wheels: map.vx_wheels.clone(),
             steering_ratio: map.steering_ratio,
             epoch_ns: None,
-        })
+        };
+        // A derivative re-seeds after a gap longer than its signal's timeout: once the
+        // signal was stale, the slope across the gap is not its derivative, and VALID
+        // must wait until the differentiator has settled again.
+        for k in 0..b.inputs.len() {
+            let sources = b.sources(b.inputs[k].0.channel);
+            let gap_s = QUANTITIES
+                .iter()
+                .filter(|q| sources & (1 << q.index()) != 0)
+                .map(|q| map.source(*q).timeout_ms * 1e-3)
+                .fold(0.0, f64::max);
+            if let Some(d) = b.inputs[k].1.take() {
+                b.inputs[k].1 = Some(d.with_max_gap(gap_s));
+            }
+        }
+        Ok(b)
     }
 
     /// Number of inputs.

@@ -2,12 +2,14 @@
 //!
 //! frames → [`assembler`] (latest values, counters, CRC) → [`features`] (channels and
 //! [`differentiator`]s) → normalisation → [`mlp`] ensemble → β, σ, status
-//! ([`pipeline`]) → SIDESLIP frame ([`output_frame`]).
+//! ([`pipeline`]) → SIDESLIP frame ([`output_frame`]); [`frame_step`] is one frame in,
+//! the output frame out, as the daemon and replay run it.
 
 pub mod assembler;
 pub mod baselines;
 pub mod differentiator;
 pub mod features;
+pub mod frame_step;
 pub mod mlp;
 pub mod model_file;
 pub mod output_frame;

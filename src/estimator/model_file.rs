@@ -19,7 +19,22 @@ use sha2::{Digest, Sha256};
 
 use super::features::InputSpec;
 use super::mlp::{MAX_HIDDEN, Mlp};
-use crate::train::lm::Stop;
+
+/// Why training stopped.
+#[derive(Copy, Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Stop {
+    /// Training MSE reached the goal.
+    Goal,
+    /// Gradient below min_grad.
+    MinGradient,
+    /// μ exceeded μ_max: no step lowers the error.
+    MuMax,
+    /// Epoch limit.
+    MaxEpochs,
+    /// Validation error rose max_fail epochs in a row.
+    ValidationStop,
+}
 
 /// The `format` field.
 pub const FORMAT: &str = "sideslip-model";

@@ -20,6 +20,16 @@ pub enum OutputError {
         /// Signal.
         signal: &'static str,
     },
+    /// Longer than a classic CAN frame.
+    #[error(
+        "output message {message} is {size} bytes: expected at most 8 (the estimate is sent as a classic CAN frame)"
+    )]
+    TooLong {
+        /// Message.
+        message: String,
+        /// Its DBC size.
+        size: usize,
+    },
     /// Counter/CRC unusable.
     #[error(transparent)]
     Protection(#[from] crate::can::e2e::ProtectionError),
@@ -44,6 +54,12 @@ impl OutputEncoder {
             .message_by_name(name)
             .ok_or_else(|| OutputError::NoMessage(name.to_owned()))?
             .clone();
+        if message.size > 8 {
+            return Err(OutputError::TooLong {
+                message: name.to_owned(),
+                size: message.size,
+            });
+        }
         let find = |signal: &'static str| {
             message
                 .signal_index(signal)
@@ -68,6 +84,12 @@ impl OutputEncoder {
         })
     }
 
+    /// Goes on with `previous`'s rolling counter (a reload must not restart it: a
+    /// consumer would see a counter error).
+    pub fn continue_from(&mut self, previous: &OutputEncoder) {
+        self.counter = previous.counter;
+    }
+
     /// The frame for `e` (values beyond a signal's range are clamped to it).
     pub fn encode(&mut self, e: &Estimate) -> Frame {
         self.buf.fill(0);
@@ -87,6 +109,6 @@ impl OutputEncoder {
         self.protection
             .seal(&self.message, &mut self.buf, self.counter);
         self.counter = self.counter.wrapping_add(1);
-        Frame::new(self.message.id, &self.buf).expect("DBC message size fits a frame")
+        Frame::new(self.message.id, &self.buf).expect("checked in new: at most 8 bytes")
     }
 }

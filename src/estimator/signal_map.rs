@@ -309,7 +309,7 @@ mod tests {
 
     #[test]
     fn default_map_fits_the_shipped_dbc_and_errors_name_the_key() {
-        let db = Database::parse(crate::sim::frames::SIDESLIP_DBC, "sideslip.dbc").unwrap();
+        let db = Database::parse(crate::assets::SIDESLIP_DBC, "sideslip.dbc").unwrap();
         assert_eq!(SignalMap::sideslip_dbc(16.0).problems(&db), vec![]);
         let mut bad = SignalMap::sideslip_dbc(16.0);
         bad.ay.signal = "IMU.LAT".into();

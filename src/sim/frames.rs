@@ -5,8 +5,6 @@ use crate::can::e2e::{Protection, ProtectionError};
 use crate::can::frame::{Frame, FrameError};
 use crate::sensors::Reading;
 
-/// The simulated car's own DBC, compiled in (`dbc/sideslip.dbc`).
-pub const SIDESLIP_DBC: &str = include_str!("../../dbc/sideslip.dbc");
 
 /// A DBC that lacks what the simulator sends.
 #[derive(Debug, thiserror::Error)]
@@ -116,7 +114,7 @@ impl FrameEncoder {
 
     /// The encoder for the shipped DBC.
     pub fn builtin() -> FrameEncoder {
-        let db = Database::parse(SIDESLIP_DBC, "dbc/sideslip.dbc").expect("shipped DBC is valid");
+        let db = Database::parse(crate::assets::SIDESLIP_DBC, "dbc/sideslip.dbc").expect("shipped DBC is valid");
         FrameEncoder::new(db).expect("shipped DBC has every simulated message")
     }
 

@@ -5,13 +5,14 @@
 use std::io::Write;
 use std::time::Duration;
 
-use crate::can::bus::{BusEvent, SocketCanBus};
+use crate::can::bus::{Bus, BusEvent};
 use crate::can::candump::LogWriter;
-use crate::can::frame::CanId;
 
 /// What a capture saw.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct CaptureStats {
+    /// The interface.
+    pub interface: String,
     /// Frames written.
     pub frames: u64,
     /// Error frames seen (reported on stderr, not written).
@@ -20,18 +21,21 @@ pub struct CaptureStats {
     pub restored: u64,
 }
 
-/// Captures from `interface` (only `ids` when not empty) for `duration`, until the count
-/// `max_frames` is reached, or until SIGINT/SIGTERM, writing candump lines to `out`.
+/// Captures from `bus` for `duration`, until the count `max_frames` is reached, until
+/// the bus ends, or until SIGINT/SIGTERM, writing candump lines to `out`.
 pub async fn capture(
-    interface: &str,
-    ids: &[CanId],
+    mut bus: impl Bus,
     duration: Option<Duration>,
     max_frames: Option<u64>,
     out: impl Write,
 ) -> anyhow::Result<CaptureStats> {
-    let mut bus = SocketCanBus::open_filtered(interface, ids)?;
+    let name = bus.name().to_owned();
+    let interface = name.as_str();
     let mut log = LogWriter::new(out);
-    let mut stats = CaptureStats::default();
+    let mut stats = CaptureStats {
+        interface: name.clone(),
+        ..CaptureStats::default()
+    };
     let deadline = duration.map(|d| tokio::time::Instant::now() + d);
     // SIGINT/SIGTERM end the capture like the deadline does: the buffered tail of the
     // log is written, not lost with the process.
@@ -72,8 +76,19 @@ pub async fn capture(
                 stats.restored += 1;
                 eprintln!("sideslip capture: {interface} is back");
             }
+            BusEvent::End => break,
         }
     }
     log.finish()?;
     Ok(stats)
+}
+
+impl std::fmt::Display for CaptureStats {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "captured {} frames on {}; {} error frames; interface restored {} times",
+            self.frames, self.interface, self.faults, self.restored
+        )
+    }
 }

@@ -1,13 +1,16 @@
-//! `sideslip replay`: the estimator pipeline over a candump log, writing the SIDESLIP
-//! frames it would have sent, stamped with their reference frames' timestamps and
-//! interface, as a candump log. Same code as the daemon, so the output is what the
+//! `sideslip replay`: the daemon's frame step over a candump log (a [`LogBus`]): every
+//! output frame it would have sent, stamped with its reference frame's timestamp and
+//! interface, as a candump log. The same step as the daemon, so the output is what the
 //! daemon publishes for the same input frames, byte for byte.
 
-use std::io::Write;
-use std::path::Path;
+use std::io::{BufRead, Write};
+use std::time::Instant;
 
 use crate::can::Database;
-use crate::can::candump::{LogReader, LogWriter};
+use crate::can::bus::log::LogBus;
+use crate::can::bus::{Bus, BusEvent};
+use crate::can::candump::LogReader;
+use crate::estimator::frame_step::FrameStep;
 use crate::estimator::output_frame::OutputEncoder;
 use crate::estimator::{Model, Pipeline, SignalMap};
 
@@ -24,29 +27,55 @@ pub struct ReplayStats {
     pub inputs: crate::estimator::assembler::InputCounts,
 }
 
-/// Replays `log` through `model` into `out` (candump format).
-pub fn replay(
-    log: &Path,
+/// Replays the log `reader` through `model` into `out` (candump format).
+pub fn replay<R: BufRead, W: Write>(
+    reader: LogReader<R>,
     model: Model,
     map: &SignalMap,
     db: &Database,
     output: &str,
-    out: impl Write,
-) -> anyhow::Result<ReplayStats> {
-    let mut pipeline = Pipeline::new(model, map, db)?;
-    let mut encoder = OutputEncoder::new(db, output)?;
-    let mut reader = LogReader::open(log)?;
-    let mut writer = LogWriter::new(out);
+    out: W,
+) -> anyhow::Result<(ReplayStats, W)> {
+    let pipeline = Pipeline::new(model, map, db)?;
+    let encoder = OutputEncoder::new(db, output)?;
+    let mut step = FrameStep::new(pipeline, encoder);
+    let mut bus = LogBus::new(reader, out);
     let mut stats = ReplayStats::default();
-    while let Some(tf) = reader.next_frame()? {
-        stats.frames += 1;
-        if let Some(e) = pipeline.push(tf.timestamp.0, &tf.frame) {
-            stats.estimates += 1;
-            stats.valid += u64::from(e.valid);
-            writer.write(tf.timestamp, &tf.interface, &encoder.encode(&e))?;
+    let now = Instant::now(); // unused for recorded stamps
+    loop {
+        match bus.next_event() {
+            BusEvent::Frame(ts, frame) => {
+                if let Some(o) = step.step(bus.stamps(), ts, now, &frame) {
+                    stats.estimates += 1;
+                    stats.valid += u64::from(o.estimate.valid);
+                    // A write error ends the log; finish() reports it.
+                    let _ = bus.try_send(&o.frame);
+                }
+            }
+            BusEvent::End => break,
+            _ => {}
         }
     }
-    writer.finish()?;
-    stats.inputs = pipeline.stage().assembler().counts();
-    Ok(stats)
+    stats.frames = bus.frames_read;
+    stats.inputs = step.pipeline().stage().assembler().counts();
+    let out = bus.finish()?;
+    Ok((stats, out))
+}
+
+impl std::fmt::Display for ReplayStats {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let c = &self.inputs;
+        write!(
+            f,
+            "{} frames in, {} SIDESLIP frames out ({} valid); inputs: {} used, {} ignored, {} wrong length, {} CRC errors, {} counter errors",
+            self.frames,
+            self.estimates,
+            self.valid,
+            c.accepted,
+            c.ignored,
+            c.wrong_length,
+            c.crc_errors,
+            c.counter_errors
+        )
+    }
 }

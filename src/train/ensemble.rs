@@ -154,7 +154,7 @@ impl TrainConfig {
 }
 
 /// The shipped training config.
-pub const SHIPPED: &str = include_str!("../../config/train.toml");
+pub use crate::assets::TRAIN_TOML as SHIPPED;
 
 /// Simulates the configured training drives and collects the dataset.
 pub fn simulate_dataset(

@@ -50,21 +50,7 @@ impl Default for LmConfig {
     }
 }
 
-/// Why training stopped.
-#[derive(Copy, Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Stop {
-    /// Training MSE reached the goal.
-    Goal,
-    /// Gradient below min_grad.
-    MinGradient,
-    /// μ exceeded μ_max: no step lowers the error.
-    MuMax,
-    /// Epoch limit.
-    MaxEpochs,
-    /// Validation error rose max_fail epochs in a row.
-    ValidationStop,
-}
+pub use crate::estimator::model_file::Stop;
 
 /// What training did.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

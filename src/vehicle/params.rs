@@ -47,7 +47,7 @@ pub type ParamsError = ConfigError;
 
 /// The parameter file shipped with the repository, compiled in so the tools work from
 /// any directory.
-pub const DEFAULT_TOML: &str = include_str!("../../config/vehicle.toml");
+pub use crate::assets::VEHICLE_TOML as DEFAULT_TOML;
 
 impl VehicleParams {
     /// The shipped mid-size sedan.

@@ -10,7 +10,9 @@
 use serde::{Deserialize, Serialize};
 
 /// Which tyre model the simulator uses.
-#[derive(Copy, Clone, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(
+    Copy, Clone, Debug, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum,
+)]
 #[serde(rename_all = "kebab-case")]
 pub enum TireModel {
     /// Dugoff's analytic model with combined slip.

@@ -9,83 +9,8 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use socketcan::{CanAnyFrame, CanFilter, EmbeddedFrame, ExtendedId, Id, SocketOptions, StandardId};
 
-use super::frame::{CanId, Frame, Timestamp};
-
-/// ARPHRD_CAN, the link type of CAN interfaces in /sys/class/net/*/type.
-const ARPHRD_CAN: u32 = 280;
-
-/// Why an interface cannot be used at all (at start-up: a typo, not a transient fault).
-#[derive(Debug, thiserror::Error)]
-pub enum OpenError {
-    /// No interface of that name.
-    #[error(
-        "{0}: no such network interface (see `ip link show`; for a test bus: `modprobe vcan && ip link add dev {0} type vcan && ip link set up {0}`)"
-    )]
-    NoSuchInterface(String),
-    /// The interface is not CAN.
-    #[error("{name}: not a CAN interface (link type {link_type}, CAN is {ARPHRD_CAN})")]
-    NotCan {
-        /// Interface.
-        name: String,
-        /// What sysfs says.
-        link_type: u32,
-    },
-    /// The socket could not be opened or configured.
-    #[error("{name}: cannot open a CAN socket: {source}")]
-    Socket {
-        /// Interface.
-        name: String,
-        /// Cause.
-        source: io::Error,
-    },
-}
-
-/// Bus faults the controller reports in error frames.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub enum BusFault {
-    /// The controller went bus-off.
-    BusOff,
-    /// Error-passive (receive or transmit error counter above 127).
-    ErrorPassive,
-    /// Error-warning level (counter above 96).
-    ErrorWarning,
-    /// Back to error-active.
-    ErrorActive,
-    /// The controller restarted after bus-off.
-    Restarted,
-    /// Anything else (lost arbitration, protocol violation, no ACK, ...), as text.
-    Other(String),
-}
-
-/// What a receive returns.
-#[derive(Clone, Debug, PartialEq)]
-pub enum BusEvent {
-    /// A data or remote frame with the kernel's receive time.
-    Frame(Timestamp, Frame),
-    /// An error frame, decoded.
-    Fault(Timestamp, Vec<BusFault>),
-    /// The interface stopped carrying frames (down or deleted); the bus is reopening.
-    Lost(String),
-    /// The interface is back and the socket reopened.
-    Restored,
-}
-
-/// Why a frame was not sent.
-#[derive(Debug, thiserror::Error)]
-pub enum SendError {
-    /// The interface is down, gone or its queue full; the frame is dropped and the bus
-    /// will reopen the socket when the interface returns.
-    #[error("{name}: frame not sent: {source}")]
-    Unavailable {
-        /// Interface.
-        name: String,
-        /// Cause.
-        source: io::Error,
-    },
-    /// The frame cannot be expressed for the kernel (never for frames we built).
-    #[error("frame cannot be sent: {0}")]
-    Invalid(String),
-}
+use super::{ARPHRD_CAN, Bus, BusEvent, BusFault, Connect, OpenError, SendError};
+use crate::can::frame::{CanId, Frame, FrameKind, Timestamp};
 
 /// A SocketCAN interface.
 pub struct SocketCanBus {
@@ -172,10 +97,10 @@ pub fn to_kernel_frame(frame: &Frame) -> Result<CanAnyFrame, SendError> {
         .ok_or_else(|| SendError::Invalid(format!("identifier {}", frame.id())))?;
     let bad = || SendError::Invalid(format!("{frame:?}"));
     Ok(match (frame.kind(), frame.fd_flags()) {
-        (super::frame::FrameKind::Remote, _) => CanAnyFrame::Remote(
+        (FrameKind::Remote, _) => CanAnyFrame::Remote(
             socketcan::CanRemoteFrame::new_remote(id, frame.len()).ok_or_else(bad)?,
         ),
-        (super::frame::FrameKind::Error, _) => {
+        (FrameKind::Error, _) => {
             return Err(SendError::Invalid(
                 "error frames are the controller's, not ours to send".into(),
             ));
@@ -421,6 +346,29 @@ impl SocketCanBus {
                 _ = tokio::time::sleep_until(self.next_link_check) => {}
             }
         }
+    }
+}
+
+impl Bus for SocketCanBus {
+    fn name(&self) -> &str {
+        SocketCanBus::name(self)
+    }
+    fn recv(&mut self) -> impl std::future::Future<Output = BusEvent> {
+        SocketCanBus::recv(self)
+    }
+    fn try_send(&mut self, frame: &Frame) -> Result<(), SendError> {
+        SocketCanBus::try_send(self, frame)
+    }
+}
+
+/// Opens [`SocketCanBus`]es.
+#[derive(Copy, Clone, Debug, Default)]
+pub struct SocketCan;
+
+impl Connect for SocketCan {
+    type Bus = SocketCanBus;
+    fn open(&mut self, interface: &str, ids: &[CanId]) -> Result<SocketCanBus, OpenError> {
+        SocketCanBus::open_filtered(interface, ids)
     }
 }
 

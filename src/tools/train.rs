@@ -1,0 +1,209 @@
+//! `sideslip dataset`, `train` and `ablation`: the training config's drives simulated
+//! through the estimator's feature stage, and the ensemble trained on them.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use crate::estimator::Model;
+use crate::estimator::features::{CHANNELS, InputName, MEASURED};
+use crate::train::ablation::{self, Trial};
+use crate::train::dataset::Dataset;
+use crate::train::ensemble::{self, TrainConfig, simulate_dataset};
+use crate::vehicle::VehicleParams;
+
+/// The training drives of `cfg` through the feature stage, and a line saying so.
+fn simulate(cfg: &TrainConfig) -> anyhow::Result<Dataset> {
+    simulate_dataset(
+        cfg,
+        &VehicleParams::default_sedan(),
+        &crate::assets::sideslip_db(),
+    )
+}
+
+/// What `dataset` wrote.
+#[derive(Clone, Debug)]
+pub struct DatasetReport {
+    /// Rows.
+    pub rows: usize,
+    /// Inputs per row.
+    pub inputs: usize,
+    /// The CSV.
+    pub out: PathBuf,
+    /// Wall time, s.
+    pub seconds: f64,
+}
+
+impl fmt::Display for DatasetReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{} rows of {} inputs written to {} in {:.1} s",
+            self.rows,
+            self.inputs,
+            self.out.display(),
+            self.seconds
+        )
+    }
+}
+
+/// Simulates the drives of the training config at `config` and writes the CSV `out`.
+pub fn dataset(config: &Path, out: &Path) -> anyhow::Result<DatasetReport> {
+    let cfg = TrainConfig::load(config)?;
+    let t = Instant::now();
+    let d = simulate(&cfg)?;
+    d.write_csv(out)?;
+    Ok(DatasetReport {
+        rows: d.len(),
+        inputs: d.names.len(),
+        out: out.to_owned(),
+        seconds: t.elapsed().as_secs_f64(),
+    })
+}
+
+/// Overrides of the training config.
+#[derive(Clone, Debug, Default)]
+pub struct TrainOverrides {
+    /// lm.max_epochs.
+    pub epochs: Option<usize>,
+    /// hidden.
+    pub hidden: Option<usize>,
+    /// nets.
+    pub nets: Option<usize>,
+    /// seed.
+    pub seed: Option<u64>,
+}
+
+/// One progress report: member `net` (from 0) at `epoch`, its MSE and μ.
+#[derive(Copy, Clone, Debug)]
+pub struct Progress {
+    /// Member.
+    pub net: usize,
+    /// Members in all.
+    pub nets: usize,
+    /// Epoch.
+    pub epoch: usize,
+    /// Epochs at most.
+    pub max_epochs: usize,
+    /// Training MSE.
+    pub mse: f64,
+    /// LM damping.
+    pub mu: f64,
+}
+
+/// A trained model with what went into it.
+#[derive(Clone, Debug)]
+pub struct TrainReport {
+    /// The model (written by the caller).
+    pub model: Model,
+    /// Where the samples came from.
+    pub data: String,
+    /// Samples.
+    pub samples: usize,
+    /// Time to make the data, s.
+    pub data_seconds: f64,
+    /// Wall time in all, s.
+    pub seconds: f64,
+}
+
+impl fmt::Display for TrainReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "{} samples ({}) in {:.1} s",
+            self.samples, self.data, self.data_seconds
+        )?;
+        for (k, r) in self.model.training.nets.iter().enumerate() {
+            writeln!(
+                f,
+                "net {}: {} epochs ({:?}, best {}), training MSE {:.4e}, validation MSE {:.4e} (RMSE {:.3} deg)",
+                k + 1,
+                r.epochs,
+                r.stop,
+                r.best_epoch,
+                r.train_mse,
+                r.val_mse,
+                r.val_rmse_deg
+            )?;
+        }
+        write!(f, "trained in {:.1} s wall time", self.seconds)
+    }
+}
+
+/// Trains on the CSV `data`, or on the config's simulated drives.
+pub fn train(
+    config: &Path,
+    data: Option<&Path>,
+    overrides: &TrainOverrides,
+    mut progress: impl FnMut(Progress),
+) -> anyhow::Result<TrainReport> {
+    let mut cfg = TrainConfig::load(config)?;
+    if let Some(e) = overrides.epochs {
+        cfg.lm.max_epochs = e;
+    }
+    if let Some(h) = overrides.hidden {
+        cfg.hidden = h;
+    }
+    if let Some(n) = overrides.nets {
+        cfg.nets = n;
+    }
+    if let Some(s) = overrides.seed {
+        cfg.seed = s;
+    }
+    let t = Instant::now();
+    let (d, what) = match data {
+        Some(p) => (Dataset::read_csv(p)?, format!("CSV {}", p.display())),
+        None => (
+            simulate(&cfg)?,
+            format!(
+                "{} training drives of {} s, seeds {}.., tyres {:?}, every {} IMU frame(s)",
+                cfg.data.drives,
+                cfg.data.drive_duration_s,
+                cfg.data.first_seed,
+                cfg.data.tires,
+                cfg.data.every
+            ),
+        ),
+    };
+    let data_seconds = t.elapsed().as_secs_f64();
+    let (nets, max_epochs) = (cfg.nets, cfg.lm.max_epochs);
+    let trained = ensemble::train(&cfg, &d, &what, |net, epoch, mse, mu| {
+        progress(Progress {
+            net,
+            nets,
+            epoch,
+            max_epochs,
+            mse,
+            mu,
+        })
+    })?;
+    Ok(TrainReport {
+        model: trained.model,
+        data: what,
+        samples: d.len(),
+        data_seconds,
+        seconds: t.elapsed().as_secs_f64(),
+    })
+}
+
+/// Greedy forward selection of `rounds` derivative inputs (README: the ablation), each
+/// candidate trained for `epochs` when given (else the config's lm.max_epochs).
+pub fn ablation(
+    config: &Path,
+    epochs: Option<usize>,
+    rounds: usize,
+    on_round: impl FnMut(&Trial),
+) -> anyhow::Result<usize> {
+    let mut cfg = TrainConfig::load(config)?;
+    if let Some(e) = epochs {
+        cfg.lm.max_epochs = e;
+    }
+    cfg.inputs = MEASURED
+        .iter()
+        .copied()
+        .chain(CHANNELS.iter().map(|c| InputName::rate(*c)))
+        .collect();
+    let all = simulate(&cfg)?;
+    ablation::forward_selection(&cfg, &all, rounds, on_round)?;
+    Ok(all.len())
+}

@@ -1,0 +1,417 @@
+//! The daemon's loop in-process, on a memory bus under tokio's paused clock: outputs
+//! equal to `sideslip replay`'s, reloads on a real SIGHUP (new IDs reopen the bus with
+//! new filters; the output counter goes on; an unchanged pipeline keeps its state), a
+//! real SIGTERM, stale inputs, dropouts, clock steps, bus events, and the interface
+//! waited for or refused. The VM tests (tests/vm.rs) run the same loop on real vcan0.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use sideslip::can::bus::memory::{self, Link, MemoryTap};
+use sideslip::can::bus::{BusEvent, BusFault, OpenError};
+use sideslip::can::candump::{LogReader, LogWriter};
+use sideslip::can::{CanId, Database, Frame, Timestamp};
+use sideslip::daemon::stats::Reloads;
+use sideslip::daemon::{Control, Loaded, RunStats, control, serve};
+use sideslip::estimator::pipeline::status;
+use sideslip::estimator::{Model, SignalMap};
+use sideslip::sim::{MemorySink, Scenario};
+use sideslip::tools::replay::replay;
+use sideslip::vehicle::VehicleParams;
+use tokio::time::Instant;
+
+const IMU: u32 = 0x130;
+const WHEELS: u32 = 0x0A0;
+const INVERTER_RR: u32 = 0x1A2;
+
+fn drive(maneuver: &str, seconds: f64) -> Vec<(i64, Frame)> {
+    let mut sc = Scenario::named(maneuver);
+    sc.duration_s = Some(seconds);
+    let mut sink = MemorySink::default();
+    sc.build().unwrap().run(&mut sink).unwrap();
+    sink.frames.into_iter().map(|(t, f)| (t.0, f)).collect()
+}
+
+/// The shipped bench config, with its paths made absolute into a temp folder (so a test
+/// can edit the DBC and the config and reload them).
+struct Setup {
+    dir: tempfile::TempDir,
+    config: PathBuf,
+    dbc: PathBuf,
+}
+
+fn setup(edit: impl Fn(String) -> String) -> Setup {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = tempfile::tempdir().unwrap();
+    let dbc = dir.path().join("car.dbc");
+    std::fs::copy(root.join("dbc/sideslip.dbc"), &dbc).unwrap();
+    let text = std::fs::read_to_string(root.join("config/sideslipd.toml"))
+        .unwrap()
+        .replace("dbc = \"dbc/sideslip.dbc\"", &format!("dbc = {:?}", dbc))
+        .replace(
+            "model = \"models/default.json\"",
+            &format!("model = {:?}", root.join("models/default.json")),
+        );
+    let config = dir.path().join("sideslipd.toml");
+    std::fs::write(&config, edit(text)).unwrap();
+    Setup { dir, config, dbc }
+}
+
+fn loaded(s: &Setup) -> Loaded {
+    Loaded::load(&s.config).expect("the test config loads")
+}
+
+/// Sends `frames` on the tap, each at its stamp's offset from the first on tokio's
+/// clock (paused: instant, and the daemon sees the true intervals).
+async fn feed(tap: &MemoryTap, frames: &[(i64, Frame)], start: Instant, t0: i64) {
+    for (t, f) in frames {
+        tokio::time::sleep_until(start + Duration::from_nanos((t - t0) as u64)).await;
+        tap.frame(*t, f);
+    }
+    // Let the daemon take the last frames.
+    tokio::time::sleep(Duration::from_millis(1)).await;
+}
+
+fn drain(tap: &mut MemoryTap) -> Vec<Frame> {
+    std::iter::from_fn(|| tap.try_sent()).collect()
+}
+
+struct Decoded {
+    valid: bool,
+    status: u8,
+    counter: u64,
+}
+
+fn decode(db: &Database, f: &Frame) -> Decoded {
+    let m = db.message(f.id()).expect("an output frame");
+    let get = |s: &str| m.signal(s).unwrap().decode(f.data()).unwrap();
+    Decoded {
+        valid: get("VALID") == 1.0,
+        status: get("STATUS") as u8,
+        counter: get("COUNTER") as u64,
+    }
+}
+
+/// Starts the daemon on a memory net; returns the tap, the remote and the task.
+async fn start(
+    l: Loaded,
+) -> (
+    MemoryTap,
+    control::Remote,
+    tokio::task::JoinHandle<Result<RunStats, OpenError>>,
+) {
+    let (net, tap) = memory::network("vcan0");
+    let (remote, ctl) = control::channel();
+    let task = tokio::spawn(serve(l, net, ctl));
+    tap.wait_opened(1).await;
+    (tap, remote, task)
+}
+
+/// `sideslip replay`'s output frames for `input`.
+fn replayed(s: &Setup, input: &[(i64, Frame)]) -> Vec<Frame> {
+    let mut log = Vec::new();
+    let mut w = LogWriter::new(&mut log);
+    for (t, f) in input {
+        w.write(Timestamp(*t), "vcan0", f).unwrap();
+    }
+    w.finish().unwrap();
+    let db = Database::load(&s.dbc).unwrap();
+    let model = Model::load(Path::new("models/default.json")).unwrap();
+    let map = SignalMap::sideslip_dbc(VehicleParams::default_sedan().steering_ratio);
+    let (stats, out) = replay(
+        LogReader::new(&log[..], "in.log"),
+        model,
+        &map,
+        &db,
+        "SIDESLIP",
+        Vec::new(),
+    )
+    .unwrap();
+    let frames: Vec<Frame> = LogReader::new(&out[..], "out.log")
+        .map(|r| r.unwrap().frame)
+        .collect();
+    assert_eq!(stats.estimates as usize, frames.len());
+    frames
+}
+
+#[tokio::test(flavor = "current_thread", start_paused = true)]
+async fn the_loop_publishes_what_replay_writes_frame_for_frame() {
+    let s = setup(|t| t);
+    let input = drive("single-lane-change", 6.0);
+    let expected = replayed(&s, &input);
+    assert_eq!(expected.len(), 600);
+
+    let (mut tap, remote, task) = start(loaded(&s)).await;
+    let mut opened = tap.opened();
+    assert_eq!(opened.len(), 1);
+    opened[0].sort();
+    assert_eq!(
+        opened[0],
+        [WHEELS, 0x0C0, IMU, 0x1A1, INVERTER_RR].map(|v| CanId::standard(v).unwrap()),
+        "kernel filters: the five input messages"
+    );
+    // Unrelated IDs on the wire are filtered out before the loop.
+    let stray = Frame::new(CanId::standard(0x7DF).unwrap(), &[2, 1, 0]).unwrap();
+    tap.frame(input[0].0, &stray);
+    feed(&tap, &input, Instant::now(), input[0].0).await;
+    let got = drain(&mut tap);
+    assert_eq!(got.len(), 600, "one output frame per IMU frame");
+    assert_eq!(got, expected, "the daemon's frames differ from replay's");
+    remote.shutdown.cancel();
+    let stats = task.await.unwrap().unwrap();
+    assert_eq!((stats.estimates, stats.sent, stats.unsent), (600, 600, 0));
+    assert_eq!(
+        stats.frames.get(&CanId::standard(0x7DF).unwrap()),
+        None,
+        "a filtered ID reached the loop"
+    );
+    assert_eq!(stats.frames[&CanId::standard(IMU).unwrap()], 600);
+    assert_eq!(stats.clock_steps, 0);
+}
+
+/// Real signals: SIGHUP reloads (a DBC whose reference message moved to a new ID, then a
+/// config whose only change is the log level), SIGTERM stops.
+#[tokio::test(flavor = "current_thread", start_paused = true)]
+async fn sighup_reloads_new_ids_and_keeps_state_and_counter_and_sigterm_stops() {
+    let s = setup(|t| t);
+    let db = Database::load(&s.dbc).unwrap();
+    let (net, mut tap) = memory::network("vcan0");
+    let (remote, ctl): (control::Remote, Control) = Control::from_signals().unwrap();
+    let mut reloads = remote.reloads();
+    let task = tokio::spawn(serve(loaded(&s), net, ctl));
+    tap.wait_opened(1).await;
+    let input = drive("step-steer", 9.0);
+    let third = input.len() / 3;
+    let t0 = input[0].0;
+    let start = Instant::now();
+    feed(&tap, &input[..third], start, t0).await;
+    let first = drain(&mut tap);
+    assert_eq!(first.len(), 300);
+    let last_counter = decode(&db, first.last().unwrap()).counter;
+
+    // The IMU moves to 0x131: the old filters would never pass it.
+    let text = std::fs::read_to_string(&s.dbc).unwrap();
+    std::fs::write(&s.dbc, text.replace(" 304", " 305")).unwrap();
+    let pid = std::process::id() as i32;
+    unsafe { libc::kill(pid, libc::SIGHUP) };
+    reloads.changed().await.unwrap();
+    assert_eq!(
+        *reloads.borrow(),
+        Reloads {
+            applied: 1,
+            rejected: 0,
+            kept_state: 0
+        }
+    );
+    let opened = tap.opened();
+    assert_eq!(opened.len(), 2, "the bus was not reopened");
+    assert!(opened[1].contains(&CanId::standard(0x131).unwrap()));
+    assert!(!opened[1].contains(&CanId::standard(IMU).unwrap()));
+    let moved: Vec<(i64, Frame)> = input[third..2 * third]
+        .iter()
+        .map(|(t, f)| {
+            let f = if f.id().raw() == IMU {
+                Frame::new(CanId::standard(0x131).unwrap(), f.data()).unwrap()
+            } else {
+                *f
+            };
+            (*t, f)
+        })
+        .collect();
+    feed(&tap, &moved, start, t0).await;
+    let second = drain(&mut tap);
+    assert_eq!(second.len(), 300, "estimates did not continue on the new ID");
+    let d: Vec<Decoded> = second.iter().map(|f| decode(&db, f)).collect();
+    assert_eq!(
+        d[0].counter,
+        (last_counter + 1) % 16,
+        "the output COUNTER restarted on reload"
+    );
+    // A new DBC means a new pipeline: it settles again (2τ = 0.6 s), then VALID.
+    let first_valid = d.iter().position(|x| x.valid).expect("VALID again");
+    assert!(
+        (59..=61).contains(&first_valid),
+        "VALID after {first_valid} frames"
+    );
+    assert!(d[..first_valid].iter().all(|x| x.status & status::STALE != 0));
+
+    // Only the log level changes: the pipeline keeps its state, VALID never drops.
+    let cfg = std::fs::read_to_string(&s.config).unwrap();
+    std::fs::write(
+        &s.config,
+        cfg.replace("log_level = \"info\"", "log_level = \"debug\""),
+    )
+    .unwrap();
+    unsafe { libc::kill(pid, libc::SIGHUP) };
+    reloads.changed().await.unwrap();
+    assert_eq!(
+        *reloads.borrow(),
+        Reloads {
+            applied: 2,
+            rejected: 0,
+            kept_state: 1
+        }
+    );
+    assert_eq!(tap.opened().len(), 2, "same IDs: the bus is kept");
+    let moved: Vec<(i64, Frame)> = input[2 * third..]
+        .iter()
+        .map(|(t, f)| {
+            let f = if f.id().raw() == IMU {
+                Frame::new(CanId::standard(0x131).unwrap(), f.data()).unwrap()
+            } else {
+                *f
+            };
+            (*t, f)
+        })
+        .collect();
+    feed(&tap, &moved, start, t0).await;
+    let third_part: Vec<Decoded> = drain(&mut tap).iter().map(|f| decode(&db, f)).collect();
+    assert!(third_part.len() >= 299);
+    assert_eq!(third_part[0].counter, (d.last().unwrap().counter + 1) % 16);
+    assert!(
+        third_part.iter().all(|x| x.valid),
+        "VALID dropped on a reload that changed nothing the pipeline uses"
+    );
+
+    // A broken config is rejected; the old one keeps running.
+    std::fs::write(&s.config, "interface = 7\n").unwrap();
+    unsafe { libc::kill(pid, libc::SIGHUP) };
+    reloads.changed().await.unwrap();
+    assert_eq!(reloads.borrow().rejected, 1);
+
+    unsafe { libc::kill(pid, libc::SIGTERM) };
+    let stats = tokio::time::timeout(Duration::from_secs(5), task)
+        .await
+        .expect("SIGTERM stops the loop")
+        .unwrap()
+        .unwrap();
+    assert_eq!(stats.reloads.applied, 2);
+    assert_eq!(stats.estimates, stats.sent);
+    drop(s.dir);
+}
+
+/// Sends `input` with the frames of `id` left out over `[from, to)` (ns from the start).
+fn without(input: &[(i64, Frame)], id: u32, from: i64, to: i64) -> Vec<(i64, Frame)> {
+    let t0 = input[0].0;
+    input
+        .iter()
+        .filter(|(t, f)| !(f.id().raw() == id && (from..to).contains(&(t - t0))))
+        .copied()
+        .collect()
+}
+
+#[tokio::test(flavor = "current_thread", start_paused = true)]
+async fn a_silent_input_is_stale_within_its_timeout_and_a_dropout_re_settles() {
+    let s = setup(|t| t);
+    let db = Database::load(&s.dbc).unwrap();
+    let (mut tap, remote, task) = start(loaded(&s)).await;
+    let input = drive("step-steer", 8.0);
+    let t0 = input[0].0;
+    // INVERTER_RR silent 3.0–3.5 s; wheel speeds silent 5.0–5.2 s (a 200 ms dropout:
+    // longer than their 50 ms timeout, shorter than the old global 0.5 s re-seed gap).
+    let cut = without(&input, INVERTER_RR, 3_000_000_000, 3_500_000_000);
+    let cut = without(&cut, WHEELS, 5_000_000_000, 5_200_000_000);
+    feed(&tap, &cut, Instant::now(), t0).await;
+    let out: Vec<Decoded> = drain(&mut tap).iter().map(|f| decode(&db, f)).collect();
+    let ms = |t: i64| (t - t0) as f64 * 1e-6;
+    let imu: Vec<f64> = input.iter().filter(|(_, f)| f.id().raw() == IMU).map(|(t, _)| ms(*t)).collect();
+    assert_eq!(out.len(), imu.len());
+    let first_after = |t_ms: f64| imu.iter().position(|t| *t > t_ms).unwrap();
+    let last_before = |id: u32, t_ms: f64| {
+        cut.iter().filter(|(t, f)| f.id().raw() == id && ms(*t) < t_ms).map(|(t, _)| ms(*t)).last().unwrap()
+    };
+    let first_from = |id: u32, t_ms: f64| {
+        cut.iter().find(|(t, f)| f.id().raw() == id && ms(*t) >= t_ms).map(|(t, _)| ms(*t)).unwrap()
+    };
+    for (id, from, to) in [(INVERTER_RR, 3000.0, 3500.0), (WHEELS, 5000.0, 5200.0)] {
+        let (last, back) = (last_before(id, from), first_from(id, to));
+        let before = first_after(last) ;
+        assert!(out[before - 1].valid, "{id:#x}: not VALID before the gap");
+        // Stale at the first estimate more than the 50 ms timeout after the last frame.
+        let stale = (before..).find(|&k| out[k].status & status::STALE != 0).unwrap();
+        assert_eq!(stale, first_after(last + 50.0), "{id:#x}: stale at {} ms", imu[stale]);
+        // The derivative re-seeds at the signal's return and settles 2τ = 0.6 s later
+        // (300 ms filters): VALID only then, not with a slope taken across the gap.
+        let valid = (stale..).find(|&k| out[k].valid).unwrap();
+        let settled = first_after(back + 600.0 - 1e-6);
+        assert!(
+            valid == settled || valid == settled + 1,
+            "{id:#x}: VALID again at {} ms, expected {} ms (back at {back} ms)",
+            imu[valid],
+            imu[settled]
+        );
+        assert!(out[stale..valid].iter().all(|x| !x.valid));
+    }
+    assert!(out[first_after(5900.0)..].iter().all(|x| x.valid));
+    remote.shutdown.cancel();
+    task.await.unwrap().unwrap();
+}
+
+#[tokio::test(flavor = "current_thread", start_paused = true)]
+async fn clock_steps_bus_faults_and_outages_leave_the_estimates_as_they_were() {
+    let s = setup(|t| t);
+    let input = drive("circle", 6.0);
+    let expected = replayed(&s, &input);
+    let (mut tap, remote, task) = start(loaded(&s)).await;
+    let t0 = input[0].0;
+    let start = Instant::now();
+    // Steps between two instants of the drive (not inside one).
+    let split = |at: usize| (at..).find(|&k| input[k].0 != input[k - 1].0).unwrap();
+    let (back, forward) = (split(input.len() / 3), split(2 * input.len() / 3));
+    let hour = 3_600_000_000_000i64;
+    for (k, (t, f)) in input.iter().enumerate() {
+        tokio::time::sleep_until(start + Duration::from_nanos((t - t0) as u64)).await;
+        if k == back {
+            // Bus trouble between two frames.
+            tap.event(BusEvent::Fault(
+                Timestamp(0),
+                vec![BusFault::ErrorPassive, BusFault::BusOff],
+            ));
+            tap.event(BusEvent::Fault(Timestamp(0), vec![BusFault::Restarted]));
+            tap.event(BusEvent::Lost("vcan0 is down".into()));
+            tap.event(BusEvent::Restored);
+        }
+        // The realtime clock steps back an hour (NTP), later forward two.
+        let stamp = match k {
+            k if k >= forward => t + hour,
+            k if k >= back => t - hour,
+            _ => *t,
+        };
+        tap.frame(stamp, f);
+    }
+    tokio::time::sleep(Duration::from_millis(1)).await;
+    let got = drain(&mut tap);
+    assert_eq!(got.len(), 600);
+    assert_eq!(
+        got, expected,
+        "across the clock steps the estimates differ from the unstepped replay"
+    );
+    remote.shutdown.cancel();
+    let stats = task.await.unwrap().unwrap();
+    assert_eq!(stats.clock_steps, 2);
+    assert_eq!(stats.faults, 1, "two error frames are one episode");
+    assert_eq!(stats.outages, 1);
+}
+
+#[tokio::test(flavor = "current_thread", start_paused = true)]
+async fn a_missing_interface_is_waited_for_and_a_non_can_one_refused() {
+    let s = setup(|t| t);
+    let (net, tap) = memory::network("vcan0");
+    tap.set_link(Link::Missing);
+    let (remote, ctl) = control::channel();
+    let task = tokio::spawn(serve(loaded(&s), net, ctl));
+    tokio::time::sleep(Duration::from_secs(5)).await;
+    assert!(tap.opened().is_empty());
+    tap.set_link(Link::Can);
+    tokio::time::sleep(Duration::from_millis(1001)).await;
+    assert_eq!(tap.opened().len(), 1, "opened within a second of appearing");
+    remote.shutdown.cancel();
+    task.await.unwrap().unwrap();
+
+    let (net, tap) = memory::network("vcan0");
+    tap.set_link(Link::NotCan);
+    let (_remote, ctl) = control::channel();
+    let e = serve(loaded(&s), net, ctl).await.unwrap_err();
+    assert!(e.is_permanent());
+    assert!(e.to_string().contains("not a CAN interface"), "{e}");
+}

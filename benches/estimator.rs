@@ -4,7 +4,7 @@
 //! pipeline over a whole log, in frames/s (issue 5).
 
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
-use sideslip::can::{Database, Frame};
+use sideslip::can::{Database, Frame, Timestamp};
 use sideslip::estimator::output_frame::OutputEncoder;
 use sideslip::estimator::{Model, Pipeline, SignalMap};
 use sideslip::sim::{MemorySink, Scenario};
@@ -21,7 +21,7 @@ fn bench(c: &mut Criterion) {
     let mut p = Pipeline::new(model, &map, &db).unwrap();
     let mut out = OutputEncoder::new(&db, "SIDESLIP").unwrap();
     for (t, f) in &sink.frames {
-        p.push(t.0, f);
+        p.push(*t, f);
     }
     // The frames of the last 10 ms, replayed with advancing stamps; one is the IMU frame.
     let last = sink.frames.last().unwrap().0.0;
@@ -43,7 +43,9 @@ fn bench(c: &mut Criterion) {
             let imu = period.iter().find(|(_, f)| f.id().raw() == 0x130).unwrap();
             b.iter(|| {
                 base += 10_000_000;
-                let e = p.push(base + imu.0, &imu.1).expect("reference frame");
+                let e = p
+                    .push(Timestamp(base + imu.0), &imu.1)
+                    .expect("reference frame");
                 out.encode(&e)
             })
         },
@@ -53,7 +55,7 @@ fn bench(c: &mut Criterion) {
             base += 10_000_000;
             let mut n = 0;
             for (dt, f) in &period {
-                if let Some(e) = p.push(base + dt, f) {
+                if let Some(e) = p.push(Timestamp(base + dt), f) {
                     out.encode(&e);
                     n += 1;
                 }
@@ -80,7 +82,7 @@ fn bench(c: &mut Criterion) {
             |p| {
                 let mut n = 0;
                 for (t, f) in &frames {
-                    if let Some(e) = p.push(t.0, f) {
+                    if let Some(e) = p.push(*t, f) {
                         n += out.encode(&e).len();
                     }
                 }

@@ -8,7 +8,8 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use crate::can::candump::{LogReader, format_line, parse_line};
-use crate::can::{CanId, Database, Frame};
+use crate::can::dbc::Raw;
+use crate::can::{CanId, Database, Frame, Timestamp};
 use crate::config_file::parse_toml;
 use crate::daemon::config::{DaemonConfig, Loaded};
 use crate::estimator::model_file::rehash;
@@ -58,7 +59,10 @@ pub fn candump_log(data: &[u8]) {
 }
 
 /// DBC text: compiles or is refused; a compiled database decodes any payload of any
-/// length, and every decoded value of an integer signal is finite.
+/// length. A decoded value is NaN only where it may be: a float signal whose bits are
+/// NaN (0xFF bytes are), or a factor or offset that is not finite; an integer signal or
+/// a float that is a number, scaled by finite factor and offset, is never NaN (it may
+/// overflow to ±inf).
 pub fn dbc_decode(data: &[u8]) {
     let text = String::from_utf8_lossy(data);
     let Ok(db) = Database::parse(&text, "fuzz.dbc") else {
@@ -71,7 +75,17 @@ pub fn dbc_decode(data: &[u8]) {
                 let _ = m.is_active(i, p);
                 let _ = s.choice(raw);
                 let v = s.scale(raw);
-                assert!(!v.is_nan() || !s.factor.is_finite() || !s.offset.is_finite());
+                let scaling_finite = s.factor.is_finite() && s.offset.is_finite();
+                let raw_is_number = match raw {
+                    Raw::Float(x) => !x.is_nan(),
+                    Raw::Unsigned(_) | Raw::Signed(_) => true,
+                };
+                // inf · 0 is the one NaN left: a float raw of ±inf with factor 0.
+                let inf_times_zero =
+                    matches!(raw, Raw::Float(x) if x.is_infinite()) && s.factor == 0.0;
+                if scaling_finite && raw_is_number && !inf_times_zero {
+                    assert!(!v.is_nan(), "{}: raw {raw:?} scaled to NaN", s.name);
+                }
             });
         }
         let _ = m.zeroed();
@@ -98,7 +112,7 @@ pub fn pipeline_frames(data: &[u8]) {
         let id = CanId::standard(u32::from(u16::from_be_bytes([*id_hi, *id_lo]) & 0x7FF))
             .expect("11 bits");
         let frame = Frame::new(id, payload).expect("at most 8 bytes");
-        if let Some(e) = pipeline.push(t_ns, &frame) {
+        if let Some(e) = pipeline.push(Timestamp(t_ns), &frame) {
             assert_eq!(e.status & !status::ALL, 0, "{e:?}");
             assert_eq!(e.valid, e.status & status::INVALIDATING == 0, "{e:?}");
             assert!(!e.valid || e.beta_deg.is_finite(), "{e:?}");
@@ -158,7 +172,7 @@ pub fn model_file(data: &[u8]) {
     if let Ok(mut p) = Pipeline::new(model, &s.config.signals, &s.db) {
         let imu = s.db.message_by_name("IMU").expect("shipped");
         let _ = p.push(
-            1_000_000_000,
+            Timestamp(1_000_000_000),
             &Frame::new(imu.id, &[0; 8]).expect("8 bytes"),
         );
     }

@@ -11,6 +11,7 @@ pub mod config_file;
 pub mod daemon;
 pub mod estimator;
 pub mod eval;
+#[doc(hidden)]
 pub mod fuzzing;
 pub mod maneuver;
 pub mod output;

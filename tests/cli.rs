@@ -370,3 +370,65 @@ fn sideslipd_waits_for_a_missing_interface_and_stops_on_sigterm() {
         "one warning while waiting:\n{err}"
     );
 }
+
+#[test]
+fn sideslipd_refuses_an_interface_that_is_not_can_with_exit_78() {
+    // Waiting cannot help an Ethernet port: exit at once with EX_CONFIG, no retry loop.
+    let d = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string("config/sideslipd.toml").unwrap();
+    let cfg = write(
+        d.path(),
+        "lo.toml",
+        &text.replace("interface = \"vcan0\"", "interface = \"lo\""),
+    );
+    let o = daemon(&["--config", &cfg]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(78), "{err}");
+    assert!(
+        err.contains("lo: not a CAN interface (link type 772"),
+        "{err}"
+    );
+    assert!(!err.contains("retrying"), "{err}");
+}
+
+#[test]
+fn replay_writes_to_standard_output_with_out_dash() {
+    let d = tempfile::tempdir().unwrap();
+    let log = d.path().join("in.log");
+    let o = sim(&[
+        "--maneuver",
+        "step-steer",
+        "--duration",
+        "2",
+        "--log",
+        log.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let file = d.path().join("out.log");
+    let a = tool(&[
+        "replay",
+        "--log",
+        log.to_str().unwrap(),
+        "--out",
+        file.to_str().unwrap(),
+    ]);
+    assert!(a.status.success(), "{}", stderr(&a));
+    let b = tool(&["replay", "--log", log.to_str().unwrap(), "--out", "-"]);
+    assert!(b.status.success(), "{}", stderr(&b));
+    let written = std::fs::read(&file).unwrap();
+    assert_eq!(written.iter().filter(|c| **c == b'\n').count(), 200);
+    assert_eq!(b.stdout, written);
+    assert!(
+        stderr(&b).contains("200 SIDESLIP frames out"),
+        "{}",
+        stderr(&b)
+    );
+    // Identifiers are checked by the argument parser.
+    let c = tool(&["capture", "--interface", "vcan0", "--ids", "0A0,12345"]);
+    assert_eq!(c.status.code(), Some(2));
+    assert!(
+        stderr(&c).contains("`12345`: give 3 hex digits (standard) or 8 (extended)"),
+        "{}",
+        stderr(&c)
+    );
+}

@@ -220,7 +220,11 @@ async fn sighup_reloads_new_ids_and_keeps_state_and_counter_and_sigterm_stops() 
         .collect();
     feed(&tap, &moved, start, t0).await;
     let second = drain(&mut tap);
-    assert_eq!(second.len(), 300, "estimates did not continue on the new ID");
+    assert_eq!(
+        second.len(),
+        300,
+        "estimates did not continue on the new ID"
+    );
     let d: Vec<Decoded> = second.iter().map(|f| decode(&db, f)).collect();
     assert_eq!(
         d[0].counter,
@@ -233,7 +237,11 @@ async fn sighup_reloads_new_ids_and_keeps_state_and_counter_and_sigterm_stops() 
         (59..=61).contains(&first_valid),
         "VALID after {first_valid} frames"
     );
-    assert!(d[..first_valid].iter().all(|x| x.status & status::STALE != 0));
+    assert!(
+        d[..first_valid]
+            .iter()
+            .all(|x| x.status & status::STALE != 0)
+    );
 
     // Only the log level changes: the pipeline keeps its state, VALID never drops.
     let cfg = std::fs::read_to_string(&s.config).unwrap();
@@ -280,11 +288,16 @@ async fn sighup_reloads_new_ids_and_keeps_state_and_counter_and_sigterm_stops() 
     assert_eq!(reloads.borrow().rejected, 1);
 
     unsafe { libc::kill(pid, libc::SIGTERM) };
-    let stats = tokio::time::timeout(Duration::from_secs(5), task)
-        .await
-        .expect("SIGTERM stops the loop")
-        .unwrap()
-        .unwrap();
+    // Waited for in real time: the paused clock would run a timeout out at once.
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    while !task.is_finished() {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "SIGTERM did not stop the loop"
+        );
+        tokio::task::yield_now().await;
+    }
+    let stats = task.await.unwrap().unwrap();
     assert_eq!(stats.reloads.applied, 2);
     assert_eq!(stats.estimates, stats.sent);
     drop(s.dir);
@@ -314,22 +327,40 @@ async fn a_silent_input_is_stale_within_its_timeout_and_a_dropout_re_settles() {
     feed(&tap, &cut, Instant::now(), t0).await;
     let out: Vec<Decoded> = drain(&mut tap).iter().map(|f| decode(&db, f)).collect();
     let ms = |t: i64| (t - t0) as f64 * 1e-6;
-    let imu: Vec<f64> = input.iter().filter(|(_, f)| f.id().raw() == IMU).map(|(t, _)| ms(*t)).collect();
+    let imu: Vec<f64> = input
+        .iter()
+        .filter(|(_, f)| f.id().raw() == IMU)
+        .map(|(t, _)| ms(*t))
+        .collect();
     assert_eq!(out.len(), imu.len());
     let first_after = |t_ms: f64| imu.iter().position(|t| *t > t_ms).unwrap();
     let last_before = |id: u32, t_ms: f64| {
-        cut.iter().filter(|(t, f)| f.id().raw() == id && ms(*t) < t_ms).map(|(t, _)| ms(*t)).last().unwrap()
+        cut.iter()
+            .filter(|(t, f)| f.id().raw() == id && ms(*t) < t_ms)
+            .map(|(t, _)| ms(*t))
+            .last()
+            .unwrap()
     };
     let first_from = |id: u32, t_ms: f64| {
-        cut.iter().find(|(t, f)| f.id().raw() == id && ms(*t) >= t_ms).map(|(t, _)| ms(*t)).unwrap()
+        cut.iter()
+            .find(|(t, f)| f.id().raw() == id && ms(*t) >= t_ms)
+            .map(|(t, _)| ms(*t))
+            .unwrap()
     };
     for (id, from, to) in [(INVERTER_RR, 3000.0, 3500.0), (WHEELS, 5000.0, 5200.0)] {
         let (last, back) = (last_before(id, from), first_from(id, to));
-        let before = first_after(last) ;
+        let before = first_after(last);
         assert!(out[before - 1].valid, "{id:#x}: not VALID before the gap");
         // Stale at the first estimate more than the 50 ms timeout after the last frame.
-        let stale = (before..).find(|&k| out[k].status & status::STALE != 0).unwrap();
-        assert_eq!(stale, first_after(last + 50.0), "{id:#x}: stale at {} ms", imu[stale]);
+        let stale = (before..)
+            .find(|&k| out[k].status & status::STALE != 0)
+            .unwrap();
+        assert_eq!(
+            stale,
+            first_after(last + 50.0),
+            "{id:#x}: stale at {} ms",
+            imu[stale]
+        );
         // The derivative re-seeds at the signal's return and settles 2τ = 0.6 s later
         // (300 ms filters): VALID only then, not with a slope taken across the gap.
         let valid = (stale..).find(|&k| out[k].valid).unwrap();

@@ -6,7 +6,8 @@ use std::process::Command;
 
 use sideslip::can::candump::{LogReader, LogWriter};
 use sideslip::can::e2e::Protection;
-use sideslip::can::{Database, Frame};
+use sideslip::can::{Database, Frame, Timestamp};
+use sideslip::estimator::output_frame::OutputEncoder;
 use sideslip::estimator::pipeline::status;
 use sideslip::estimator::{Model, Pipeline, SignalMap};
 use sideslip::eval;
@@ -38,18 +39,26 @@ fn small_config() -> TrainConfig {
 }
 
 #[test]
-fn a_short_training_run_is_bit_identical_across_runs() {
+fn a_short_training_run_is_bit_identical_on_any_number_of_threads() {
     let cfg = small_config();
-    let run = || {
-        let d = simulate_dataset(&cfg, &VehicleParams::default_sedan(), &db()).unwrap();
-        ensemble::train(&cfg, &d, "test", |_, _, _, _| {})
+    let d = simulate_dataset(&cfg, &VehicleParams::default_sedan(), &db()).unwrap();
+    let run = |threads: usize| {
+        sideslip::train::lm::set_threads(threads);
+        let m = ensemble::train(&cfg, &d, "test", |_, _, _, _| {})
             .unwrap()
             .model
-            .to_json()
+            .to_json();
+        sideslip::train::lm::set_threads(0);
+        m
     };
-    let (a, b) = (run(), run());
-    assert!(a.len() > 1000);
-    assert_eq!(a, b, "two training runs differ");
+    let one = run(1);
+    assert!(one.len() > 1000);
+    for threads in [2, 3, 7, 16] {
+        assert_eq!(run(threads), one, "{threads} threads differ from 1");
+    }
+    // And the data: two simulations of the same drives are identical.
+    let again = simulate_dataset(&cfg, &VehicleParams::default_sedan(), &db()).unwrap();
+    assert_eq!(again, d);
 }
 
 #[test]
@@ -117,9 +126,11 @@ fn replay_reproduces_the_pipeline_byte_for_byte() {
     };
     let (a, b) = (replay("a.log"), replay("b.log"));
     assert_eq!(a, b);
-    // The same frames through the library pipeline give the same estimates.
+    // The same frames through the library pipeline, encoded by the output encoder, give
+    // the same frames: every byte (BETA, BETA_SIGMA, VALID, STATUS, COUNTER, CRC).
     let db = db();
     let mut p = Pipeline::new(shipped(), &map(), &db).unwrap();
+    let mut encoder = OutputEncoder::new(&db, "SIDESLIP").unwrap();
     let beta = db
         .message_by_name("SIDESLIP")
         .unwrap()
@@ -129,7 +140,7 @@ fn replay_reproduces_the_pipeline_byte_for_byte() {
     let mut r = LogReader::new(a.as_bytes(), "a.log");
     let mut n = 0;
     for (t, f) in &input {
-        if let Some(e) = p.push(*t, f) {
+        if let Some(e) = p.push(Timestamp(*t), f) {
             let out = r
                 .next_frame()
                 .unwrap()
@@ -138,6 +149,8 @@ fn replay_reproduces_the_pipeline_byte_for_byte() {
                 out.timestamp.0, *t,
                 "stamped with the reference frame's time"
             );
+            assert_eq!(out.frame, encoder.encode(&e), "output frame {n} differs");
+            assert_eq!(out.interface, "vcan0");
             let decoded = beta.decode(out.frame.data()).unwrap();
             assert!(
                 (decoded - e.beta_deg).abs() <= 0.0025 + 1e-9,
@@ -169,7 +182,7 @@ fn stale_out_of_domain_and_corrupt_inputs_are_flagged() {
     let input = frames("single-lane-change", 4.0);
     let mut last = None;
     for (t, f) in &input[..input.len() / 2] {
-        if let Some(e) = p.push(*t, f) {
+        if let Some(e) = p.push(Timestamp(*t), f) {
             last = Some(e);
         }
     }
@@ -179,7 +192,7 @@ fn stale_out_of_domain_and_corrupt_inputs_are_flagged() {
     // Wheel speeds silenced: stale within their 50 ms timeout, VALID cleared.
     let mut statuses = Vec::new();
     for (t, f) in rest.iter().filter(|(_, f)| f.id().raw() != 0x0A0).take(60) {
-        if let Some(e) = p.push(*t, f) {
+        if let Some(e) = p.push(Timestamp(*t), f) {
             statuses.push((*t, e));
         }
     }
@@ -205,7 +218,7 @@ fn stale_out_of_domain_and_corrupt_inputs_are_flagged() {
         } else {
             *f
         };
-        if let Some(e) = p.push(*t, &f)
+        if let Some(e) = p.push(Timestamp(*t), &f)
             && e.status & status::OUT_OF_DOMAIN != 0
         {
             assert!(!e.valid && e.beta_deg.is_finite());
@@ -224,7 +237,7 @@ fn stale_out_of_domain_and_corrupt_inputs_are_flagged() {
             d[2] ^= 0x10;
             f = Frame::new(f.id(), &d).unwrap();
         }
-        if let Some(e) = p.push(*t, &f)
+        if let Some(e) = p.push(Timestamp(*t), &f)
             && e.status & status::INTEGRITY != 0
         {
             integrity += 1;
@@ -317,7 +330,7 @@ fn values_that_overflow_after_scaling_are_dropped_counted_and_flagged() {
         } else {
             *f
         };
-        if let Some(e) = p.push(*t, &f) {
+        if let Some(e) = p.push(Timestamp(*t), &f) {
             assert!(e.beta_deg.is_finite(), "{e:?}");
             // INTEGRITY flags the estimate; the last good AX is held meanwhile.
             flagged += usize::from(e.status & status::INTEGRITY != 0);

@@ -1,14 +1,14 @@
-//! Replays the fuzz corpora (fuzz/corpus/<target>/, kept minimised by fuzz/run.sh)
-//! and the inputs of past crashes (fuzz/regressions/<target>/) through the fuzz
-//! targets' bodies in src/fuzzing.rs, so `cargo test` catches a regression that the
-//! fuzzers once reached, without a fuzzer installed.
+//! Replays the fuzz seeds (fuzz/seeds/<target>/), corpora (fuzz/corpus/<target>/, kept
+//! minimised by fuzz/run.sh) and the inputs of past crashes (fuzz/regressions/<target>/)
+//! through the fuzz targets' bodies in src/fuzzing.rs, so `cargo test` catches a
+//! regression that the fuzzers once reached, without a fuzzer installed.
 
 use std::path::Path;
 
 fn replay(target: &str, body: fn(&[u8])) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz");
     let mut n = 0;
-    for dir in ["corpus", "regressions"] {
+    for dir in ["seeds", "corpus", "regressions"] {
         let Ok(entries) = std::fs::read_dir(root.join(dir).join(target)) else {
             continue;
         };
@@ -32,6 +32,44 @@ fn candump_log() {
 #[test]
 fn dbc_decode() {
     replay("dbc_decode", sideslip::fuzzing::dbc_decode);
+}
+
+/// What the dbc_decode inputs reach, counted (the README quotes it): DBCs that compile,
+/// with float signals, multiplexed signals, extended IDs; and float payloads that decode
+/// to NaN, which the target's check must allow.
+#[test]
+fn dbc_decode_inputs_reach_floats_multiplexing_and_extended_ids() {
+    use sideslip::can::dbc::{Mux, ValueKind};
+    use sideslip::can::{CanId, Database};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz");
+    let (mut compiled, mut floats, mut muxed, mut extended, mut nan) = (0, 0, 0, 0, 0);
+    for dir in ["seeds", "corpus"] {
+        for entry in std::fs::read_dir(root.join(dir).join("dbc_decode")).unwrap() {
+            let data = std::fs::read(entry.unwrap().path()).unwrap();
+            let Ok(db) = Database::parse(&String::from_utf8_lossy(&data), "x.dbc") else {
+                continue;
+            };
+            compiled += 1;
+            let ms = db.messages();
+            let sig = |f: &dyn Fn(&sideslip::can::Signal) -> bool| {
+                ms.iter().any(|m| m.signals.iter().any(|s| f(s)))
+            };
+            floats += usize::from(sig(&|s| {
+                matches!(s.kind, ValueKind::Float32 | ValueKind::Float64)
+            }));
+            muxed += usize::from(sig(&|s| matches!(s.mux, Mux::When { .. })));
+            extended += usize::from(ms.iter().any(|m| matches!(m.id, CanId::Extended(_))));
+            for m in ms {
+                m.decode_each(&[0xFF; 64], |_, s, raw| {
+                    nan += usize::from(s.scale(raw).is_nan());
+                });
+            }
+        }
+    }
+    eprintln!(
+        "dbc_decode: {compiled} DBCs compile; {floats} with float signals, {muxed} with multiplexed signals, {extended} with extended IDs; {nan} NaN decodes of 0xFF payloads"
+    );
+    assert!(floats >= 3 && muxed >= 3 && extended >= 3 && nan >= 1);
 }
 
 #[test]

@@ -120,13 +120,13 @@ fn linear_steady_state_matches_the_bicycle_closed_form() {
             100.0 * e_beta
         );
         assert!(
-            e_yaw < 0.02,
+            e_yaw < 0.0002,
             "yaw rate {} vs {}",
             last.yaw_rate_dps,
             yaw.to_degrees()
         );
         assert!(
-            e_beta < 0.02,
+            e_beta < 0.001,
             "beta {} vs {}",
             last.beta_deg,
             beta.to_degrees()

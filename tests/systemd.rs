@@ -60,10 +60,10 @@ fn assert_verifies_clean(dir: &Path) {
 }
 
 #[test]
-fn unit_rates_at_most_1_5_and_verifies_clean() {
+fn unit_rates_0_9_safe_and_verifies_clean() {
     let dir = unit_dir(false);
     let score = rating(dir.path());
-    assert!(score <= 1.5, "{score}");
+    assert_eq!(score, 0.9, "the README quotes 0.9 SAFE");
     assert_verifies_clean(dir.path());
 }
 
@@ -71,7 +71,10 @@ fn unit_rates_at_most_1_5_and_verifies_clean() {
 fn metrics_drop_in_opens_loopback_only_and_keeps_the_rating() {
     let dir = unit_dir(true);
     let score = rating(dir.path());
-    assert!(score <= 1.5, "{score}");
+    assert_eq!(
+        score, 1.2,
+        "the README quotes 1.2 OK with the metrics drop-in"
+    );
     let (_, text) = analyze(dir.path(), &["security", "--offline=true"]);
     assert!(
         text.contains("allow list with only localhost entries"),

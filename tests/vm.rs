@@ -223,6 +223,10 @@ fn daemon_estimates_live_reloads_safely_and_its_output_replays_exactly() {
         text.contains("reload rejected; keeping the running config"),
         "{text}"
     );
+    assert!(
+        text.contains("bus reopened with the new filters"),
+        "the reload that moved the IMU did not reopen the bus:\n{text}"
+    );
     assert!(text.contains("stats"), "no stats line:\n{text}");
     // Resources over the 8 s run at the real rate, measured in the TCG guest (an
     // emulated CPU, several times slower than the host's).
@@ -284,23 +288,32 @@ fn daemon_estimates_live_reloads_safely_and_its_output_replays_exactly() {
     );
     assert!(!latency.is_empty(), "no latency in the stats lines");
     let mut inputs = 0;
+    let mut moved_imu = 0;
     let mut captured = Vec::new();
     let mut r = LogReader::open(&bus).unwrap();
     while let Some(f) = r.next_frame().unwrap() {
-        if f.frame.id().raw() == 0x2B0 {
-            captured.push(f.frame.data().to_vec());
-        } else {
-            inputs += 1;
+        match f.frame.id().raw() {
+            0x2B0 => captured.push(f.frame.data().to_vec()),
+            0x131 => {
+                moved_imu += 1;
+                inputs += 1
+            }
+            _ => inputs += 1,
         }
     }
-    // 8 s single lane change + 3 s step steer: IMU frames at 5 ms + k·10 ms; the other
-    // messages also at t = 0 and the wheel speeds at the end instant too.
+    // 8 s single lane change + 3 s step steer, and 3 s more after the reload that moved
+    // the IMU: IMU frames at 5 ms + k·10 ms; the other messages also at t = 0 and the
+    // wheel speeds at the end instant too.
+    assert_eq!(moved_imu, 300);
     assert_eq!(
         captured.len(),
-        800 + 300,
-        "one SIDESLIP frame per IMU frame"
+        800 + 300 + 300,
+        "one SIDESLIP frame per IMU frame, also on the IMU's new ID"
     );
-    assert_eq!(inputs, 4001 + 1501);
+    assert_eq!(inputs, 4001 + 1501 + 1501);
+    // Up to the reload the bus log replays with the shipped DBC; after it the IMU is at
+    // 0x131, which the shipped DBC does not map.
+    let captured = &captured[..1100];
     // The same input frames through `sideslip replay`: the same payloads, byte for byte.
     let replayed = out.join("replayed.log");
     let o = Command::new(env!("CARGO_BIN_EXE_sideslip"))
@@ -354,7 +367,16 @@ fn daemon_estimates_live_reloads_safely_and_its_output_replays_exactly() {
         .lines()
         .map(|l| l.split_whitespace().map(|v| v.parse().unwrap()).collect())
         .collect();
-    assert_eq!(rows.len(), captured.len());
+    // (check_e2e.py above checked the COUNTER of all 1,400: it goes on across the
+    // reload that rebuilt the pipeline.)
+    assert_eq!(rows.len(), 1400);
+    let after_reload = &rows[1100..];
+    let first_valid = after_reload
+        .iter()
+        .position(|r| r[2] == 1.0)
+        .expect("VALID after the reload");
+    eprintln!("after the reload that moved the IMU: first VALID at #{first_valid} of 300");
+    assert!(after_reload[first_valid..].iter().all(|r| r[2] == 1.0));
     let betas: Vec<f64> = rows[..800].iter().map(|r| r[0]).collect();
     let valid = rows[..800].iter().filter(|r| r[2] == 1.0).count();
     let (live, n) = live_rmse(&betas, &out.join("truth.csv"));
@@ -535,12 +557,14 @@ fn daemon_survives_bus_trouble_silenced_and_corrupt_inputs_and_a_flood() {
     let imu = all[e..f].iter().filter(|(_, id, _)| *id == 0x130).count();
     let outs = out_frames(e..f).len();
     eprintln!("10x burst: {imu} IMU frames, {outs} estimates");
+    // The guest's emulated CPU is the limit here (5,000 frames/s into one TCG core),
+    // not the daemon: the bound is 85 %, and the README quotes it with what was measured.
     assert!(
-        imu >= 450 && outs as f64 >= 0.95 * imu as f64,
-        "{imu} IMU, {outs} out"
+        imu == 500 && outs as f64 >= 0.85 * imu as f64,
+        "10x burst: {imu} IMU frames, {outs} estimates"
     );
     // F: the receive stamps stepped back 1 h and forward 2 h: the daemon re-bases its
-    // clock, and the estimates go on VALID within a second (100 IMU periods).
+    // clock, and every estimate after each step is VALID.
     let (back_step, fwd_step, f_end) = (marker(7), marker(8), marker(9));
     for (what, range) in [("back", back_step..fwd_step), ("forward", fwd_step..f_end)] {
         let outs = out_frames(range);
@@ -558,7 +582,11 @@ fn daemon_survives_bus_trouble_silenced_and_corrupt_inputs_and_a_flood() {
             "clock stepped {what}: {} estimates, first VALID is #{k}, {invalid} not VALID",
             outs.len()
         );
-        assert!(k < 100, "first VALID only at #{k} after the step {what}");
+        assert_eq!(
+            (k, invalid),
+            (0, 0),
+            "after the step {what}: first VALID #{k}, {invalid} not VALID"
+        );
     }
     let stopped = text
         .lines()
@@ -572,8 +600,21 @@ fn daemon_survives_bus_trouble_silenced_and_corrupt_inputs_and_a_flood() {
         .unwrap_or_else(|| panic!("no clock_steps in {stopped}"));
     assert!(steps >= 2, "clock_steps={steps}: both steps must be seen");
     eprintln!("{stopped}");
-    // Unrelated IDs never reach the daemon (kernel filters); flood frames that hit a
-    // mapped ID with a wrong length or CRC, and phase B's corrupt CRCs, are counted.
+    // Unrelated IDs never reach the daemon (kernel filters: the markers, the flood's
+    // other IDs): only the five inputs are in its per-ID counts, none ignored. Flood
+    // frames that hit a mapped ID with a wrong length or CRC, and phase B's corrupt
+    // CRCs, are counted.
+    let per_id = stopped
+        .split(" frames=")
+        .nth(1)
+        .expect("per-ID counts in the stopped line");
+    let ids: Vec<&str> = per_id
+        .split_whitespace()
+        .take_while(|e| !e.contains('='))
+        .map(|e| e.split(':').next().unwrap())
+        .collect();
+    assert_eq!(ids, ["0A0", "0C0", "130", "1A1", "1A2"], "{stopped}");
+    assert!(stopped.contains(" ignored=0 "), "{stopped}");
     for field in ["wrong_length=", "crc_errors="] {
         let n: u64 = stopped
             .split(field)

@@ -84,6 +84,9 @@ enum Command {
         /// Override seed.
         #[arg(long)]
         seed: Option<u64>,
+        /// Worker threads (default: one per core; the model is the same for any count).
+        #[arg(long)]
+        threads: Option<usize>,
         /// Model file to write.
         #[arg(long)]
         out: PathBuf,
@@ -167,6 +170,7 @@ fn run(args: Args) -> anyhow::Result<()> {
             hidden,
             nets,
             seed,
+            threads,
             out,
         } => {
             let bar = ProgressBar::new(0);
@@ -181,6 +185,7 @@ fn run(args: Args) -> anyhow::Result<()> {
                 hidden,
                 nets,
                 seed,
+                threads,
             };
             let report = train::train(&config, data.as_deref(), &overrides, |p| {
                 bar.set_length((p.nets * p.max_epochs) as u64);
@@ -300,7 +305,7 @@ fn run(args: Args) -> anyhow::Result<()> {
                 }
             };
             out.flush().context("cannot write output")?;
-            eprintln!("{stats}");
+            eprintln!("{}", stats.summary(&dbc));
         }
     }
     Ok(())

@@ -163,7 +163,10 @@ mod tests {
                 p.seal(&m, &mut data, c);
                 let check = p.check(&m, &data, &mut last);
                 assert!(!check.crc_error, "{bits} bits, counter {c}");
-                assert!(!check.counter_error, "{bits} bits: {c} follows the previous");
+                assert!(
+                    !check.counter_error,
+                    "{bits} bits: {c} follows the previous"
+                );
                 assert_eq!(last, Some(c & max));
             }
             // A skipped value is an error, also across the wrap.

@@ -202,6 +202,21 @@ mod tests {
         let local = format!("metrics_listen = \"[::1]:9464\"\n{text}");
         std::fs::write(&p, local).unwrap();
         assert!(Loaded::load(&p).is_ok());
+        // An output message longer than a classic frame is refused, not sent broken.
+        let dbc = std::fs::read_to_string(root.join("dbc/sideslip.dbc"))
+            .unwrap()
+            .replace("BO_ 688 SIDESLIP: 8", "BO_ 688 SIDESLIP: 12");
+        std::fs::write(dir.path().join("fd.dbc"), dbc).unwrap();
+        let fd = text.replace(
+            "dbc = \"dbc/sideslip.dbc\"",
+            &format!("dbc = {:?}", dir.path().join("fd.dbc")),
+        );
+        std::fs::write(&p, fd).unwrap();
+        let all = Loaded::load(&p).unwrap_err().join("\n");
+        assert!(
+            all.contains("output message SIDESLIP is 12 bytes: expected at most 8"),
+            "{all}"
+        );
         std::fs::write(&p, format!("{text}\nsurprise = 1\n")).unwrap();
         let all = Loaded::load(&p).unwrap_err().join("\n");
         assert!(all.contains("unknown field `surprise`"), "{all}");

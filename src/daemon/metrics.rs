@@ -63,8 +63,10 @@ impl Metrics {
             counter!("sideslipd_bus_fault_episodes_total").absolute(stats.faults);
             counter!("sideslipd_interface_outages_total").absolute(stats.outages);
             counter!("sideslipd_clock_steps_total").absolute(stats.clock_steps);
-            counter!("sideslipd_reloads_total", "result" => "applied").absolute(stats.reloads.applied);
-            counter!("sideslipd_reloads_total", "result" => "rejected").absolute(stats.reloads.rejected);
+            counter!("sideslipd_reloads_total", "result" => "applied")
+                .absolute(stats.reloads.applied);
+            counter!("sideslipd_reloads_total", "result" => "rejected")
+                .absolute(stats.reloads.rejected);
             for (why, n) in [
                 ("ignored", inputs.ignored),
                 ("wrong_length", inputs.wrong_length),

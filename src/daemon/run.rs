@@ -140,10 +140,8 @@ pub async fn run<C: Connect>(
                 let l = latency.take();
                 let c = s.step.pipeline().stage().assembler().counts();
                 let st = &s.stats;
-                let mut per_id: Vec<String> = st.frames.iter().map(|(id, n)| format!("{id}:{n}")).collect();
-                per_id.sort();
                 tracing::info!(
-                    frames = %per_id.join(" "), estimates = st.estimates, valid = st.valid,
+                    frames = %per_id(st), estimates = st.estimates, valid = st.valid,
                     sent = st.sent, unsent = st.unsent, ignored = c.ignored, wrong_length = c.wrong_length,
                     crc_errors = c.crc_errors, counter_errors = c.counter_errors, not_finite = c.not_finite,
                     latency_p50_us = l.p50, latency_p99_us = l.p99, clock_steps = st.clock_steps, "stats"
@@ -207,6 +205,7 @@ pub async fn run<C: Connect>(
     let c = s.step.pipeline().stage().assembler().counts();
     let st = &s.stats;
     tracing::info!(
+        frames = %per_id(st),
         estimates = st.estimates,
         valid = st.valid,
         sent = st.sent,
@@ -263,6 +262,16 @@ impl<C: Connect> State<C> {
         self.stats.reloads.kept_state += u64::from(keep);
         tracing::info!(path = %self.loaded.path.display(), model = %self.loaded.config.model.display(), pipeline_kept = keep, "reloaded");
     }
+}
+
+/// Frames per ID, `ID:count` sorted by ID.
+fn per_id(stats: &RunStats) -> String {
+    let mut v: Vec<(CanId, u64)> = stats.frames.iter().map(|(id, n)| (*id, *n)).collect();
+    v.sort();
+    v.iter()
+        .map(|(id, n)| format!("{id}:{n}"))
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 /// The metrics endpoint if the config asks for one; a port that cannot be bound is

@@ -75,13 +75,13 @@ pub struct Percentiles {
 }
 
 /// Reference frame in → output frame handed to the bus, µs, since the last stats line:
-/// a DDSketch (metrics-util's `Summary`: 0.1 % relative error, at most 4,096 buckets of
+/// a DDSketch (metrics-util's `Summary`: 0.5 % relative error, at most 4,096 buckets of
 /// 8 bytes), so memory stays bounded when no stats line ever drains it.
 pub struct Latency(Summary);
 
 impl Default for Latency {
     fn default() -> Self {
-        Latency(Summary::new(0.001, 4096, 1e-3))
+        Latency(Summary::new(0.005, 4096, 1e-3))
     }
 }
 
@@ -122,19 +122,25 @@ mod tests {
         let mut l = Latency::default();
         // Two million samples spread over twelve decades (1 ns to 1000 s, in µs).
         let mut values: Vec<f64> = (0..2_000_000u32)
-            .map(|i| 1e-3 * 10f64.powf(12.0 * f64::from(i.wrapping_mul(2_654_435_761) % 1_000_000) / 1e6))
+            .map(|i| {
+                1e-3 * 10f64.powf(12.0 * f64::from(i.wrapping_mul(2_654_435_761) % 1_000_000) / 1e6)
+            })
             .collect();
         for v in &values {
             l.record(*v);
         }
-        assert!(l.size_bytes() <= 4096 * 8 + 1024, "{} bytes", l.size_bytes());
+        assert!(
+            l.size_bytes() <= 4096 * 8 + 1024,
+            "{} bytes",
+            l.size_bytes()
+        );
         values.sort_by(f64::total_cmp);
         let truth = |q: f64| values[((values.len() - 1) as f64 * q).round() as usize];
         let p = l.take();
         assert_eq!(p.count, 2_000_000);
         for (got, q) in [(p.p50, 0.5), (p.p99, 0.99)] {
             let rel = (got / truth(q) - 1.0).abs();
-            assert!(rel < 0.0015, "q {q}: {got} vs {} ({rel:.2e})", truth(q));
+            assert!(rel < 0.006, "q {q}: {got} vs {} ({rel:.2e})", truth(q));
         }
         assert_eq!(l.take().count, 0);
     }

@@ -52,8 +52,18 @@ struct Slot {
     message: Message,
     protection: Option<Protection>,
     last_counter: Option<u64>,
-    /// (signal index, quantity, factor, offset)
-    fields: Vec<(usize, Quantity, f64, f64)>,
+    fields: Vec<Field>,
+}
+
+/// One mapped signal of a message.
+#[derive(Copy, Clone, Debug)]
+struct Field {
+    /// Signal index in the message.
+    signal: usize,
+    quantity: Quantity,
+    /// SI value = physical × factor + offset.
+    factor: f64,
+    offset: f64,
 }
 
 /// Latest values of every quantity.
@@ -95,7 +105,12 @@ impl Assembler {
                     slots.last_mut().expect("just pushed")
                 }
             };
-            slot.fields.push((idx, q, src.factor, src.offset));
+            slot.fields.push(Field {
+                signal: idx,
+                quantity: q,
+                factor: src.factor,
+                offset: src.offset,
+            });
         }
         let reference = db
             .message_by_name(&map.reference)
@@ -167,7 +182,13 @@ impl Assembler {
         }
         self.counts.accepted += 1;
         let mut updated = 0u16;
-        for &(idx, q, factor, offset) in &slot.fields {
+        for &Field {
+            signal: idx,
+            quantity: q,
+            factor,
+            offset,
+        } in &slot.fields
+        {
             let sig = &slot.message.signals[idx];
             match sig.decode(data).map(|v| v * factor + offset) {
                 Some(v) if v.is_finite() => {

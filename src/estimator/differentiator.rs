@@ -179,40 +179,63 @@ mod tests {
         (gain, lag, (sum2 / 19_499.0).sqrt())
     }
 
+    /// The figures the README quotes (gain, phase lag in degrees, noise gain /s, at
+    /// 0.5, 1 and 2 Hz), held to their last quoted digit.
     #[test]
     fn phase_lag_and_noise_gain_on_a_noisy_sine() {
         let filtered = DifferentiatorSpec::FilteredDifference { tau_s: 0.03 };
         // L must bound |f''|: 1.5 × (2π·2 Hz)² for a unit sine up to 2 Hz.
         let levant = DifferentiatorSpec::Levant { lipschitz: 240.0 };
-        for (name, spec) in [
-            ("filtered difference tau 30 ms", filtered),
-            ("Levant L 240", levant),
-        ] {
-            for f in [0.5, 1.0, 2.0] {
+        // The slow filter the shipped model uses on quantised/noisy signals.
+        let slow = DifferentiatorSpec::FilteredDifference { tau_s: 0.3 };
+        type Quoted = [(f64, f64, f64); 3];
+        let table: [(&str, DifferentiatorSpec, Quoted); 3] = [
+            (
+                "filtered difference tau 30 ms",
+                filtered,
+                [(0.99, 6.3, 26.8), (0.98, 12.4, 26.7), (0.92, 23.8, 26.7)],
+            ),
+            (
+                "Levant L 240",
+                levant,
+                [(1.0, 1.3, 4.5), (1.0, 2.7, 4.5), (1.0, 5.1, 4.5)],
+            ),
+            (
+                "filtered difference tau 300 ms",
+                slow,
+                [(0.72, 44.0, 3.3), (0.46, 62.0, 3.3), (0.25, 75.0, 3.2)],
+            ),
+        ];
+        for (name, spec, quoted) in table {
+            for (f, (q_gain, q_lag, q_noise)) in [0.5, 1.0, 2.0].into_iter().zip(quoted) {
                 let (gain, lag, noise_gain) = characterise(spec, f, 0.01);
                 eprintln!(
                     "{name}: {f} Hz: gain {gain:.3}, phase lag {lag:.1} deg; noise gain {noise_gain:.1} /s"
                 );
-                assert!((0.85..1.1).contains(&gain), "{name} at {f} Hz: gain {gain}");
-                assert!(lag > -2.0 && lag < 25.0, "{name} at {f} Hz: lag {lag}");
-                // A raw difference quotient amplifies white noise by sqrt(2)/dt = 141 /s.
-                assert!(noise_gain < 60.0, "{name}: noise gain {noise_gain}");
+                // Lags quoted to 0.1° (the slow filter's to 1°), gains to 0.01.
+                let lag_tol = if q_lag >= 40.0 { 0.6 } else { 0.06 };
+                assert!(
+                    (gain - q_gain).abs() <= 0.006,
+                    "{name} at {f} Hz: gain {gain}"
+                );
+                assert!(
+                    (lag - q_lag).abs() <= lag_tol,
+                    "{name} at {f} Hz: lag {lag}"
+                );
+                assert!(
+                    (noise_gain - q_noise).abs() <= 0.11,
+                    "{name} at {f} Hz: noise gain {noise_gain}"
+                );
             }
         }
-        // The slow filter the shipped model uses on quantised/noisy signals: much less
-        // noise, much more lag (printed for the README; its first-order lag is known).
-        let slow = DifferentiatorSpec::FilteredDifference { tau_s: 0.3 };
+        // The slow filter's lag is its first-order lag atan(ωτ).
         for f in [0.5, 1.0, 2.0] {
-            let (gain, lag, noise_gain) = characterise(slow, f, 0.01);
-            eprintln!(
-                "filtered difference tau 300 ms: {f} Hz: gain {gain:.3}, phase lag {lag:.1} deg; noise gain {noise_gain:.1} /s"
-            );
             let w = 2.0 * std::f64::consts::PI * f * 0.3;
+            let (_, lag, _) = characterise(slow, f, 0.01);
             assert!(
-                (lag - w.atan().to_degrees()).abs() < 4.0,
+                (lag - w.atan().to_degrees()).abs() < 2.0,
                 "lag {lag} at {f} Hz"
             );
-            assert!(noise_gain < 5.0, "noise gain {noise_gain}");
         }
     }
 

@@ -51,8 +51,8 @@ impl FrameStep {
         frame: &Frame,
     ) -> Option<Output> {
         let t = match stamps {
-            Stamps::Live => self.clock.map(stamp.0 - stamp.0.rem_euclid(1000), received),
-            Stamps::Recorded => stamp.0,
+            Stamps::Live => Timestamp(self.clock.map(stamp.0 - stamp.0.rem_euclid(1000), received)),
+            Stamps::Recorded => stamp,
         };
         let estimate = self.pipeline.push(t, frame)?;
         Some(Output {

@@ -179,7 +179,8 @@ fn hash_of(value: &serde_json::Value) -> String {
 
 /// Sets the `sha256` field of JSON object text to the hash of the rest, so a test or
 /// fuzzer can edit a model file and reach the checks behind the hash; `None` if the
-/// text is not a JSON object.
+/// text is not a JSON object. Not part of the API: a model's hash is made by `save`.
+#[doc(hidden)]
 pub fn rehash(text: &str) -> Option<String> {
     let mut v: serde_json::Value = serde_json::from_str(text).ok()?;
     let obj = v.as_object_mut()?;

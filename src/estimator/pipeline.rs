@@ -3,7 +3,7 @@
 //! `sideslip eval` and the daemon all run this code; time comes only from the frames'
 //! timestamps, so a replay is bit-for-bit reproducible.
 
-use crate::can::{Database, Frame};
+use crate::can::{Database, Frame, Timestamp};
 
 use super::assembler::{Assembler, InputFlags};
 use super::features::{Channel, FeatureBuilder, InputSpec};
@@ -44,8 +44,8 @@ pub enum PipelineError {
 /// A reference frame arrived: the features are ready.
 #[derive(Copy, Clone, Debug, PartialEq)]
 pub struct Tick {
-    /// Its timestamp, ns.
-    pub t_ns: i64,
+    /// Its timestamp.
+    pub t: Timestamp,
     /// Some input's quantity is stale, or a derivative has not converged since a gap.
     pub stale: bool,
     /// Integrity flags since the previous tick.
@@ -79,7 +79,8 @@ impl FeatureStage {
     }
 
     /// Takes one frame; at a reference frame, computes the features and returns a tick.
-    pub fn push(&mut self, t_ns: i64, frame: &Frame) -> Option<Tick> {
+    pub fn push(&mut self, t: Timestamp, frame: &Frame) -> Option<Tick> {
+        let t_ns = t.0;
         let accepted = self.assembler.accept(t_ns, frame);
         self.builder.on_frame(t_ns, &accepted, &self.assembler);
         if !accepted.reference {
@@ -87,7 +88,7 @@ impl FeatureStage {
         }
         self.builder.features(&self.assembler, &mut self.features);
         Some(Tick {
-            t_ns,
+            t,
             stale: self.assembler.stale(t_ns) & self.needed != 0 || self.builder.settling(),
             flags: self.assembler.take_flags(),
         })
@@ -112,8 +113,8 @@ impl FeatureStage {
 /// One estimate.
 #[derive(Copy, Clone, Debug, PartialEq)]
 pub struct Estimate {
-    /// Timestamp of the reference frame, ns.
-    pub t_ns: i64,
+    /// Timestamp of the reference frame.
+    pub t: Timestamp,
     /// Ensemble mean, deg.
     pub beta_deg: f64,
     /// Ensemble spread (sample standard deviation × the model's sigma_scale), deg.
@@ -124,6 +125,13 @@ pub struct Estimate {
     pub valid: bool,
 }
 
+/// An input's accepted range: the training domain widened by the model's margin.
+#[derive(Copy, Clone, Debug, PartialEq)]
+struct Domain {
+    lo: f64,
+    hi: f64,
+}
+
 /// The whole pipeline with a model.
 #[derive(Clone, Debug)]
 pub struct Pipeline {
@@ -132,8 +140,8 @@ pub struct Pipeline {
     /// mapminmax of the inputs and of β: the trainer's own [`MinMax`].
     input_norm: MinMax,
     output_norm: MinMax,
-    /// Per input: lowest and highest value accepted as inside the training domain.
-    accept: Vec<(f64, f64)>,
+    /// Per input: the values accepted as inside the training domain.
+    accept: Vec<Domain>,
     normalised: Vec<f64>,
 }
 
@@ -147,7 +155,10 @@ impl Pipeline {
         let accept = model
             .inputs
             .iter()
-            .map(|i| (i.min - m * (i.max - i.min), i.max + m * (i.max - i.min)))
+            .map(|i| Domain {
+                lo: i.min - m * (i.max - i.min),
+                hi: i.max + m * (i.max - i.min),
+            })
             .collect();
         Ok(Pipeline {
             normalised: vec![0.0; specs.len()],
@@ -166,8 +177,8 @@ impl Pipeline {
     }
 
     /// Takes one frame; returns an estimate at each reference frame.
-    pub fn push(&mut self, t_ns: i64, frame: &Frame) -> Option<Estimate> {
-        let tick = self.stage.push(t_ns, frame)?;
+    pub fn push(&mut self, t: Timestamp, frame: &Frame) -> Option<Estimate> {
+        let tick = self.stage.push(t, frame)?;
         Some(self.estimate(&tick))
     }
 
@@ -182,7 +193,8 @@ impl Pipeline {
         if tick.flags.integrity_error {
             st |= status::INTEGRITY;
         }
-        for (k, (x, &(lo, hi))) in self.stage.features.iter().zip(&self.accept).enumerate() {
+        for (k, (x, &Domain { lo, hi })) in self.stage.features.iter().zip(&self.accept).enumerate()
+        {
             self.normalised[k] = if x.is_nan() {
                 // Flagged, and the network sees the middle of the domain.
                 st |= status::OUT_OF_DOMAIN;
@@ -214,7 +226,7 @@ impl Pipeline {
             st |= status::SATURATED;
         }
         Estimate {
-            t_ns: tick.t_ns,
+            t: tick.t,
             beta_deg: mean,
             sigma_deg: sigma,
             status: st,

@@ -148,7 +148,7 @@ struct EvalSink {
 impl SimSink for EvalSink {
     fn frame(&mut self, timestamp: Timestamp, frame: &Frame) -> anyhow::Result<()> {
         let t0 = *self.t0.get_or_insert(timestamp.0);
-        if let Some(e) = self.pipeline.push(timestamp.0, frame) {
+        if let Some(e) = self.pipeline.push(timestamp, frame) {
             let t = (timestamp.0 - t0) as f64 * 1e-9;
             let m = Measurements::from_stage(t, self.pipeline.stage());
             let est = [

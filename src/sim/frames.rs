@@ -5,7 +5,6 @@ use crate::can::e2e::{Protection, ProtectionError};
 use crate::can::frame::{Frame, FrameError};
 use crate::sensors::Reading;
 
-
 /// A DBC that lacks what the simulator sends.
 #[derive(Debug, thiserror::Error)]
 pub enum EncoderError {
@@ -114,7 +113,8 @@ impl FrameEncoder {
 
     /// The encoder for the shipped DBC.
     pub fn builtin() -> FrameEncoder {
-        let db = Database::parse(crate::assets::SIDESLIP_DBC, "dbc/sideslip.dbc").expect("shipped DBC is valid");
+        let db = Database::parse(crate::assets::SIDESLIP_DBC, "dbc/sideslip.dbc")
+            .expect("shipped DBC is valid");
         FrameEncoder::new(db).expect("shipped DBC has every simulated message")
     }
 

@@ -126,12 +126,16 @@ pub fn decode_log(
     Ok(stats)
 }
 
-impl std::fmt::Display for DecodeStats {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "decoded {} frames; skipped {} with IDs not in the DBC, {} remote/error frames, {} shorter than their message",
-            self.decoded, self.unknown_id, self.not_data, self.too_short
+impl DecodeStats {
+    /// The summary line, naming the DBC.
+    pub fn summary(&self, dbc: &std::path::Path) -> String {
+        format!(
+            "decoded {} frames; skipped {} with IDs not in {}, {} remote/error frames, {} shorter than their message",
+            self.decoded,
+            self.unknown_id,
+            dbc.display(),
+            self.not_data,
+            self.too_short
         )
     }
 }

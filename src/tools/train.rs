@@ -72,6 +72,8 @@ pub struct TrainOverrides {
     pub nets: Option<usize>,
     /// seed.
     pub seed: Option<u64>,
+    /// Worker threads (not a config setting: the result is the same for any count).
+    pub threads: Option<usize>,
 }
 
 /// One progress report: member `net` (from 0) at `epoch`, its MSE and μ.
@@ -150,6 +152,7 @@ pub fn train(
     if let Some(s) = overrides.seed {
         cfg.seed = s;
     }
+    crate::train::lm::set_threads(overrides.threads.unwrap_or(0));
     let t = Instant::now();
     let (d, what) = match data {
         Some(p) => (Dataset::read_csv(p)?, format!("CSV {}", p.display())),

@@ -151,7 +151,7 @@ struct PairingSink<'a> {
 
 impl SimSink for PairingSink<'_> {
     fn frame(&mut self, timestamp: Timestamp, frame: &Frame) -> anyhow::Result<()> {
-        if let Some(tick) = self.stage.push(timestamp.0, frame) {
+        if let Some(tick) = self.stage.push(timestamp, frame) {
             self.ticks += 1;
             // Rows with a stale input (the first frames of a run) would teach nothing.
             if !tick.stale && self.ticks.is_multiple_of(self.every) {

@@ -108,15 +108,26 @@ const BLOCK: usize = 1024;
 /// Column blocks of the symmetric JᵀJ product.
 const COL_BLOCKS: usize = 4;
 
-/// `f` over the [`GROUPS`] contiguous sample ranges of `n`, on every core; results in
-/// group order.
+/// Worker threads of training; 0: one per core.
+static THREADS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// Sets the worker threads of training (0: one per core, the default). Results do not
+/// depend on it: the [`GROUPS`] sums are added in group order whatever thread ran them.
+pub fn set_threads(n: usize) {
+    THREADS.store(n, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// `f` over the [`GROUPS`] contiguous sample ranges of `n`, on the worker threads;
+/// results in group order.
 fn per_group<T: Send>(n: usize, f: impl Fn(std::ops::Range<usize>) -> T + Sync) -> Vec<T> {
     let ranges: Vec<_> = (0..GROUPS)
         .map(|g| n * g / GROUPS..n * (g + 1) / GROUPS)
         .collect();
-    let threads = std::thread::available_parallelism()
-        .map_or(1, |t| t.get())
-        .min(GROUPS);
+    let threads = match THREADS.load(std::sync::atomic::Ordering::Relaxed) {
+        0 => std::thread::available_parallelism().map_or(1, |t| t.get()),
+        n => n,
+    }
+    .min(GROUPS);
     let next = std::sync::atomic::AtomicUsize::new(0);
     let mut slots: Vec<Option<T>> = (0..GROUPS).map(|_| None).collect();
     std::thread::scope(|scope| {

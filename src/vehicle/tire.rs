@@ -10,9 +10,7 @@
 use serde::{Deserialize, Serialize};
 
 /// Which tyre model the simulator uses.
-#[derive(
-    Copy, Clone, Debug, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum,
-)]
+#[derive(Copy, Clone, Debug, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum TireModel {
     /// Dugoff's analytic model with combined slip.

@@ -92,7 +92,10 @@ impl<R: BufRead, W: Write> LogBus<R, W> {
 
     /// Writes `frame` to the output log.
     pub fn try_send(&mut self, frame: &Frame) -> Result<(), SendError> {
-        let (t, interface) = self.last.as_ref().map_or((Timestamp(0), "log"), |(t, i)| (*t, i));
+        let (t, interface) = self
+            .last
+            .as_ref()
+            .map_or((Timestamp(0), "log"), |(t, i)| (*t, i));
         match self.writer.write(t, interface, frame) {
             Ok(()) => Ok(()),
             Err(e) => {
@@ -105,5 +108,4 @@ impl<R: BufRead, W: Write> LogBus<R, W> {
             }
         }
     }
-
 }

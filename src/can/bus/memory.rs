@@ -172,11 +172,9 @@ impl Bus for MemoryBus {
     }
 
     fn try_send(&mut self, frame: &Frame) -> Result<(), SendError> {
-        self.sent
-            .send(*frame)
-            .map_err(|_| SendError::Unavailable {
-                name: self.name.clone(),
-                source: std::io::Error::from(std::io::ErrorKind::BrokenPipe),
-            })
+        self.sent.send(*frame).map_err(|_| SendError::Unavailable {
+            name: self.name.clone(),
+            source: std::io::Error::from(std::io::ErrorKind::BrokenPipe),
+        })
     }
 }

@@ -91,7 +91,6 @@ pub enum SendError {
     Invalid(String),
 }
 
-
 /// What the timestamps of received frames are.
 #[derive(Copy, Clone, Debug, PartialEq, Eq)]
 pub enum Stamps {

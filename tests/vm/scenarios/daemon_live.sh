@@ -1,6 +1,10 @@
 # sideslip-sim live -> sideslipd -> candump on vcan0; a broken config on SIGHUP is
-# rejected and the old one keeps running; SIGTERM stops it with exit 0.
+# rejected and the old one keeps running; a good one whose DBC moves the IMU to 0x131
+# is applied (new kernel filters); SIGTERM stops it with exit 0.
 { echo 'metrics_listen = "127.0.0.1:9464"'; cat config/sideslipd.toml; } > /tmp/d.toml
+cp /tmp/d.toml /tmp/good.toml
+sed 's/ 304/ 305/' dbc/sideslip.dbc > /tmp/moved.dbc
+sed -i 's|^dbc = .*|dbc = "/tmp/moved.dbc"|' /tmp/good.toml
 sed -i 's/^stats_interval_s = .*/stats_interval_s = 2.0/' /tmp/d.toml
 candump -L vcan0 > "$OUT/bus.log" &
 cap=$!
@@ -21,6 +25,11 @@ echo "this is = not [toml" > /tmp/d.toml
 kill -HUP $d
 sleep 0.5
 sideslip-sim --maneuver step-steer --duration 3 --interface vcan0 2>> "$OUT/sim.err"
+sleep 0.3
+cp /tmp/good.toml /tmp/d.toml
+kill -HUP $d
+sleep 0.5
+sideslip-sim --maneuver step-steer --duration 3 --dbc /tmp/moved.dbc --interface vcan0 2>> "$OUT/sim.err"
 sleep 0.3
 kill -TERM $d
 wait $d

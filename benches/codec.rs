@@ -1,4 +1,4 @@
-//! Codec speed. Targets (issue 2): decoding an 8-byte frame with 4 signals by ID
+//! Codec speed. Targets: decoding an 8-byte frame with 4 signals by ID
 //! <= 50 ns; parsing and decoding candump lines >= 5 M lines/s.
 
 use std::hint::black_box;

@@ -1,7 +1,7 @@
 //! One estimate: an IMU (reference) frame through the assembler (decode, counter, CRC),
 //! the differentiators, normalisation and the shipped 5-member 11-18-1 ensemble, plus
-//! the SIDESLIP frame encode. Target (issue 4): at most 2 µs. And the daemon's
-//! pipeline over a whole log, in frames/s (issue 5).
+//! the SIDESLIP frame encode. Target: at most 2 µs. And the daemon's
+//! pipeline over a whole log, in frames/s.
 
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use sideslip::can::{Database, Frame, Timestamp};
@@ -67,7 +67,7 @@ fn bench(c: &mut Criterion) {
 
     // The daemon's whole pipeline fed from memory: every frame of an 8 s lane change
     // (4,001 input frames, real counters and CRCs) decoded, assembled, estimated on each
-    // IMU frame and encoded. Target (issue 5): at least 1 M input frames/s.
+    // IMU frame and encoded. Target: at least 1 M input frames/s.
     let mut sc = Scenario::named("single-lane-change");
     sc.duration_s = Some(8.0);
     let mut sink = MemorySink::default();

@@ -1,5 +1,5 @@
 //! Simulator speed: vehicle model + sensors + DBC frame encoding, frames counted in memory.
-//! Target (issue 2): at least 2,000x real time on one core.
+//! Target: at least 2,000x real time on one core.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use sideslip::can::{Frame, Timestamp};

@@ -1,5 +1,5 @@
-//! Twenty Levenberg–Marquardt epochs of an 11-18-1 net on 50,000 samples. Target (issue
-//! 4): 500 epochs in at most 60 s on this 2-core machine, i.e. at most 2.4 s here.
+//! Twenty Levenberg–Marquardt epochs of an 11-18-1 net on 50,000 samples. Target: 500
+//! epochs in at most 60 s on this 2-core machine, i.e. at most 2.4 s here.
 //! `cargo run --release --example lm_split` prints the Jacobian / JᵀJ / solve split.
 
 use criterion::{Criterion, criterion_group, criterion_main};

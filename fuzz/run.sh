@@ -13,7 +13,11 @@ export RUSTC_BOOTSTRAP=1
 cargo fuzz build
 for t in "${targets[@]}"; do
     echo "== $t: ${secs} s"
-    cargo fuzz run "$t" "corpus/$t" -- -max_total_time="$secs" -rss_limit_mb=2048 -print_final_stats=1 2>&1 |
+    # New inputs go to the corpus (the first folder); the seeds are read only.
+    seeds=()
+    [ -d "seeds/$t" ] && seeds=("seeds/$t")
+    mkdir -p "corpus/$t"
+    cargo fuzz run "$t" "corpus/$t" "${seeds[@]}" -- -max_total_time="$secs" -rss_limit_mb=2048 -print_final_stats=1 2>&1 |
         grep -E '^#[0-9]+.*(DONE|NEW)|^stat::|Done [0-9]+ runs|ERROR|panicked' | tail -12
     cargo fuzz cmin "$t" "corpus/$t" 2>&1 | grep -E 'MERGE-OUTER: [0-9]+ new files' || true
 done

@@ -336,9 +336,9 @@ async fn a_silent_input_is_stale_within_its_timeout_and_a_dropout_re_settles() {
     let first_after = |t_ms: f64| imu.iter().position(|t| *t > t_ms).unwrap();
     let last_before = |id: u32, t_ms: f64| {
         cut.iter()
-            .filter(|(t, f)| f.id().raw() == id && ms(*t) < t_ms)
+            .rev()
+            .find(|(t, f)| f.id().raw() == id && ms(*t) < t_ms)
             .map(|(t, _)| ms(*t))
-            .last()
             .unwrap()
     };
     let first_from = |id: u32, t_ms: f64| {

@@ -52,7 +52,7 @@ fn dbc_decode_inputs_reach_floats_multiplexing_and_extended_ids() {
             compiled += 1;
             let ms = db.messages();
             let sig = |f: &dyn Fn(&sideslip::can::Signal) -> bool| {
-                ms.iter().any(|m| m.signals.iter().any(|s| f(s)))
+                ms.iter().any(|m| m.signals.iter().any(f))
             };
             floats += usize::from(sig(&|s| {
                 matches!(s.kind, ValueKind::Float32 | ValueKind::Float64)
@@ -69,7 +69,8 @@ fn dbc_decode_inputs_reach_floats_multiplexing_and_extended_ids() {
     eprintln!(
         "dbc_decode: {compiled} DBCs compile; {floats} with float signals, {muxed} with multiplexed signals, {extended} with extended IDs; {nan} NaN decodes of 0xFF payloads"
     );
-    assert!(floats >= 3 && muxed >= 3 && extended >= 3 && nan >= 1);
+    // The README quotes these counts; a re-minimised corpus may only add to them.
+    assert!(floats >= 9 && muxed >= 39 && extended >= 12 && nan >= 27);
 }
 
 #[test]

@@ -1,4 +1,4 @@
-//! The eval table and the accuracy targets of issue 4, checked on the results.
+//! The eval table and the accuracy targets, checked on the results.
 
 use std::fmt::Write;
 
@@ -43,7 +43,7 @@ pub struct Target {
     pub detail: String,
 }
 
-/// Issue 4's accuracy targets against these results.
+/// The accuracy targets (README, Results) against these results.
 pub fn targets(results: &[CaseResult]) -> Vec<Target> {
     let mut out = Vec::new();
     let paper: Vec<&CaseResult> = results.iter().filter(|r| r.case.paper).collect();

@@ -169,6 +169,20 @@ async fn the_loop_publishes_what_replay_writes_frame_for_frame() {
     assert_eq!(stats.clock_steps, 0);
 }
 
+/// `frames` with the IMU's moved to ID 0x131.
+fn imu_moved(frames: &[(i64, Frame)]) -> Vec<(i64, Frame)> {
+    frames
+        .iter()
+        .map(|(t, f)| match f.id().raw() {
+            IMU => (
+                *t,
+                Frame::new(CanId::standard(0x131).unwrap(), f.data()).unwrap(),
+            ),
+            _ => (*t, *f),
+        })
+        .collect()
+}
+
 /// Real signals: SIGHUP reloads (a DBC whose reference message moved to a new ID, then a
 /// config whose only change is the log level), SIGTERM stops.
 #[tokio::test(flavor = "current_thread", start_paused = true)]
@@ -207,18 +221,7 @@ async fn sighup_reloads_new_ids_and_keeps_state_and_counter_and_sigterm_stops() 
     assert_eq!(opened.len(), 2, "the bus was not reopened");
     assert!(opened[1].contains(&CanId::standard(0x131).unwrap()));
     assert!(!opened[1].contains(&CanId::standard(IMU).unwrap()));
-    let moved: Vec<(i64, Frame)> = input[third..2 * third]
-        .iter()
-        .map(|(t, f)| {
-            let f = if f.id().raw() == IMU {
-                Frame::new(CanId::standard(0x131).unwrap(), f.data()).unwrap()
-            } else {
-                *f
-            };
-            (*t, f)
-        })
-        .collect();
-    feed(&tap, &moved, start, t0).await;
+    feed(&tap, &imu_moved(&input[third..2 * third]), start, t0).await;
     let second = drain(&mut tap);
     assert_eq!(
         second.len(),
@@ -261,18 +264,7 @@ async fn sighup_reloads_new_ids_and_keeps_state_and_counter_and_sigterm_stops() 
         }
     );
     assert_eq!(tap.opened().len(), 2, "same IDs: the bus is kept");
-    let moved: Vec<(i64, Frame)> = input[2 * third..]
-        .iter()
-        .map(|(t, f)| {
-            let f = if f.id().raw() == IMU {
-                Frame::new(CanId::standard(0x131).unwrap(), f.data()).unwrap()
-            } else {
-                *f
-            };
-            (*t, f)
-        })
-        .collect();
-    feed(&tap, &moved, start, t0).await;
+    feed(&tap, &imu_moved(&input[2 * third..]), start, t0).await;
     let third_part: Vec<Decoded> = drain(&mut tap).iter().map(|f| decode(&db, f)).collect();
     assert!(third_part.len() >= 299);
     assert_eq!(third_part[0].counter, (d.last().unwrap().counter + 1) % 16);

@@ -447,9 +447,18 @@ fn daemon_survives_bus_trouble_silenced_and_corrupt_inputs_and_a_flood() {
     );
     let outs = out_frames(0..b);
     for (from, to) in &gaps {
+        // The capture reopens the interface on its own timer, so it may come back between
+        // an input and the daemon's answer to it: that answer is then captured just
+        // before the first captured input (within one 10 ms period). Anything earlier is
+        // output without inputs.
+        let during: Vec<f64> = outs
+            .iter()
+            .map(|(t, _, _)| *t)
+            .filter(|t| *t > from + 0.05 && *t < to - 0.02)
+            .collect();
         assert!(
-            !outs.iter().any(|(t, _, _)| t > &(from + 0.05) && t < to),
-            "output during the gap {from}..{to}"
+            during.is_empty(),
+            "output during the gap {from}..{to}: {during:?}"
         );
         let after: Vec<_> = outs.iter().filter(|(t, _, _)| t >= to).collect();
         assert!(

@@ -28,12 +28,10 @@ fn shipped() -> &'static Shipped {
     static SHIPPED: OnceLock<Shipped> = OnceLock::new();
     SHIPPED.get_or_init(|| {
         let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-        let text = std::fs::read_to_string(root.join("config/sideslipd.toml"))
-            .expect("config/sideslipd.toml");
-        let config: DaemonConfig =
-            parse_toml(&text, Path::new("config/sideslipd.toml")).expect("shipped config");
-        let db = Database::load(root.join(&config.dbc)).expect("shipped DBC");
-        let model = Model::load(&root.join(&config.model)).expect("shipped model");
+        let config =
+            DaemonConfig::read(&root.join("config/sideslipd.toml")).expect("shipped config");
+        let db = config.database().expect("shipped DBC");
+        let model = Model::load(&config.model).expect("shipped model");
         Shipped { config, db, model }
     })
 }

@@ -7,6 +7,7 @@
 
 pub mod assets;
 pub mod can;
+pub mod car;
 pub mod config_file;
 pub mod daemon;
 pub mod estimator;
@@ -15,6 +16,7 @@ pub mod eval;
 pub mod fuzzing;
 pub mod maneuver;
 pub mod output;
+pub mod recorded;
 pub mod sensors;
 pub mod sim;
 pub mod tools;

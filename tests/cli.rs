@@ -300,13 +300,68 @@ fn daemon(args: &[&str]) -> Output {
         .unwrap()
 }
 
+/// config/sideslipd.toml for a copy elsewhere: its relative paths (against its own
+/// folder, config/) made absolute.
+fn shipped_config_text() -> String {
+    let root = env!("CARGO_MANIFEST_DIR");
+    std::fs::read_to_string("config/sideslipd.toml")
+        .unwrap()
+        .replace("\"../", &format!("\"{root}/"))
+}
+
+#[test]
+fn config_paths_resolve_against_the_config_folder_not_the_working_directory() {
+    // The shipped config from another working directory: its ../dbc and ../models are
+    // found next to it.
+    let abs = format!("{}/config/sideslipd.toml", env!("CARGO_MANIFEST_DIR"));
+    let o = Command::new(env!("CARGO_BIN_EXE_sideslipd"))
+        .args(["--check-config", &abs])
+        .current_dir("/")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    // A config with a DBC list, the car's DBC beside it given relative to it.
+    let d = tempfile::tempdir().unwrap();
+    let dbc = std::fs::read_to_string("dbc/sideslip.dbc").unwrap();
+    let (car, ours): (String, String) = {
+        // The car's messages in one file, the SIDESLIP output in another.
+        let at = dbc.find("BO_ 688 SIDESLIP").unwrap();
+        let end = dbc[at..].find("\n\n").map_or(dbc.len(), |e| at + e);
+        let head_end = dbc.find("BO_ ").unwrap();
+        (
+            format!("{}{}", &dbc[..at], &dbc[end..]),
+            format!("{}{}", &dbc[..head_end], &dbc[at..end]),
+        )
+    };
+    write(d.path(), "car.dbc", &car);
+    write(d.path(), "out.dbc", &ours);
+    let text = shipped_config_text().replace(
+        &format!("dbc = \"{}/dbc/sideslip.dbc\"", env!("CARGO_MANIFEST_DIR")),
+        "dbc = [\"car.dbc\", \"out.dbc\"]",
+    );
+    let cfg = write(d.path(), "car.toml", &text);
+    let o = daemon(&["--check-config", &cfg]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // The same message in both files is refused, naming both.
+    write(d.path(), "out.dbc", &dbc);
+    let o = daemon(&["--check-config", &cfg]);
+    assert_eq!(o.status.code(), Some(78));
+    let err = stderr(&o);
+    assert!(
+        err.contains("out.dbc: message")
+            && err.contains("is also defined in")
+            && err.contains("car.dbc"),
+        "{err}"
+    );
+}
+
 #[test]
 fn sideslipd_check_config_exits_0_or_78_listing_every_problem() {
     let o = daemon(&["--check-config", "config/sideslipd.toml"]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(String::from_utf8_lossy(&o.stdout).contains("config/sideslipd.toml: ok"));
     let d = tempfile::tempdir().unwrap();
-    let text = std::fs::read_to_string("config/sideslipd.toml").unwrap();
+    let text = shipped_config_text();
     let bad = write(
         d.path(),
         "bad.toml",
@@ -321,7 +376,7 @@ fn sideslipd_check_config_exits_0_or_78_listing_every_problem() {
         let err = stderr(&o);
         assert_eq!(o.status.code(), Some(78), "{args:?}: {err}");
         for want in [
-            "model: cannot read model file models/nope.json",
+            "/models/nope.json: No such file",
             "signals.yaw_rate: message IMU has no signal YAW",
             "timeout_ms must be positive, got -1",
         ] {
@@ -342,7 +397,7 @@ fn sideslipd_waits_for_a_missing_interface_and_stops_on_sigterm() {
     // No such interface here (this kernel has no CAN at all): the daemon must wait for
     // it, not exit, and SIGTERM must still stop it with exit 0.
     let d = tempfile::tempdir().unwrap();
-    let text = std::fs::read_to_string("config/sideslipd.toml").unwrap();
+    let text = shipped_config_text();
     let cfg = write(
         d.path(),
         "d.toml",
@@ -375,7 +430,7 @@ fn sideslipd_waits_for_a_missing_interface_and_stops_on_sigterm() {
 fn sideslipd_refuses_an_interface_that_is_not_can_with_exit_78() {
     // Waiting cannot help an Ethernet port: exit at once with EX_CONFIG, no retry loop.
     let d = tempfile::tempdir().unwrap();
-    let text = std::fs::read_to_string("config/sideslipd.toml").unwrap();
+    let text = shipped_config_text();
     let cfg = write(
         d.path(),
         "lo.toml",

@@ -47,9 +47,9 @@ fn setup(edit: impl Fn(String) -> String) -> Setup {
     std::fs::copy(root.join("dbc/sideslip.dbc"), &dbc).unwrap();
     let text = std::fs::read_to_string(root.join("config/sideslipd.toml"))
         .unwrap()
-        .replace("dbc = \"dbc/sideslip.dbc\"", &format!("dbc = {:?}", dbc))
+        .replace("dbc = \"../dbc/sideslip.dbc\"", &format!("dbc = {:?}", dbc))
         .replace(
-            "model = \"models/default.json\"",
+            "model = \"../models/default.json\"",
             &format!("model = {:?}", root.join("models/default.json")),
         );
     let config = dir.path().join("sideslipd.toml");

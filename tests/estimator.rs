@@ -41,7 +41,7 @@ fn small_config() -> TrainConfig {
 #[test]
 fn a_short_training_run_is_bit_identical_on_any_number_of_threads() {
     let cfg = small_config();
-    let d = simulate_dataset(&cfg, &VehicleParams::default_sedan(), &db()).unwrap();
+    let d = simulate_dataset(&cfg, &map(), &db()).unwrap();
     let run = |threads: usize| {
         sideslip::train::lm::set_threads(threads);
         let m = ensemble::train(&cfg, &d, "test", |_, _, _, _| {})
@@ -57,14 +57,14 @@ fn a_short_training_run_is_bit_identical_on_any_number_of_threads() {
         assert_eq!(run(threads), one, "{threads} threads differ from 1");
     }
     // And the data: two simulations of the same drives are identical.
-    let again = simulate_dataset(&cfg, &VehicleParams::default_sedan(), &db()).unwrap();
+    let again = simulate_dataset(&cfg, &map(), &db()).unwrap();
     assert_eq!(again, d);
 }
 
 #[test]
 fn dataset_csv_round_trips_and_train_rejects_mismatched_columns() {
     let cfg = small_config();
-    let d = simulate_dataset(&cfg, &VehicleParams::default_sedan(), &db()).unwrap();
+    let d = simulate_dataset(&cfg, &map(), &db()).unwrap();
     assert!(d.len() > 1500, "{} rows", d.len());
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("d.csv");
@@ -282,7 +282,7 @@ fn eval_on_the_paper_maneuvers_beats_the_linear_kalman_filter() {
     let m = shipped();
     let params = VehicleParams::default_sedan();
     for case in eval::paper_cases() {
-        let (r, tr) = eval::run_case(&case, &m, &params, &db(), 7).unwrap();
+        let (r, tr) = eval::run_case(&case, &m, &params, None, &map(), &db(), 7).unwrap();
         eprintln!(
             "{}: NNLI {:.3} deg, integrator {:.3}, linear KF {:.3}, EKF {:.3}",
             case.label(),
@@ -316,7 +316,7 @@ fn values_that_overflow_after_scaling_are_dropped_counted_and_flagged() {
     let imu = db.message_by_name("IMU").unwrap().clone();
     let ax = imu.signal("AX").unwrap().clone();
     let mut m = map();
-    m.ax.factor = f64::MAX;
+    m.ax.as_mut().unwrap().factor = f64::MAX;
     assert!(m.problems(&db).is_empty(), "{:?}", m.problems(&db));
     let mut p = Pipeline::new(shipped(), &m, &db).unwrap();
     let input = frames("single-lane-change", 3.0);

@@ -8,6 +8,7 @@ use std::collections::HashMap;
 use std::path::Path;
 use std::process::Command;
 
+use sideslip::recorded::{MIN_SPEED_MPS, Window};
 use sideslip::tools::eval::{EvalOptions, evaluate};
 
 /// One README row: peak, then (rmse, max) for the NNLI and the three baselines, then
@@ -128,7 +129,12 @@ fn every_row_of_the_readme_table_is_what_eval_computes() {
     let rows = readme_rows();
     let plots = tempfile::tempdir().unwrap();
     let report = evaluate(&EvalOptions {
-        model: Path::new("models/default.json").to_owned(),
+        model: Some(Path::new("models/default.json").to_owned()),
+        config: None,
+        vehicle: None,
+        drives: Vec::new(),
+        window: Window::all(),
+        min_speed_mps: MIN_SPEED_MPS,
         paper: false,
         plots: plots.path().to_owned(),
         seed: 7,
@@ -136,7 +142,7 @@ fn every_row_of_the_readme_table_is_what_eval_computes() {
     .unwrap();
     assert_eq!(report.results.len(), rows.len());
     for r in &report.results {
-        let label = r.case.label();
+        let label = r.label.clone();
         let row = rows
             .get(&label)
             .unwrap_or_else(|| panic!("no README row {label}"));

@@ -385,7 +385,9 @@ fn daemon_estimates_live_reloads_safely_and_its_output_replays_exactly() {
     let model = sideslip::estimator::Model::load(Path::new("models/default.json")).unwrap();
     let db = sideslip::can::Database::load("dbc/sideslip.dbc").unwrap();
     let params = sideslip::vehicle::VehicleParams::default_sedan();
-    let (offline, _) = sideslip::eval::run_case(&case, &model, &params, &db, 1).unwrap();
+    let map = sideslip::estimator::SignalMap::sideslip_dbc(params.steering_ratio);
+    let (offline, _) =
+        sideslip::eval::run_case(&case, &model, &params, None, &map, &db, 1).unwrap();
     eprintln!(
         "live RMSE {live:.4} deg over {n} frames ({valid} of 800 VALID) vs offline eval {:.4} deg",
         offline.rmse_deg[0]

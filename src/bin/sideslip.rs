@@ -11,14 +11,15 @@ use indicatif::{ProgressBar, ProgressStyle};
 use sideslip::can::bus::SocketCanBus;
 use sideslip::can::candump::LogReader;
 use sideslip::can::{CanId, Database};
-use sideslip::estimator::{Model, SignalMap};
+use sideslip::car::Car;
+use sideslip::estimator::Model;
 use sideslip::output::AtomicFile;
+use sideslip::recorded::{DriveFile, Window};
 use sideslip::tools::capture::capture;
 use sideslip::tools::decode::decode_log;
 use sideslip::tools::eval::{EvalOptions, evaluate};
 use sideslip::tools::replay::replay;
 use sideslip::tools::train::{self, TrainOverrides};
-use sideslip::vehicle::VehicleParams;
 
 #[derive(Parser, Debug)]
 #[command(version, about = "Offline tools of the sideslip soft sensor")]
@@ -91,11 +92,35 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
-    /// Evaluate a model and the baselines on the test maneuvers: table, targets, plots.
+    /// Evaluate a model and the baselines on the test maneuvers, or on recorded drives
+    /// against their reference beta (--log/--csv): table, targets, plots.
     Eval {
-        /// Model file.
-        #[arg(long, default_value = DEFAULT_MODEL)]
-        model: PathBuf,
+        /// Model file (default: the car profile's model, else models/default.json).
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Car profile (sideslipd config) whose DBC and signal map read the drives
+        /// (default: the simulated car).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Vehicle file: the simulated car, and the linear KF's and EKF's parameters
+        /// (for recorded drives they run only when it is given).
+        #[arg(long)]
+        vehicle: Option<PathBuf>,
+        /// Recorded drive, a candump log (repeatable): scored against beta_reference.
+        #[arg(long)]
+        log: Vec<PathBuf>,
+        /// Recorded drive, a measurement CSV (gzip allowed; repeatable).
+        #[arg(long)]
+        csv: Vec<PathBuf>,
+        /// Scored window of recorded drives: from this many seconds after the first sample.
+        #[arg(long)]
+        from: Option<f64>,
+        /// ... to this many.
+        #[arg(long)]
+        to: Option<f64>,
+        /// Recorded drives: instants below this speed are not scored, m/s.
+        #[arg(long, default_value_t = sideslip::recorded::MIN_SPEED_MPS)]
+        min_speed: f64,
         /// Only the paper's two maneuvers (90 km/h, mu 0.4), both tyre models.
         #[arg(long)]
         paper: bool,
@@ -109,17 +134,18 @@ enum Command {
         #[arg(long, default_value_t = 7)]
         seed: u64,
     },
-    /// Run the estimator over a candump log; write its SIDESLIP frames as a candump log.
+    /// Run the estimator over a candump log as sideslipd would; write its output frames
+    /// as a candump log.
     Replay {
         /// Input candump log.
         #[arg(long)]
         log: PathBuf,
-        /// Model file.
-        #[arg(long, default_value = DEFAULT_MODEL)]
-        model: PathBuf,
-        /// DBC of the input and output frames.
-        #[arg(long, default_value = "dbc/sideslip.dbc")]
-        dbc: PathBuf,
+        /// Car profile (sideslipd config): DBC, signal map, output message, model.
+        #[arg(long, default_value = "config/sideslipd.toml")]
+        config: PathBuf,
+        /// Model file (default: the car profile's).
+        #[arg(long)]
+        model: Option<PathBuf>,
         /// Output candump log (`-`: standard output).
         #[arg(long)]
         out: PathBuf,
@@ -137,8 +163,6 @@ enum Command {
         rounds: usize,
     },
 }
-
-const DEFAULT_MODEL: &str = "models/default.json";
 
 fn parse_id(s: &str) -> Result<CanId, String> {
     let v = u32::from_str_radix(s, 16).map_err(|_| format!("`{s}` is not a hex CAN identifier"))?;
@@ -205,13 +229,30 @@ fn run(args: Args) -> anyhow::Result<()> {
         }
         Command::Eval {
             model,
+            config,
+            vehicle,
+            log,
+            csv,
+            from,
+            to,
+            min_speed,
             paper,
             json,
             plots,
             seed,
         } => {
+            let drives = log
+                .into_iter()
+                .map(DriveFile::Log)
+                .chain(csv.into_iter().map(DriveFile::Csv))
+                .collect();
             let report = evaluate(&EvalOptions {
                 model,
+                config,
+                vehicle,
+                drives,
+                window: Window::new(from, to).map_err(anyhow::Error::msg)?,
+                min_speed_mps: min_speed,
                 paper,
                 plots,
                 seed,
@@ -224,23 +265,23 @@ fn run(args: Args) -> anyhow::Result<()> {
         }
         Command::Replay {
             log,
+            config,
             model,
-            dbc,
             out,
         } => {
-            let m = Model::load(&model)?;
-            let db = Database::load(&dbc)?;
-            let map = SignalMap::sideslip_dbc(VehicleParams::default_sedan().steering_ratio);
+            let car = Car::load(&config)?;
+            let m = Model::load(model.as_deref().unwrap_or(&car.profile.model))?;
+            let (map, db, output) = (&car.profile.signals, &car.db, &car.profile.output_message);
             let reader = LogReader::open(&log)?;
             let stats = if out.as_os_str() == "-" {
                 let stdout = std::io::stdout();
                 let w = BufWriter::with_capacity(1 << 16, stdout.lock());
-                let (stats, mut w) = replay(reader, m, &map, &db, "SIDESLIP", w)?;
+                let (stats, mut w) = replay(reader, m, map, db, output, w)?;
                 w.flush().context("cannot write standard output")?;
                 stats
             } else {
                 let file = AtomicFile::create(&out)?;
-                let (stats, _) = replay(reader, m, &map, &db, "SIDESLIP", file.writer()?)?;
+                let (stats, _) = replay(reader, m, map, db, output, file.writer()?)?;
                 file.commit()?;
                 stats
             };

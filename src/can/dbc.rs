@@ -32,6 +32,20 @@ pub enum DbcError {
         /// can-dbc's description, with line and column.
         message: String,
     },
+    /// Two DBC files of one list define the same message ID or name.
+    #[error(
+        "{second}: message {message} ({id}) is also defined in {first}: expected each message in one DBC of the list"
+    )]
+    Conflict {
+        /// The file that defined it first.
+        first: PathBuf,
+        /// The file that defines it again.
+        second: PathBuf,
+        /// Message name.
+        message: String,
+        /// Its ID.
+        id: String,
+    },
     /// A signal whose bits cannot exist.
     #[error("{path}: message {message} signal {signal}: {source}")]
     Layout {
@@ -382,6 +396,54 @@ impl Database {
             message: e.to_string(),
         })?;
         build(&dbc, path)
+    }
+
+    /// The messages of several DBC files as one database (a car's own DBC plus the one
+    /// holding the output message); a message ID or name defined twice is an error.
+    pub fn merge(parts: Vec<Database>) -> Result<Database, DbcError> {
+        let mut it = parts.into_iter();
+        let Some(mut out) = it.next() else {
+            return Ok(Database::empty());
+        };
+        let mut origin: Vec<PathBuf> = vec![out.path.clone(); out.messages.len()];
+        let mut names: Vec<PathBuf> = vec![out.path.clone()];
+        for part in it {
+            for m in part.messages {
+                if let Some(i) = out
+                    .messages
+                    .iter()
+                    .position(|o| o.id == m.id || o.name == m.name)
+                {
+                    return Err(DbcError::Conflict {
+                        first: origin[i].clone(),
+                        second: part.path.clone(),
+                        message: m.name.clone(),
+                        id: format!("{:?}", m.id),
+                    });
+                }
+                out.by_id.insert(m.id, out.messages.len());
+                origin.push(part.path.clone());
+                out.messages.push(m);
+            }
+            names.push(part.path);
+        }
+        out.path = PathBuf::from(
+            names
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(" + "),
+        );
+        Ok(out)
+    }
+
+    /// A database without messages (a car profile for measurement files only).
+    pub fn empty() -> Database {
+        Database {
+            path: PathBuf::from("(no DBC)"),
+            messages: Vec::new(),
+            by_id: FxHashMap::default(),
+        }
     }
 
     /// All messages, in DBC order.

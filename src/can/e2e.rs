@@ -43,6 +43,14 @@ pub enum ProtectionError {
         /// Signal name.
         signal: String,
     },
+    /// The e2e entry of the signal map is incomplete or contradictory.
+    #[error("message {message}: {problem}")]
+    Spec {
+        /// Message name.
+        message: String,
+        /// What is wrong.
+        problem: String,
+    },
 }
 
 /// Result of checking a received frame.
@@ -55,6 +63,30 @@ pub struct Check {
 }
 
 impl Protection {
+    /// The protection a signal map's e2e entry asks for (None for profile `none`).
+    pub fn from_spec(
+        message: &Message,
+        spec: &crate::estimator::signal_map::E2eSpec,
+    ) -> Result<Option<Protection>, ProtectionError> {
+        use crate::estimator::signal_map::E2eProfile;
+        let problem = |p: &str| ProtectionError::Spec {
+            message: message.name.clone(),
+            problem: p.to_owned(),
+        };
+        match (spec.profile, &spec.counter, &spec.crc) {
+            (E2eProfile::None, None, None) => Ok(None),
+            (E2eProfile::None, _, _) => Err(problem(
+                "profile \"none\" takes no counter or crc (did you mean \"crc8-sae-j1850\"?)",
+            )),
+            (E2eProfile::Crc8SaeJ1850, Some(counter), Some(crc)) => {
+                Protection::find(message, counter, crc).map(Some)
+            }
+            (E2eProfile::Crc8SaeJ1850, _, _) => Err(problem(
+                "profile \"crc8-sae-j1850\" needs counter = \"SIGNAL\" and crc = \"SIGNAL\"",
+            )),
+        }
+    }
+
     /// Finds the counter and CRC signals of `message` by name.
     pub fn find(
         message: &Message,

@@ -13,5 +13,5 @@ pub mod e2e;
 pub mod frame;
 pub mod stamp_clock;
 
-pub use dbc::{Database, Message, Signal};
+pub use dbc::{Database, DbcError, Message, Signal};
 pub use frame::{CanId, Frame, FrameKind, TimedFrame, Timestamp};

@@ -2,57 +2,17 @@
 //! output message, loaded and cross-checked as a whole so `--check-config` and a start
 //! or reload report every problem at once.
 
-use std::net::SocketAddr;
-use std::path::{Path, PathBuf};
-
-use serde::Deserialize;
+use std::path::Path;
 
 use crate::can::Database;
 use crate::estimator::output_frame::OutputEncoder;
-use crate::estimator::{Model, Pipeline, SignalMap};
+use crate::estimator::signal_map::QUANTITIES;
+use crate::estimator::{Model, Pipeline};
+
+pub use crate::car::CarProfile as DaemonConfig;
 
 /// Default config path of the installed service.
 pub const DEFAULT_PATH: &str = "/etc/sideslip/sideslipd.toml";
-
-/// config/sideslipd.toml.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct DaemonConfig {
-    /// CAN interface, e.g. can0.
-    pub interface: String,
-    /// DBC of the input and output frames (relative paths: to the working directory).
-    pub dbc: PathBuf,
-    /// Model file.
-    #[serde(default = "default_model")]
-    pub model: PathBuf,
-    /// Message the estimates are sent in.
-    #[serde(default = "default_output")]
-    pub output_message: String,
-    /// tracing filter, e.g. `info` or `sideslip=debug`.
-    #[serde(default = "default_log_level")]
-    pub log_level: String,
-    /// Seconds between stats lines (0: none).
-    #[serde(default = "default_stats")]
-    pub stats_interval_s: f64,
-    /// Prometheus scrape endpoint, e.g. `127.0.0.1:9464`; loopback only; absent: off.
-    #[serde(default)]
-    pub metrics_listen: Option<SocketAddr>,
-    /// Which signals feed the estimator.
-    pub signals: SignalMap,
-}
-
-fn default_model() -> PathBuf {
-    "models/default.json".into()
-}
-fn default_output() -> String {
-    "SIDESLIP".into()
-}
-fn default_log_level() -> String {
-    "info".into()
-}
-fn default_stats() -> f64 {
-    10.0
-}
 
 /// A config with its DBC and model loaded and checked against each other.
 #[derive(Clone, Debug)]
@@ -64,7 +24,7 @@ pub struct Loaded {
     /// Its model.
     pub model: Model,
     /// The file it came from.
-    pub path: PathBuf,
+    pub path: std::path::PathBuf,
 }
 
 impl Loaded {
@@ -87,9 +47,8 @@ impl Loaded {
     /// Loads `path` and everything it names; every problem found, each naming its file
     /// and key.
     pub fn load(path: &Path) -> Result<Loaded, Vec<String>> {
-        let (config, _): (DaemonConfig, _) =
-            crate::config_file::read_toml(path).map_err(|e| vec![e.to_string()])?;
-        let db = Database::load(&config.dbc).map_err(|e| e.to_string());
+        let config = DaemonConfig::read(path).map_err(|e| vec![e.to_string()])?;
+        let db = config.database().map_err(|e| e.to_string());
         let model = Model::load(&config.model).map_err(|e| e.to_string());
         Self::check(config, path, db, model)
     }
@@ -132,6 +91,27 @@ impl Loaded {
         let model = model
             .map_err(|e| problems.push(format!("{at}: model: {e}")))
             .ok();
+        if config.dbc.is_empty() {
+            problems.push(format!(
+                "{at}: dbc = []: the daemon needs the DBC file(s) of the car's bus and of the output message"
+            ));
+        }
+        if config.signals.reference.is_none() {
+            problems.push(format!(
+                "{at}: signals.reference: missing: the message whose arrival triggers an estimate"
+            ));
+        }
+        for q in QUANTITIES {
+            if let Some(s) = config.signals.source(q)
+                && s.signal.is_none()
+                && s.column.is_some()
+            {
+                problems.push(format!(
+                    "{at}: signals.{}: only a measurement-file column: the daemon needs signal = \"MESSAGE.SIGNAL\"",
+                    q.key()
+                ));
+            }
+        }
         if let Some(db) = &db {
             for p in config.signals.problems(db) {
                 problems.push(format!("{at}: signals.{p}"));
@@ -167,10 +147,16 @@ mod tests {
         let root = Path::new(env!("CARGO_MANIFEST_DIR"));
         let ok = Loaded::load(&root.join("config/sideslipd.toml")).expect("shipped config");
         assert_eq!(ok.config.interface, "vcan0");
-        let text = std::fs::read_to_string(root.join("config/sideslipd.toml")).unwrap();
+        // Copies live elsewhere: the shipped relative paths made absolute.
+        let text = std::fs::read_to_string(root.join("config/sideslipd.toml"))
+            .unwrap()
+            .replace("\"../", &format!("\"{}/", root.display()));
         let dir = tempfile::tempdir().unwrap();
         let bad = text
-            .replace("models/default.json", "models/missing.json")
+            .replace(
+                &format!("{}/models/default.json", root.display()),
+                "/nonexistent/missing.json",
+            )
             .replace("IMU.AY", "IMU.LATERAL")
             .replace(
                 "output_message = \"SIDESLIP\"",
@@ -181,7 +167,7 @@ mod tests {
         let problems = Loaded::load(&p).unwrap_err();
         let all = problems.join("\n");
         assert!(
-            all.contains("model: cannot read model file models/missing.json"),
+            all.contains("model: cannot read model file /nonexistent/missing.json"),
             "{all}"
         );
         assert!(
@@ -208,7 +194,7 @@ mod tests {
             .replace("BO_ 688 SIDESLIP: 8", "BO_ 688 SIDESLIP: 12");
         std::fs::write(dir.path().join("fd.dbc"), dbc).unwrap();
         let fd = text.replace(
-            "dbc = \"dbc/sideslip.dbc\"",
+            &format!("dbc = \"{}/dbc/sideslip.dbc\"", root.display()),
             &format!("dbc = {:?}", dir.path().join("fd.dbc")),
         );
         std::fs::write(&p, fd).unwrap();
@@ -217,7 +203,7 @@ mod tests {
             all.contains("output message SIDESLIP is 12 bytes: expected at most 8"),
             "{all}"
         );
-        std::fs::write(&p, format!("{text}\nsurprise = 1\n")).unwrap();
+        std::fs::write(&p, format!("surprise = 1\n{text}")).unwrap();
         let all = Loaded::load(&p).unwrap_err().join("\n");
         assert!(all.contains("unknown field `surprise`"), "{all}");
     }

@@ -1,6 +1,9 @@
 //! The sample assembler: decoded frames → the latest value of each quantity, with the
 //! time it arrived, after the frame's length, counter and CRC are checked.
 //!
+//! Measurement-file rows (CSV exports) enter here too ([`Assembler::accept_values`]),
+//! so the differentiators and features downstream are the same for both.
+//!
 //! A frame that fails its length or CRC check is dropped whole (its values are not
 //! trusted); a counter that did not advance by one is flagged but its values are used
 //! (a lost frame does not corrupt the next one). Flags accumulate until the next
@@ -70,7 +73,7 @@ struct Field {
 #[derive(Clone, Debug)]
 pub struct Assembler {
     slots: Vec<Slot>,
-    reference: CanId,
+    reference: Option<CanId>,
     values: [f64; QUANTITIES.len()],
     stamps: [Option<i64>; QUANTITIES.len()],
     timeouts_ns: [i64; QUANTITIES.len()],
@@ -88,45 +91,45 @@ impl Assembler {
         let mut slots: Vec<Slot> = Vec::new();
         let mut timeouts_ns = [0; QUANTITIES.len()];
         for q in QUANTITIES {
+            if let Some(src) = map.source(q) {
+                timeouts_ns[q.index()] = (src.timeout_ms * 1e6).round() as i64;
+            }
+        }
+        let slot_of = |slots: &mut Vec<Slot>, message: &Message| -> usize {
+            if let Some(i) = slots.iter().position(|s| s.id == message.id) {
+                return i;
+            }
+            let spec = map.e2e.get(&message.name).expect("checked by problems()");
+            slots.push(Slot {
+                id: message.id,
+                message: message.clone(),
+                protection: Protection::from_spec(message, spec).expect("checked by problems()"),
+                last_counter: None,
+                fields: Vec::new(),
+            });
+            slots.len() - 1
+        };
+        for q in map.on_bus() {
             let (message, idx) = map.resolve(q, db).map_err(|e| vec![e])?;
-            let src = map.source(q);
-            timeouts_ns[q.index()] = (src.timeout_ms * 1e6).round() as i64;
-            let slot = match slots.iter_mut().position(|s| s.id == message.id) {
-                Some(i) => &mut slots[i],
-                None => {
-                    slots.push(Slot {
-                        id: message.id,
-                        message: message.clone(),
-                        protection: Protection::find(message, &map.counter_signal, &map.crc_signal)
-                            .ok(),
-                        last_counter: None,
-                        fields: Vec::new(),
-                    });
-                    slots.last_mut().expect("just pushed")
-                }
-            };
-            slot.fields.push(Field {
+            let src = map.source(q).expect("on the bus");
+            let i = slot_of(&mut slots, message);
+            slots[i].fields.push(Field {
                 signal: idx,
                 quantity: q,
                 factor: src.factor,
                 offset: src.offset,
             });
         }
-        let reference = db
-            .message_by_name(&map.reference)
-            .expect("checked by problems()")
-            .id;
-        if !slots.iter().any(|s| s.id == reference) {
-            // The reference message carries no mapped signal: still listen to it.
-            let m = db.message_by_name(&map.reference).expect("checked");
-            slots.push(Slot {
-                id: reference,
-                message: m.clone(),
-                protection: Protection::find(m, &map.counter_signal, &map.crc_signal).ok(),
-                last_counter: None,
-                fields: Vec::new(),
-            });
-        }
+        // The reference message may carry no mapped signal: still listen to it. A map
+        // without one (measurement files only) has no reference ID.
+        let reference = match &map.reference {
+            Some(r) => {
+                let m = db.message_by_name(r).expect("checked by problems()");
+                slot_of(&mut slots, m);
+                Some(m.id)
+            }
+            None => None,
+        };
         Ok(Assembler {
             slots,
             reference,
@@ -136,6 +139,36 @@ impl Assembler {
             counts: InputCounts::default(),
             flags: InputFlags::default(),
         })
+    }
+
+    /// Takes one row of a measurement file at `t_ns`: `values[q.index()]` is the SI
+    /// value of `q` (None: no sample of `q` in this row). Every row is a reference
+    /// instant.
+    pub fn accept_values(
+        &mut self,
+        t_ns: i64,
+        values: &[Option<f64>; QUANTITIES.len()],
+    ) -> Accepted {
+        let mut updated = 0u16;
+        for q in QUANTITIES {
+            match values[q.index()] {
+                Some(v) if v.is_finite() => {
+                    self.values[q.index()] = v;
+                    self.stamps[q.index()] = Some(t_ns);
+                    updated |= q.bit();
+                }
+                Some(_) => {
+                    self.counts.not_finite += 1;
+                    self.flags.integrity_error = true;
+                }
+                None => {}
+            }
+        }
+        self.counts.accepted += 1;
+        Accepted {
+            updated,
+            reference: true,
+        }
     }
 
     /// The IDs it listens to (for kernel-side filters).
@@ -149,7 +182,7 @@ impl Assembler {
             self.counts.ignored += 1;
             return Accepted::default();
         };
-        let reference = slot.id == self.reference;
+        let reference = Some(slot.id) == self.reference;
         if frame.kind() != FrameKind::Data {
             self.counts.ignored += 1;
             return Accepted::default();
@@ -189,6 +222,10 @@ impl Assembler {
             offset,
         } in &slot.fields
         {
+            // A multiplexed signal is data only on the pages that select it.
+            if !slot.message.is_active(idx, data) {
+                continue;
+            }
             let sig = &slot.message.signals[idx];
             match sig.decode(data).map(|v| v * factor + offset) {
                 Some(v) if v.is_finite() => {

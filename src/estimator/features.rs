@@ -17,7 +17,7 @@ use super::signal_map::{QUANTITIES, Quantity, SignalMap};
 /// A measured channel, SI units.
 #[derive(Copy, Clone, Debug, PartialEq, Eq, Hash)]
 pub enum Channel {
-    /// Longitudinal speed from the vx wheels, m/s.
+    /// Longitudinal speed: the vx signal or the mean of the vx wheels, m/s.
     Vx,
     /// Longitudinal acceleration, m/s².
     Ax,
@@ -180,6 +180,7 @@ pub struct InputSpec {
 #[derive(Clone, Debug)]
 pub struct FeatureBuilder {
     inputs: Vec<(InputName, Option<Differentiator>)>,
+    /// The quantities vx is the mean of: the vx signal, or the vx wheels.
     vx_wheels: Vec<Quantity>,
     steering_ratio: f64,
     /// First timestamp seen: differentiator time is relative to it (f64 seconds since
@@ -205,7 +206,7 @@ impl FeatureBuilder {
             .collect::<Result<_, _>>()?;
         let mut b = FeatureBuilder {
             inputs,
-            vx_wheels: map.vx_wheels.clone(),
+            vx_wheels: map.vx_sources(),
             steering_ratio: map.steering_ratio,
             epoch_ns: None,
         };
@@ -214,10 +215,28 @@ impl FeatureBuilder {
         // must wait until the differentiator has settled again.
         for k in 0..b.inputs.len() {
             let sources = b.sources(b.inputs[k].0.channel);
+            let name = b.inputs[k].0;
+            let unmapped: Vec<&str> = QUANTITIES
+                .iter()
+                .filter(|q| sources & q.bit() != 0 && map.source(**q).is_none())
+                .map(|q| q.key())
+                .collect();
+            if sources == 0 || !unmapped.is_empty() {
+                return Err(match name.channel {
+                    Channel::Vx if sources == 0 => format!(
+                        "input {name} needs signals.vx or signals.vx_wheels in the signal map"
+                    ),
+                    _ => format!(
+                        "input {name} needs signals.{} in the signal map",
+                        unmapped.join(", signals.")
+                    ),
+                });
+            }
             let gap_s = QUANTITIES
                 .iter()
-                .filter(|q| sources & (1 << q.index()) != 0)
-                .map(|q| map.source(*q).timeout_ms * 1e-3)
+                .filter(|q| sources & q.bit() != 0)
+                .filter_map(|q| map.source(*q))
+                .map(|s| s.timeout_ms * 1e-3)
                 .fold(0.0, f64::max);
             if let Some(d) = b.inputs[k].1.take() {
                 b.inputs[k].1 = Some(d.with_max_gap(gap_s));
@@ -260,6 +279,8 @@ impl FeatureBuilder {
     /// The current value of `channel`.
     pub fn channel(&self, channel: Channel, a: &Assembler) -> f64 {
         match channel {
+            // A map with no speed at all (no model input needs it) reads 0.
+            Channel::Vx if self.vx_wheels.is_empty() => 0.0,
             Channel::Vx => {
                 self.vx_wheels.iter().map(|q| a.value(*q)).sum::<f64>()
                     / self.vx_wheels.len() as f64

@@ -5,11 +5,11 @@
 
 use crate::can::{Database, Frame, Timestamp};
 
-use super::assembler::{Assembler, InputFlags};
+use super::assembler::{Accepted, Assembler, InputFlags};
 use super::features::{Channel, FeatureBuilder, InputSpec};
 use super::mlp::MinMax;
 use super::model_file::Model;
-use super::signal_map::{MapError, SignalMap};
+use super::signal_map::{MapError, QUANTITIES, SignalMap};
 
 /// STATUS bits of the SIDESLIP frame (see dbc/sideslip.dbc).
 pub mod status {
@@ -56,6 +56,8 @@ pub struct Tick {
 #[derive(Clone, Debug)]
 pub struct FeatureStage {
     assembler: Assembler,
+    /// Quantities the map has a source for (bit per quantity).
+    mapped: u16,
     builder: FeatureBuilder,
     needed: u16,
     features: Vec<f64>,
@@ -70,7 +72,12 @@ impl FeatureStage {
     ) -> Result<FeatureStage, PipelineError> {
         let assembler = Assembler::new(map, db).map_err(PipelineError::Map)?;
         let builder = FeatureBuilder::new(specs, map).map_err(PipelineError::Inputs)?;
+        let mapped = QUANTITIES
+            .iter()
+            .filter(|q| map.source(**q).is_some())
+            .fold(0, |m, q| m | q.bit());
         Ok(FeatureStage {
+            mapped,
             needed: builder.all_sources(),
             features: vec![0.0; builder.len()],
             assembler,
@@ -80,8 +87,20 @@ impl FeatureStage {
 
     /// Takes one frame; at a reference frame, computes the features and returns a tick.
     pub fn push(&mut self, t: Timestamp, frame: &Frame) -> Option<Tick> {
+        let accepted = self.assembler.accept(t.0, frame);
+        self.after(t, accepted)
+    }
+
+    /// Takes one measurement-file row (SI values by quantity index, None where the row
+    /// has no sample); every row is a tick.
+    pub fn push_values(&mut self, t: Timestamp, values: &[Option<f64>; QUANTITIES.len()]) -> Tick {
+        let accepted = self.assembler.accept_values(t.0, values);
+        self.after(t, accepted)
+            .expect("a row is a reference instant")
+    }
+
+    fn after(&mut self, t: Timestamp, accepted: Accepted) -> Option<Tick> {
         let t_ns = t.0;
-        let accepted = self.assembler.accept(t_ns, frame);
         self.builder.on_frame(t_ns, &accepted, &self.assembler);
         if !accepted.reference {
             return None;
@@ -102,6 +121,11 @@ impl FeatureStage {
     /// The current value of a channel, computed as for the features.
     pub fn channel(&self, channel: Channel) -> f64 {
         self.builder.channel(channel, &self.assembler)
+    }
+
+    /// True when the signal map has a source for `q`.
+    pub fn is_mapped(&self, q: super::signal_map::Quantity) -> bool {
+        self.mapped & q.bit() != 0
     }
 
     /// The assembler (latest values, counts).
@@ -180,6 +204,16 @@ impl Pipeline {
     pub fn push(&mut self, t: Timestamp, frame: &Frame) -> Option<Estimate> {
         let tick = self.stage.push(t, frame)?;
         Some(self.estimate(&tick))
+    }
+
+    /// Takes one measurement-file row (see [`FeatureStage::push_values`]).
+    pub fn push_values(
+        &mut self,
+        t: Timestamp,
+        values: &[Option<f64>; QUANTITIES.len()],
+    ) -> Estimate {
+        let tick = self.stage.push_values(t, values);
+        self.estimate(&tick)
     }
 
     fn estimate(&mut self, tick: &Tick) -> Estimate {

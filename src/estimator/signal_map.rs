@@ -8,7 +8,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::can::{Database, Message};
 
-/// A measured quantity, in SI units once converted (m/s, m/s², rad/s, rad, N·m).
+/// A measured quantity, in SI units once converted (m/s, m/s², rad/s, rad, N·m), and
+/// the offline reference β (deg).
 #[derive(Copy, Clone, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Quantity {
@@ -26,16 +27,20 @@ pub enum Quantity {
     Ay,
     /// Yaw rate, rad/s.
     YawRate,
-    /// Steering-wheel angle, rad.
+    /// Steering-wheel angle (or the road-wheel angle with `steering_ratio = 1`), rad.
     SteeringWheel,
     /// Rear-left motor torque at the wheel, N·m.
     TorqueRl,
     /// Rear-right motor torque at the wheel, N·m.
     TorqueRr,
+    /// Vehicle speed from one signal (instead of the mean of `vx_wheels`), m/s.
+    Vx,
+    /// Measured sideslip of a reference sensor, deg: the target offline, never an input.
+    BetaReference,
 }
 
 /// Every quantity, in index order.
-pub const QUANTITIES: [Quantity; 10] = [
+pub const QUANTITIES: [Quantity; 12] = [
     Quantity::WheelFl,
     Quantity::WheelFr,
     Quantity::WheelRl,
@@ -46,12 +51,19 @@ pub const QUANTITIES: [Quantity; 10] = [
     Quantity::SteeringWheel,
     Quantity::TorqueRl,
     Quantity::TorqueRr,
+    Quantity::Vx,
+    Quantity::BetaReference,
 ];
 
 impl Quantity {
     /// Position in [`QUANTITIES`].
     pub fn index(self) -> usize {
         self as usize
+    }
+
+    /// Its bit in quantity masks.
+    pub fn bit(self) -> u16 {
+        1 << self.index()
     }
 
     /// The config key.
@@ -67,6 +79,8 @@ impl Quantity {
             Quantity::SteeringWheel => "steering_wheel",
             Quantity::TorqueRl => "torque_rl",
             Quantity::TorqueRr => "torque_rr",
+            Quantity::Vx => "vx",
+            Quantity::BetaReference => "beta_reference",
         }
     }
 
@@ -76,25 +90,40 @@ impl Quantity {
     }
 }
 
-/// Where one quantity comes from.
+/// Where one quantity comes from: a DBC signal on the bus, a column of the car's
+/// measurement files (CSV exports), or both.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SignalSource {
     /// `MESSAGE.SIGNAL` as named in the DBC.
-    pub signal: String,
-    /// SI value = DBC physical value × factor + offset.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub signal: Option<String>,
+    /// Column header in measurement files.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub column: Option<String>,
+    /// SI value = physical value (DBC or column) × factor + offset.
+    #[serde(default = "one")]
     pub factor: f64,
     /// See `factor`.
     #[serde(default)]
     pub offset: f64,
     /// Older than this, the value is stale, ms.
+    #[serde(default = "default_timeout")]
     pub timeout_ms: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+fn default_timeout() -> f64 {
+    DEFAULT_TIMEOUT_MS
 }
 
 impl SignalSource {
     fn new(signal: &str, factor: f64) -> SignalSource {
         SignalSource {
-            signal: signal.to_owned(),
+            signal: Some(signal.to_owned()),
+            column: None,
             factor,
             offset: 0.0,
             timeout_ms: DEFAULT_TIMEOUT_MS,
@@ -105,50 +134,88 @@ impl SignalSource {
 /// Staleness timeout of the default map: five periods of a 100 Hz signal.
 pub const DEFAULT_TIMEOUT_MS: f64 = 50.0;
 
+/// End-to-end protection of one message.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct E2eSpec {
+    /// Which protection.
+    pub profile: E2eProfile,
+    /// Rolling counter signal (`crc8-sae-j1850` only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub counter: Option<String>,
+    /// CRC signal, one whole byte (`crc8-sae-j1850` only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub crc: Option<String>,
+}
+
+/// The protection profiles.
+#[derive(Copy, Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum E2eProfile {
+    /// Not checked (a car's own checksum we do not implement is also `none`).
+    None,
+    /// CRC-8/SAE-J1850 over the payload and a rolling counter (src/can/e2e.rs).
+    Crc8SaeJ1850,
+}
+
 /// The whole map.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SignalMap {
     /// The message whose arrival triggers an estimate (its timestamp is the estimate's).
-    pub reference: String,
-    /// Steering-wheel angle / road-wheel angle.
+    /// Needed on a bus; measurement files give an estimate per row.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference: Option<String>,
+    /// Steering-wheel angle / road-wheel angle (1.0 when the signal is the road-wheel
+    /// angle).
     pub steering_ratio: f64,
-    /// Wheels whose mean speed is vx (the undriven front wheels by default: the rear
-    /// ones carry motor torque and slip).
+    /// Wheels whose mean speed is vx (the undriven front wheels of our car: the rear
+    /// ones carry motor torque and slip). Empty when `vx` names a speed signal.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub vx_wheels: Vec<Quantity>,
-    /// Counter and CRC signal names checked on every mapped message that has both.
-    #[serde(default = "default_counter")]
-    pub counter_signal: String,
-    /// See `counter_signal`.
-    #[serde(default = "default_crc")]
-    pub crc_signal: String,
+    /// Header of the time column (s) in measurement files.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_column: Option<String>,
+    /// Protection of every message a mapped signal is in (message name → spec).
+    #[serde(default)]
+    pub e2e: std::collections::BTreeMap<String, E2eSpec>,
+    /// Vehicle speed signal (instead of `vx_wheels`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vx: Option<SignalSource>,
     /// Front-left wheel speed.
-    pub wheel_fl: SignalSource,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wheel_fl: Option<SignalSource>,
     /// Front-right wheel speed.
-    pub wheel_fr: SignalSource,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wheel_fr: Option<SignalSource>,
     /// Rear-left wheel speed.
-    pub wheel_rl: SignalSource,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wheel_rl: Option<SignalSource>,
     /// Rear-right wheel speed.
-    pub wheel_rr: SignalSource,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wheel_rr: Option<SignalSource>,
     /// Longitudinal acceleration.
-    pub ax: SignalSource,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ax: Option<SignalSource>,
     /// Lateral acceleration.
-    pub ay: SignalSource,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ay: Option<SignalSource>,
     /// Yaw rate.
-    pub yaw_rate: SignalSource,
-    /// Steering-wheel angle.
-    pub steering_wheel: SignalSource,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub yaw_rate: Option<SignalSource>,
+    /// Steering-wheel (or road-wheel) angle.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub steering_wheel: Option<SignalSource>,
     /// Rear-left motor torque.
-    pub torque_rl: SignalSource,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub torque_rl: Option<SignalSource>,
     /// Rear-right motor torque.
-    pub torque_rr: SignalSource,
-}
-
-fn default_counter() -> String {
-    "COUNTER".into()
-}
-fn default_crc() -> String {
-    "CRC".into()
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub torque_rr: Option<SignalSource>,
+    /// Reference sensor's sideslip, deg after factor/offset (offline only: eval,
+    /// training on recorded drives, identify).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub beta_reference: Option<SignalSource>,
 }
 
 /// A map that does not fit its DBC.
@@ -195,99 +262,227 @@ impl SignalMap {
     pub fn sideslip_dbc(steering_ratio: f64) -> SignalMap {
         let kmh = 1.0 / 3.6;
         let deg = std::f64::consts::PI / 180.0;
+        let crc8 = E2eSpec {
+            profile: E2eProfile::Crc8SaeJ1850,
+            counter: Some("COUNTER".into()),
+            crc: Some("CRC".into()),
+        };
+        let e2e = [
+            "WHEEL_SPEEDS",
+            "IMU",
+            "STEERING",
+            "INVERTER_RL",
+            "INVERTER_RR",
+        ]
+        .into_iter()
+        .map(|m| (m.to_owned(), crc8.clone()))
+        .collect();
         SignalMap {
-            reference: "IMU".into(),
+            reference: Some("IMU".into()),
             steering_ratio,
             vx_wheels: vec![Quantity::WheelFl, Quantity::WheelFr],
-            counter_signal: default_counter(),
-            crc_signal: default_crc(),
-            wheel_fl: SignalSource::new("WHEEL_SPEEDS.WS_FL", kmh),
-            wheel_fr: SignalSource::new("WHEEL_SPEEDS.WS_FR", kmh),
-            wheel_rl: SignalSource::new("WHEEL_SPEEDS.WS_RL", kmh),
-            wheel_rr: SignalSource::new("WHEEL_SPEEDS.WS_RR", kmh),
-            ax: SignalSource::new("IMU.AX", 1.0),
-            ay: SignalSource::new("IMU.AY", 1.0),
-            yaw_rate: SignalSource::new("IMU.YAW_RATE", deg),
-            steering_wheel: SignalSource::new("STEERING.STEER_ANGLE", deg),
-            torque_rl: SignalSource::new("INVERTER_RL.TORQUE", 1.0),
-            torque_rr: SignalSource::new("INVERTER_RR.TORQUE", 1.0),
+            time_column: None,
+            e2e,
+            vx: None,
+            wheel_fl: Some(SignalSource::new("WHEEL_SPEEDS.WS_FL", kmh)),
+            wheel_fr: Some(SignalSource::new("WHEEL_SPEEDS.WS_FR", kmh)),
+            wheel_rl: Some(SignalSource::new("WHEEL_SPEEDS.WS_RL", kmh)),
+            wheel_rr: Some(SignalSource::new("WHEEL_SPEEDS.WS_RR", kmh)),
+            ax: Some(SignalSource::new("IMU.AX", 1.0)),
+            ay: Some(SignalSource::new("IMU.AY", 1.0)),
+            yaw_rate: Some(SignalSource::new("IMU.YAW_RATE", deg)),
+            steering_wheel: Some(SignalSource::new("STEERING.STEER_ANGLE", deg)),
+            torque_rl: Some(SignalSource::new("INVERTER_RL.TORQUE", 1.0)),
+            torque_rr: Some(SignalSource::new("INVERTER_RR.TORQUE", 1.0)),
+            beta_reference: None,
         }
     }
 
-    /// The source of `q`.
-    pub fn source(&self, q: Quantity) -> &SignalSource {
+    /// The source of `q`, if mapped.
+    pub fn source(&self, q: Quantity) -> Option<&SignalSource> {
         match q {
-            Quantity::WheelFl => &self.wheel_fl,
-            Quantity::WheelFr => &self.wheel_fr,
-            Quantity::WheelRl => &self.wheel_rl,
-            Quantity::WheelRr => &self.wheel_rr,
-            Quantity::Ax => &self.ax,
-            Quantity::Ay => &self.ay,
-            Quantity::YawRate => &self.yaw_rate,
-            Quantity::SteeringWheel => &self.steering_wheel,
-            Quantity::TorqueRl => &self.torque_rl,
-            Quantity::TorqueRr => &self.torque_rr,
+            Quantity::WheelFl => self.wheel_fl.as_ref(),
+            Quantity::WheelFr => self.wheel_fr.as_ref(),
+            Quantity::WheelRl => self.wheel_rl.as_ref(),
+            Quantity::WheelRr => self.wheel_rr.as_ref(),
+            Quantity::Ax => self.ax.as_ref(),
+            Quantity::Ay => self.ay.as_ref(),
+            Quantity::YawRate => self.yaw_rate.as_ref(),
+            Quantity::SteeringWheel => self.steering_wheel.as_ref(),
+            Quantity::TorqueRl => self.torque_rl.as_ref(),
+            Quantity::TorqueRr => self.torque_rr.as_ref(),
+            Quantity::Vx => self.vx.as_ref(),
+            Quantity::BetaReference => self.beta_reference.as_ref(),
         }
     }
 
-    /// Every problem of the map against `db` (empty when it fits).
+    /// The quantities mapped to a bus signal.
+    pub fn on_bus(&self) -> impl Iterator<Item = Quantity> + '_ {
+        QUANTITIES
+            .into_iter()
+            .filter(|q| self.source(*q).is_some_and(|s| s.signal.is_some()))
+    }
+
+    /// The quantities that `channel`-level vx is computed from.
+    pub fn vx_sources(&self) -> Vec<Quantity> {
+        if self.vx.is_some() {
+            vec![Quantity::Vx]
+        } else {
+            self.vx_wheels.clone()
+        }
+    }
+
+    /// Every problem of the map against `db` (empty when it fits). Sources that are
+    /// only measurement-file columns are not looked up in `db`.
     pub fn problems(&self, db: &Database) -> Vec<MapError> {
         let mut out = Vec::new();
-        if db.message_by_name(&self.reference).is_none() {
-            out.push(MapError::NoMessage {
+        let invalid = |key: &str, problem: String| MapError::Invalid {
+            key: key.into(),
+            problem,
+        };
+        let bus = self.on_bus().next().is_some();
+        match &self.reference {
+            Some(r) if db.message_by_name(r).is_none() => out.push(MapError::NoMessage {
                 key: "reference".into(),
-                message: self.reference.clone(),
-            });
+                message: r.clone(),
+            }),
+            None if bus => out.push(invalid(
+                "reference",
+                "missing: the message whose arrival triggers an estimate (e.g. the IMU's)".into(),
+            )),
+            _ => {}
         }
         if !(self.steering_ratio.is_finite() && self.steering_ratio > 0.0) {
-            out.push(MapError::Invalid {
-                key: "steering_ratio".into(),
-                problem: format!("must be a positive number, got {}", self.steering_ratio),
-            });
+            out.push(invalid(
+                "steering_ratio",
+                format!("must be a positive number, got {}", self.steering_ratio),
+            ));
         }
-        if self.vx_wheels.is_empty() || self.vx_wheels.iter().any(|q| !q.is_wheel()) {
-            out.push(MapError::Invalid {
-                key: "vx_wheels".into(),
-                problem: "must list one or more of wheel_fl, wheel_fr, wheel_rl, wheel_rr".into(),
-            });
+        if self.vx.is_some() && !self.vx_wheels.is_empty() {
+            out.push(invalid(
+                "vx_wheels",
+                "give either vx (a speed signal) or vx_wheels, not both".into(),
+            ));
+        }
+        for q in &self.vx_wheels {
+            if !q.is_wheel() {
+                out.push(invalid(
+                    "vx_wheels",
+                    format!(
+                        "{} is not one of wheel_fl, wheel_fr, wheel_rl, wheel_rr",
+                        q.key()
+                    ),
+                ));
+            } else if self.source(*q).is_none() {
+                out.push(invalid(
+                    "vx_wheels",
+                    format!("lists {} but the map has no {} source", q.key(), q.key()),
+                ));
+            }
         }
         for q in QUANTITIES {
-            let s = self.source(q);
+            let Some(s) = self.source(q) else { continue };
             let key = q.key().to_owned();
             if !(s.factor.is_finite() && s.factor != 0.0 && s.offset.is_finite()) {
-                out.push(MapError::Invalid {
-                    key: key.clone(),
-                    problem: "factor must be a non-zero number and offset a number".into(),
-                });
+                out.push(invalid(
+                    &key,
+                    "factor must be a non-zero number and offset a number".into(),
+                ));
             }
             if !(s.timeout_ms.is_finite() && s.timeout_ms > 0.0) {
-                out.push(MapError::Invalid {
-                    key: key.clone(),
-                    problem: format!("timeout_ms must be positive, got {}", s.timeout_ms),
-                });
+                out.push(invalid(
+                    &key,
+                    format!("timeout_ms must be positive, got {}", s.timeout_ms),
+                ));
             }
-            if let Err(e) = self.resolve(q, db) {
+            if s.signal.is_none() && s.column.is_none() {
+                out.push(invalid(
+                    &key,
+                    "needs a signal (MESSAGE.SIGNAL on the bus) or a column (measurement files)"
+                        .into(),
+                ));
+            }
+            if s.signal.is_some()
+                && let Err(e) = self.resolve(q, db)
+            {
                 out.push(e);
+            }
+        }
+        out.extend(self.e2e_problems(db));
+        out
+    }
+
+    /// The e2e table against the mapped messages: every message a bus signal (or the
+    /// reference) is in needs an entry, and each entry must fit its message.
+    fn e2e_problems(&self, db: &Database) -> Vec<MapError> {
+        let mut out = Vec::new();
+        for name in self.bus_messages(db) {
+            let key = format!("e2e.{name}");
+            match self.e2e.get(&name) {
+                None => out.push(MapError::Invalid {
+                    key: "e2e".into(),
+                    problem: format!(
+                        "message {name} carries a mapped signal but has no entry: expected {name} = {{ profile = \"none\" }} or {{ profile = \"crc8-sae-j1850\", counter = \"...\", crc = \"...\" }}"
+                    ),
+                }),
+                Some(spec) => {
+                    let m = db.message_by_name(&name).expect("a mapped message");
+                    if let Err(p) = crate::can::e2e::Protection::from_spec(m, spec) {
+                        out.push(MapError::Invalid {
+                            key,
+                            problem: p.to_string(),
+                        });
+                    }
+                }
+            }
+        }
+        for name in self.e2e.keys() {
+            if db.message_by_name(name).is_none() {
+                out.push(MapError::NoMessage {
+                    key: format!("e2e.{name}"),
+                    message: name.clone(),
+                });
             }
         }
         out
     }
 
-    /// The message and signal index of `q` in `db`.
+    /// Names of the DBC messages the map reads on a bus (resolvable ones), in DBC order.
+    pub fn bus_messages(&self, db: &Database) -> Vec<String> {
+        let mut names: Vec<String> = self
+            .on_bus()
+            .filter_map(|q| self.resolve(q, db).ok())
+            .map(|(m, _)| m.name.clone())
+            .chain(
+                self.reference
+                    .iter()
+                    .filter(|r| db.message_by_name(r).is_some())
+                    .cloned(),
+            )
+            .collect();
+        names.sort();
+        names.dedup();
+        names
+    }
+
+    /// The message and signal index of `q`'s bus signal in `db`.
     pub fn resolve<'a>(
         &self,
         q: Quantity,
         db: &'a Database,
     ) -> Result<(&'a Message, usize), MapError> {
-        let s = self.source(q);
         let key = q.key().to_owned();
-        let (m, sig) = s
-            .signal
-            .split_once('.')
-            .ok_or_else(|| MapError::Malformed {
+        let signal = self
+            .source(q)
+            .and_then(|s| s.signal.as_deref())
+            .ok_or_else(|| MapError::Invalid {
                 key: key.clone(),
-                signal: s.signal.clone(),
+                problem: "no bus signal mapped".into(),
             })?;
+        let (m, sig) = signal.split_once('.').ok_or_else(|| MapError::Malformed {
+            key: key.clone(),
+            signal: signal.to_owned(),
+        })?;
         let message = db.message_by_name(m).ok_or_else(|| MapError::NoMessage {
             key: key.clone(),
             message: m.to_owned(),
@@ -312,8 +507,8 @@ mod tests {
         let db = Database::parse(crate::assets::SIDESLIP_DBC, "sideslip.dbc").unwrap();
         assert_eq!(SignalMap::sideslip_dbc(16.0).problems(&db), vec![]);
         let mut bad = SignalMap::sideslip_dbc(16.0);
-        bad.ay.signal = "IMU.LAT".into();
-        bad.yaw_rate.signal = "YAW".into();
+        bad.ay.as_mut().unwrap().signal = Some("IMU.LAT".into());
+        bad.yaw_rate.as_mut().unwrap().signal = Some("YAW".into());
         bad.steering_ratio = 0.0;
         let p: Vec<String> = bad.problems(&db).iter().map(|e| e.to_string()).collect();
         assert!(

@@ -17,6 +17,7 @@ use crate::estimator::baselines::{
     KinematicIntegrator, LinearBicycleKf, Measurements, Observer, TwoTrackEkf, ekf,
 };
 use crate::estimator::{Model, Pipeline, SignalMap};
+use crate::recorded::{self, DriveFile, Window};
 use crate::sim::{Scenario, SimSink, TruthRow};
 use crate::vehicle::{TireModel, VehicleParams};
 
@@ -104,6 +105,11 @@ pub fn all_cases() -> Vec<Case> {
 /// Time series of one run, at the reference frames.
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct Trace {
+    /// What the truth is, for the plot's legend.
+    pub reference_label: String,
+    /// Scored instants (after the warm-up; for recorded drives also: reference fresh,
+    /// above the minimum speed).
+    pub scored: Vec<bool>,
     /// Time since the first frame, s.
     pub t: Vec<f64>,
     /// True β, deg.
@@ -121,11 +127,14 @@ pub struct Trace {
 /// Scores of one run.
 #[derive(Clone, Debug, Serialize)]
 pub struct CaseResult {
-    /// The run.
-    pub case: Case,
+    /// Table label.
+    pub label: String,
+    /// The simulated run (None: a recorded drive).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub case: Option<Case>,
     /// Largest |β| of the truth, deg.
     pub peak_beta_deg: f64,
-    /// RMSE per estimator, deg.
+    /// RMSE per estimator, deg (NaN, JSON null: not run).
     pub rmse_deg: [f64; 4],
     /// Max |error| per estimator, deg.
     pub max_error_deg: [f64; 4],
@@ -165,6 +174,7 @@ impl SimSink for EvalSink {
     fn truth(&mut self, row: &TruthRow) -> anyhow::Result<()> {
         if let Some((t, est, sigma, valid)) = self.pending.take() {
             let tr = &mut self.trace;
+            tr.scored.push(t >= WARM_UP_S);
             tr.t.push(t);
             tr.truth.push(row.beta_deg);
             for (v, e) in tr.estimates.iter_mut().zip(est) {
@@ -178,11 +188,14 @@ impl SimSink for EvalSink {
     }
 }
 
-/// Simulates `case` and runs every estimator on its frames.
+/// Simulates `case` (on `vehicle_file`, default the shipped sedan, whose parameters
+/// `params` the baselines get) and runs every estimator on its frames.
 pub fn run_case(
     case: &Case,
     model: &Model,
     params: &VehicleParams,
+    vehicle_file: Option<&std::path::Path>,
+    map: &SignalMap,
     db: &Database,
     seed: u64,
 ) -> anyhow::Result<(CaseResult, Trace)> {
@@ -191,11 +204,11 @@ pub fn run_case(
     sc.mu = Some(case.mu);
     sc.tire = case.tire;
     sc.seed = seed;
+    sc.vehicle = vehicle_file.map(|p| p.to_owned());
     sc.truth_rate_hz = 1000.0;
     let mut sim = sc.build()?;
-    let map = SignalMap::sideslip_dbc(params.steering_ratio);
     let mut sink = EvalSink {
-        pipeline: Pipeline::new(model.clone(), &map, db)?,
+        pipeline: Pipeline::new(model.clone(), map, db)?,
         observers: (
             KinematicIntegrator::default(),
             LinearBicycleKf::new(params),
@@ -203,15 +216,80 @@ pub fn run_case(
         ),
         pending: None,
         t0: None,
-        trace: Trace::default(),
+        trace: Trace {
+            reference_label: "truth (simulator)".into(),
+            ..Trace::default()
+        },
     };
     sim.run(&mut sink)?;
     let tr = sink.trace;
-    Ok((score(case, &tr), tr))
+    Ok((score(case.label(), Some(case.clone()), &tr), tr))
 }
 
-fn score(case: &Case, tr: &Trace) -> CaseResult {
-    let idx: Vec<usize> = (0..tr.t.len()).filter(|&i| tr.t[i] >= WARM_UP_S).collect();
+/// Runs the model and the baselines over a recorded drive (a candump log or a
+/// measurement CSV read through `map` on `db`) and scores them against its reference
+/// β inside `window`. The linear KF and the EKF need `params`; without them their
+/// columns are NaN. The integrator starts at the reference β of the window's first
+/// scored instant (from 0 it would carry the drift of everything before the window).
+pub fn run_recorded(
+    file: &DriveFile,
+    window: Window,
+    model: &Model,
+    map: &SignalMap,
+    db: &Database,
+    params: Option<&VehicleParams>,
+    min_speed_mps: f64,
+) -> anyhow::Result<(CaseResult, Trace)> {
+    let mut pipeline = Pipeline::new(model.clone(), map, db)?;
+    let mut integrator = KinematicIntegrator::default();
+    let mut kf = params.map(LinearBicycleKf::new);
+    let mut ekf = params.map(|p| TwoTrackEkf::new(p, ekf::NOMINAL_MU));
+    let mut started = false;
+    let mut tr = Trace {
+        reference_label: "reference sensor".into(),
+        ..Trace::default()
+    };
+    let ratio = map.steering_ratio;
+    recorded::walk(file, map, window, min_speed_mps, &mut pipeline, |i| {
+        let m = Measurements::from_stage(i.t, i.stage);
+        if i.scored && !started {
+            integrator.reset(i.beta_reference_deg);
+            started = true;
+        }
+        let est = [
+            i.out.beta_deg,
+            integrator.update(&m),
+            kf.as_mut().map_or(f64::NAN, |o| o.update(&m)),
+            ekf.as_mut().map_or(f64::NAN, |o| o.update(&m)),
+        ];
+        if i.t >= window.from_s {
+            tr.scored.push(i.scored);
+            tr.t.push(i.t);
+            tr.truth.push(i.beta_reference_deg);
+            for (v, e) in tr.estimates.iter_mut().zip(est) {
+                v.push(e);
+            }
+            tr.sigma.push(i.out.sigma_deg);
+            tr.valid.push(i.out.valid);
+            tr.steering_wheel_deg.push((m.delta * ratio).to_degrees());
+        }
+        Ok(())
+    })?;
+    let end = tr.t.last().copied().unwrap_or(window.from_s);
+    let label = format!(
+        "{} {:.0}-{:.0} s",
+        file.path()
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default(),
+        window.from_s,
+        end
+    );
+    Ok((score(label, None, &tr), tr))
+}
+
+fn score(label: String, case: Option<Case>, tr: &Trace) -> CaseResult {
+    let idx: Vec<usize> = (0..tr.t.len()).filter(|&i| tr.scored[i]).collect();
     let n = idx.len().max(1) as f64;
     let mut rmse = [0.0; 4];
     let mut max = [0.0f64; 4];
@@ -230,7 +308,8 @@ fn score(case: &Case, tr: &Trace) -> CaseResult {
         .count() as f64
         / n;
     CaseResult {
-        case: case.clone(),
+        label,
+        case,
         peak_beta_deg: idx.iter().map(|&i| tr.truth[i].abs()).fold(0.0, f64::max),
         rmse_deg: rmse,
         max_error_deg: max,

@@ -54,11 +54,13 @@ where
     let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
     root.fill(&WHITE).map_err(e)?;
     let (top, bottom) = root.split_vertically((root.dim_in_pixel().1 as f64 * 0.65) as u32);
-    let t_end = tr.t.last().copied().unwrap_or(1.0);
+    let t_start = tr.t.first().copied().unwrap_or(0.0);
+    let t_end = tr.t.last().copied().unwrap_or(1.0).max(t_start + 1e-3);
     let range = |vs: &[&[f64]]| {
         let (lo, hi) = vs
             .iter()
             .flat_map(|v| v.iter())
+            .filter(|x| x.is_finite())
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
                 (a.min(x), b.max(x))
             });
@@ -75,14 +77,16 @@ where
         .zip(&tr.sigma)
         .map(|(b, s)| b - 2.0 * s)
         .collect();
-    let mut series: Vec<&[f64]> = vec![&tr.truth, &upper, &lower];
-    series.extend(tr.estimates.iter().map(|v| v.as_slice()));
+    // The y range follows the truth and the NNLI's band: a baseline that drifts away is
+    // cut at the edge rather than flattening everything else.
+    let series: Vec<&[f64]> = vec![&tr.truth, &upper, &lower];
+    let yr = range(&series);
     let mut c = ChartBuilder::on(&top)
         .caption(title, ("sans-serif", 20))
         .margin(10)
         .x_label_area_size(30)
         .y_label_area_size(50)
-        .build_cartesian_2d(0.0..t_end, range(&series))
+        .build_cartesian_2d(t_start..t_end, yr.clone())
         .map_err(e)?;
     c.configure_mesh()
         .y_desc("sideslip angle beta (deg)")
@@ -106,12 +110,19 @@ where
         });
     c.draw_series(LineSeries::new(pts(&tr.truth), BLACK.stroke_width(2)))
         .map_err(e)?
-        .label("truth (simulator)")
+        .label(tr.reference_label.as_str())
         .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], BLACK.stroke_width(2)));
     for k in (0..ESTIMATORS.len()).rev() {
         let color = COLORS[k];
+        if tr.estimates[k].iter().all(|v| v.is_nan()) {
+            continue; // not run (a baseline without vehicle parameters)
+        }
+        let clamped: Vec<f64> = tr.estimates[k]
+            .iter()
+            .map(|v| v.clamp(yr.start, yr.end))
+            .collect();
         c.draw_series(LineSeries::new(
-            pts(&tr.estimates[k]),
+            pts(&clamped),
             color.stroke_width(if k == 0 { 2 } else { 1 }),
         ))
         .map_err(e)?
@@ -127,7 +138,7 @@ where
         .margin(10)
         .x_label_area_size(30)
         .y_label_area_size(50)
-        .build_cartesian_2d(0.0..t_end, range(&[&tr.steering_wheel_deg]))
+        .build_cartesian_2d(t_start..t_end, range(&[&tr.steering_wheel_deg]))
         .map_err(e)?;
     s.configure_mesh()
         .x_desc("time (s)")

@@ -18,9 +18,13 @@ pub fn table(results: &[CaseResult]) -> String {
     }
     let _ = writeln!(s, " | {:>5} {:>5}", "%", "%");
     for r in results {
-        let _ = write!(s, "{:<44} {:>6.2}", r.case.label(), r.peak_beta_deg);
+        let _ = write!(s, "{:<44} {:>6.2}", r.label, r.peak_beta_deg);
         for k in 0..ESTIMATORS.len() {
-            let _ = write!(s, " | {:>6.3} {:>6.2}", r.rmse_deg[k], r.max_error_deg[k]);
+            if r.rmse_deg[k].is_nan() {
+                let _ = write!(s, " | {:>6} {:>6}", "-", "-");
+            } else {
+                let _ = write!(s, " | {:>6.3} {:>6.2}", r.rmse_deg[k], r.max_error_deg[k]);
+            }
         }
         let _ = writeln!(
             s,
@@ -43,15 +47,56 @@ pub struct Target {
     pub detail: String,
 }
 
+fn miss(rs: &[&CaseResult], bad: &dyn Fn(&CaseResult) -> Option<String>) -> Vec<String> {
+    rs.iter()
+        .filter_map(|r| bad(r).map(|d| format!("{}: {d}", r.label)))
+        .collect()
+}
+
+/// Best RMSE among the baselines that ran.
+fn best_baseline(r: &CaseResult) -> f64 {
+    r.rmse_deg[1..]
+        .iter()
+        .cloned()
+        .filter(|v| !v.is_nan())
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// The targets of recorded drives (README, "Results on a real car"): below every
+/// baseline that ran, VALID on at least 95 % of the scored instants.
+pub fn recorded_targets(results: &[CaseResult]) -> Vec<Target> {
+    let all: Vec<&CaseResult> = results.iter().collect();
+    let mk = |name: &str, misses: Vec<String>| Target {
+        name: name.into(),
+        met: misses.is_empty(),
+        detail: misses.join("; "),
+    };
+    vec![
+        mk(
+            "recorded drives: NNLI RMSE below every baseline",
+            miss(&all, &|r| {
+                let best = best_baseline(r);
+                (r.rmse_deg[0] >= best)
+                    .then(|| format!("NNLI {:.3} vs best baseline {best:.3}", r.rmse_deg[0]))
+            }),
+        ),
+        mk(
+            "recorded drives: VALID on >= 95 % of the instants above the minimum speed",
+            miss(&all, &|r| {
+                (r.valid_fraction < 0.95)
+                    .then(|| format!("VALID {:.1} %", 100.0 * r.valid_fraction))
+            }),
+        ),
+    ]
+}
+
 /// The accuracy targets (README, Results) against these results.
 pub fn targets(results: &[CaseResult]) -> Vec<Target> {
     let mut out = Vec::new();
-    let paper: Vec<&CaseResult> = results.iter().filter(|r| r.case.paper).collect();
-    let miss = |rs: &[&CaseResult], bad: &dyn Fn(&CaseResult) -> Option<String>| -> Vec<String> {
-        rs.iter()
-            .filter_map(|r| bad(r).map(|d| format!("{}: {d}", r.case.label())))
-            .collect()
-    };
+    let paper: Vec<&CaseResult> = results
+        .iter()
+        .filter(|r| r.case.as_ref().is_some_and(|c| c.paper))
+        .collect();
     let mut push = |name: &str, misses: Vec<String>| {
         out.push(Target {
             name: name.into(),
@@ -81,17 +126,14 @@ pub fn targets(results: &[CaseResult]) -> Vec<Target> {
     push(
         "NNLI RMSE below every baseline on every maneuver",
         miss(&all, &|r| {
-            let best = r.rmse_deg[1..]
-                .iter()
-                .cloned()
-                .fold(f64::INFINITY, f64::min);
+            let best = best_baseline(r);
             (r.rmse_deg[0] >= best)
                 .then(|| format!("NNLI {:.3} vs best baseline {best:.3}", r.rmse_deg[0]))
         }),
     );
     let mu04: Vec<&CaseResult> = results
         .iter()
-        .filter(|r| (r.case.mu - 0.4).abs() < 1e-9)
+        .filter(|r| r.case.as_ref().is_some_and(|c| (c.mu - 0.4).abs() < 1e-9))
         .collect();
     push(
         "mu 0.4 maneuvers: NNLI RMSE <= half the linear KF's",

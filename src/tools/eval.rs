@@ -4,16 +4,29 @@
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-use crate::estimator::Model;
+use crate::car::Car;
+use crate::estimator::{Model, SignalMap};
 use crate::eval::report::{self, Target};
 use crate::eval::{self as cases, CaseResult};
+use crate::recorded::{DriveFile, Window};
 use crate::vehicle::VehicleParams;
 
 /// What to evaluate.
 #[derive(Clone, Debug)]
 pub struct EvalOptions {
-    /// Model file.
-    pub model: PathBuf,
+    /// Model file (None: the car profile's `model`, or models/default.json).
+    pub model: Option<PathBuf>,
+    /// Car profile (None: the simulated car, dbc/sideslip.dbc and its default map).
+    pub config: Option<PathBuf>,
+    /// Vehicle file (None: the shipped sedan for simulated runs; for recorded drives
+    /// the linear KF and EKF are then not run).
+    pub vehicle: Option<PathBuf>,
+    /// Recorded drives: when given, these are scored instead of the simulated maneuvers.
+    pub drives: Vec<DriveFile>,
+    /// Scored window of each recorded drive.
+    pub window: Window,
+    /// Minimum speed of scored instants of recorded drives, m/s.
+    pub min_speed_mps: f64,
     /// Only the paper's two maneuvers, both tyre models.
     pub paper: bool,
     /// Folder for the plots.
@@ -40,9 +53,61 @@ pub struct EvalReport {
 
 /// Runs the evaluation and writes the plots.
 pub fn evaluate(opts: &EvalOptions) -> anyhow::Result<EvalReport> {
-    let m = Model::load(&opts.model)?;
-    let params = VehicleParams::default_sedan();
-    let db = crate::assets::sideslip_db();
+    let car = opts.config.as_deref().map(Car::load).transpose()?;
+    let model = match (&opts.model, &car) {
+        (Some(m), _) => m.clone(),
+        (None, Some(c)) => c.profile.model.clone(),
+        (None, None) => PathBuf::from("models/default.json"),
+    };
+    let m = Model::load(&model)?;
+    let params = opts
+        .vehicle
+        .as_deref()
+        .map(VehicleParams::load)
+        .transpose()?;
+    let (map, db) = match car {
+        Some(c) => (c.profile.signals, c.db),
+        None => (
+            SignalMap::sideslip_dbc(
+                params
+                    .as_ref()
+                    .map_or(VehicleParams::default_sedan().steering_ratio, |p| {
+                        p.steering_ratio
+                    }),
+            ),
+            crate::assets::sideslip_db(),
+        ),
+    };
+    if !opts.drives.is_empty() {
+        let mut results = Vec::new();
+        let mut plot_files = Vec::new();
+        for (k, file) in opts.drives.iter().enumerate() {
+            let (r, trace) = cases::run_recorded(
+                file,
+                opts.window,
+                &m,
+                &map,
+                &db,
+                params.as_ref(),
+                opts.min_speed_mps,
+            )?;
+            plot_files.extend(crate::eval::plots::write(
+                &opts.plots,
+                &format!("recorded-{}", k + 1),
+                &trace,
+                &r.label,
+            )?);
+            results.push(r);
+        }
+        return Ok(EvalReport {
+            model,
+            targets: report::recorded_targets(&results),
+            results,
+            plot_files,
+            plots: opts.plots.clone(),
+        });
+    }
+    let params = params.unwrap_or_else(VehicleParams::default_sedan);
     let list = if opts.paper {
         cases::paper_cases()
     } else {
@@ -51,7 +116,15 @@ pub fn evaluate(opts: &EvalOptions) -> anyhow::Result<EvalReport> {
     let mut results = Vec::new();
     let mut plot_files = Vec::new();
     for case in &list {
-        let (r, trace) = cases::run_case(case, &m, &params, &db, opts.seed)?;
+        let (r, trace) = cases::run_case(
+            case,
+            &m,
+            &params,
+            opts.vehicle.as_deref(),
+            &map,
+            &db,
+            opts.seed,
+        )?;
         plot_files.extend(crate::eval::plots::write(
             &opts.plots,
             &case.stem(),
@@ -61,7 +134,7 @@ pub fn evaluate(opts: &EvalOptions) -> anyhow::Result<EvalReport> {
         results.push(r);
     }
     Ok(EvalReport {
-        model: opts.model.clone(),
+        model,
         targets: report::targets(&results),
         results,
         plot_files,

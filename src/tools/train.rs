@@ -5,20 +5,89 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use crate::estimator::Model;
-use crate::estimator::features::{CHANNELS, InputName, MEASURED};
+use anyhow::Context;
+
+use crate::can::Database;
+use crate::car::Car;
+use crate::estimator::features::InputName;
+use crate::estimator::{Model, SignalMap};
 use crate::train::ablation::{self, Trial};
-use crate::train::dataset::Dataset;
+use crate::train::dataset::{self, Dataset};
 use crate::train::ensemble::{self, TrainConfig, simulate_dataset};
 use crate::vehicle::VehicleParams;
 
-/// The training drives of `cfg` through the feature stage, and a line saying so.
-fn simulate(cfg: &TrainConfig) -> anyhow::Result<Dataset> {
-    simulate_dataset(
-        cfg,
-        &VehicleParams::default_sedan(),
-        &crate::assets::sideslip_db(),
-    )
+/// The signal map and DBC that read the drives of `cfg`: its car profile's, or the
+/// simulated car's (dbc/sideslip.dbc, steering ratio of its vehicle file).
+pub fn car_of(cfg: &TrainConfig) -> anyhow::Result<(SignalMap, Database)> {
+    match &cfg.car {
+        Some(p) => {
+            let car = Car::load(p)?;
+            Ok((car.profile.signals, car.db))
+        }
+        None => {
+            let params = match &cfg.vehicle {
+                Some(v) => VehicleParams::load(v)?,
+                None => VehicleParams::default_sedan(),
+            };
+            Ok((
+                SignalMap::sideslip_dbc(params.steering_ratio),
+                crate::assets::sideslip_db(),
+            ))
+        }
+    }
+}
+
+/// Every training drive of `cfg` (simulated, then recorded) through the feature stage,
+/// and a line saying what they were.
+pub fn training_data(cfg: &TrainConfig) -> anyhow::Result<(Dataset, String)> {
+    let (map, db) = car_of(cfg)?;
+    let mut all = Dataset::new(cfg.inputs.clone());
+    let mut what = Vec::new();
+    if cfg.data.drives > 0 {
+        all.extend(&simulate_dataset(cfg, &map, &db)?);
+        what.push(format!(
+            "{} training drives of {} s, seeds {}.., tyres {:?}, every {} IMU frame(s)",
+            cfg.data.drives,
+            cfg.data.drive_duration_s,
+            cfg.data.first_seed,
+            cfg.data.tires,
+            cfg.data.every
+        ));
+    }
+    let specs = cfg.specs();
+    for (k, r) in cfg.data.recorded.iter().enumerate() {
+        let (file, window) = (
+            r.file().map_err(anyhow::Error::msg)?,
+            r.window().map_err(anyhow::Error::msg)?,
+        );
+        let own;
+        let (m, d) = match &r.car {
+            Some(p) => {
+                own = Car::load(p)?;
+                (&own.profile.signals, &own.db)
+            }
+            None => (&map, &db),
+        };
+        let rows = dataset::from_recorded(
+            &file,
+            window,
+            &specs,
+            m,
+            d,
+            cfg.data.min_speed_mps,
+            r.every.unwrap_or(1),
+        )
+        .with_context(|| format!("data.recorded[{k}]"))?;
+        what.push(format!(
+            "{} rows of {} ({}..{} s)",
+            rows.len(),
+            file.path().display(),
+            window.from_s,
+            window.to_s
+        ));
+        all.extend(&rows);
+    }
+    Ok((all, what.join(" + ")))
 }
 
 /// What `dataset` wrote.
@@ -51,7 +120,7 @@ impl fmt::Display for DatasetReport {
 pub fn dataset(config: &Path, out: &Path) -> anyhow::Result<DatasetReport> {
     let cfg = TrainConfig::load(config)?;
     let t = Instant::now();
-    let d = simulate(&cfg)?;
+    let (d, _) = training_data(&cfg)?;
     d.write_csv(out)?;
     Ok(DatasetReport {
         rows: d.len(),
@@ -156,17 +225,7 @@ pub fn train(
     let t = Instant::now();
     let (d, what) = match data {
         Some(p) => (Dataset::read_csv(p)?, format!("CSV {}", p.display())),
-        None => (
-            simulate(&cfg)?,
-            format!(
-                "{} training drives of {} s, seeds {}.., tyres {:?}, every {} IMU frame(s)",
-                cfg.data.drives,
-                cfg.data.drive_duration_s,
-                cfg.data.first_seed,
-                cfg.data.tires,
-                cfg.data.every
-            ),
-        ),
+        None => training_data(&cfg)?,
     };
     let data_seconds = t.elapsed().as_secs_f64();
     let (nets, max_epochs) = (cfg.nets, cfg.lm.max_epochs);
@@ -201,12 +260,19 @@ pub fn ablation(
     if let Some(e) = epochs {
         cfg.lm.max_epochs = e;
     }
-    cfg.inputs = MEASURED
+    // The measured inputs are the config's value inputs; the candidates their derivatives.
+    let start: Vec<InputName> = cfg
+        .inputs
         .iter()
         .copied()
-        .chain(CHANNELS.iter().map(|c| InputName::rate(*c)))
+        .filter(|n| !n.derivative)
         .collect();
-    let all = simulate(&cfg)?;
-    ablation::forward_selection(&cfg, &all, rounds, on_round)?;
+    cfg.inputs = start
+        .iter()
+        .copied()
+        .chain(start.iter().map(|n| InputName::rate(n.channel)))
+        .collect();
+    let (all, _) = training_data(&cfg)?;
+    ablation::forward_selection(&cfg, &start, &all, rounds, on_round)?;
     Ok(all.len())
 }

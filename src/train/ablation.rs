@@ -1,10 +1,11 @@
 //! Which derivatives feed the network: greedy forward selection. Starting from the
-//! seven measured inputs, each round trains one member per candidate set (same data,
+//! measured inputs (the config's value inputs: the paper's seven for our car, fewer for
+//! a car without motor torques), each round trains one member per candidate set (same data,
 //! seed and fold) and keeps the derivative that lowers the validation RMSE most.
 
 use super::dataset::Dataset;
 use super::ensemble::{self, TrainConfig};
-use crate::estimator::features::{CHANNELS, InputName, MEASURED};
+use crate::estimator::features::InputName;
 
 /// One trained candidate.
 #[derive(Clone, Debug, serde::Serialize)]
@@ -17,19 +18,21 @@ pub struct Trial {
     pub val_rmse_deg: f64,
 }
 
-/// Runs `rounds` rounds on the samples of `all` (which must hold every candidate
-/// derivative column); `log` gets each trial as it finishes.
+/// Runs `rounds` rounds from the inputs `start` on the samples of `all` (which must
+/// hold every candidate derivative column: the derivative of each of `start`'s
+/// channels); `log` gets each trial as it finishes.
 pub fn forward_selection(
     base: &TrainConfig,
+    start: &[InputName],
     all: &Dataset,
     rounds: usize,
     mut log: impl FnMut(&Trial),
 ) -> anyhow::Result<Vec<Trial>> {
-    let mut chosen: Vec<InputName> = MEASURED.to_vec();
+    let mut chosen: Vec<InputName> = start.to_vec();
     let mut trials = Vec::new();
     for round in 1..=rounds {
         let mut best: Option<(f64, InputName)> = None;
-        for c in CHANNELS {
+        for c in start.iter().map(|n| n.channel) {
             let cand = InputName::rate(c);
             if chosen.contains(&cand) {
                 continue;

@@ -10,6 +10,7 @@ use anyhow::{Context, bail};
 use crate::can::{Database, Frame, Timestamp};
 use crate::estimator::features::{InputName, InputSpec};
 use crate::estimator::{FeatureStage, SignalMap};
+use crate::recorded::{DriveFile, Window};
 use crate::sim::{Scenario, SimSink, TruthRow};
 
 /// Rows of features and targets.
@@ -168,6 +169,40 @@ impl SimSink for PairingSink<'_> {
         }
         Ok(())
     }
+}
+
+/// A recorded drive through the feature stage: one row per `every`-th scored instant
+/// (inside the window, reference β fresh, at least `min_speed_mps`) whose inputs are
+/// not stale, with the reference β as the target.
+pub fn from_recorded(
+    file: &DriveFile,
+    window: Window,
+    specs: &[InputSpec],
+    map: &SignalMap,
+    db: &Database,
+    min_speed_mps: f64,
+    every: usize,
+) -> anyhow::Result<Dataset> {
+    let mut stage = FeatureStage::new(specs, map, db)?;
+    let mut out = Dataset::new(specs.iter().map(|s| s.name).collect());
+    let mut k = 0usize;
+    crate::recorded::walk(file, map, window, min_speed_mps, &mut stage, |i| {
+        if i.scored && !i.out.stale {
+            if k.is_multiple_of(every.max(1)) {
+                out.rows.extend_from_slice(i.stage.features());
+                out.targets.push(i.beta_reference_deg);
+            }
+            k += 1;
+        }
+        Ok(())
+    })?;
+    if out.is_empty() {
+        bail!(
+            "{}: no training rows: every scored instant has a stale input (are the model's inputs mapped, and their timeouts long enough?)",
+            file.path().display()
+        );
+    }
+    Ok(out)
 }
 
 /// Simulates `scenario` (truth forced to 1 kHz) and collects every `every`-th reference

@@ -22,31 +22,66 @@ use crate::estimator::model_file::{
     self, Model, ModelInput, ModelOutput, NetReport, TrainingRecord,
 };
 use crate::sim::Scenario;
-use crate::vehicle::{TireModel, VehicleParams};
+use crate::vehicle::TireModel;
 
 /// Consecutive samples per fold block (2 s at 100 Hz).
 pub const FOLD_BLOCK: usize = 200;
 
-/// Where training data come from.
+/// Where training data come from: simulated drives, recorded drives, or both.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DataConfig {
-    /// Number of training drives.
+    /// Number of simulated training drives (0: recorded drives only).
+    #[serde(default)]
     pub drives: usize,
     /// Length of each, s.
+    #[serde(default = "default_duration")]
     pub drive_duration_s: f64,
     /// Seed of the first drive (drive k uses first_seed + k).
+    #[serde(default = "default_first_seed")]
     pub first_seed: u64,
     /// Tyre models, used in turn by the drives.
+    #[serde(default = "default_tires")]
     pub tires: Vec<TireModel>,
-    /// Keep every n-th reference frame.
+    /// Keep every n-th reference frame of the simulated drives.
+    #[serde(default = "default_every")]
     pub every: usize,
+    /// Rows of recorded drives below this speed are left out (β is undefined), m/s.
+    #[serde(default = "default_min_speed")]
+    pub min_speed_mps: f64,
+    /// Recorded drives (candump logs or measurement CSVs) with a reference β.
+    #[serde(default)]
+    pub recorded: Vec<crate::recorded::RecordedDrive>,
+}
+
+fn default_duration() -> f64 {
+    300.0
+}
+fn default_first_seed() -> u64 {
+    1000
+}
+fn default_tires() -> Vec<TireModel> {
+    vec![TireModel::Dugoff, TireModel::MagicFormula]
+}
+fn default_every() -> usize {
+    1
+}
+fn default_min_speed() -> f64 {
+    crate::recorded::MIN_SPEED_MPS
 }
 
 /// config/train.toml.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainConfig {
+    /// Car profile (its DBC and signal map read the drives); relative to this file.
+    /// Absent: the simulated car (dbc/sideslip.dbc with its default map).
+    #[serde(default)]
+    pub car: Option<std::path::PathBuf>,
+    /// Vehicle file of the simulated drives (and of the car profile's simulated car);
+    /// relative to this file. Absent: the shipped config/vehicle.toml.
+    #[serde(default)]
+    pub vehicle: Option<std::path::PathBuf>,
     /// Base seed of the members' initial weights and of the fold split.
     pub seed: u64,
     /// Ensemble members.
@@ -72,17 +107,37 @@ pub struct TrainConfig {
 impl TrainConfig {
     /// Reads and checks a config file.
     pub fn load(path: &Path) -> anyhow::Result<TrainConfig> {
-        let (c, _): (TrainConfig, _) = crate::config_file::read_toml(path)?;
+        let (mut c, _): (TrainConfig, _) = crate::config_file::read_toml(path)?;
         c.check()
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        // Paths are relative to this file's folder, not the working directory.
+        let fix = |p: &mut Option<std::path::PathBuf>| {
+            if let Some(x) = p {
+                *x = crate::car::resolve(path, x);
+            }
+        };
+        fix(&mut c.car);
+        fix(&mut c.vehicle);
+        for (k, r) in c.data.recorded.iter_mut().enumerate() {
+            r.file()
+                .and_then(|_| r.window().map(|_| ()))
+                .map_err(|e| anyhow::anyhow!("{}: data.recorded[{k}]: {e}", path.display()))?;
+            fix(&mut r.car);
+            fix(&mut r.log);
+            fix(&mut r.csv);
+        }
         Ok(c)
     }
 
-    /// The shipped config/train.toml.
+    /// The shipped config/train.toml. Its `car` and `vehicle` files are the shipped
+    /// ones, compiled in, so they are left unset (the built-in defaults) instead of
+    /// being looked up relative to a folder that may not exist.
     pub fn shipped() -> TrainConfig {
-        let c: TrainConfig =
+        let mut c: TrainConfig =
             crate::config_file::parse_toml(SHIPPED, Path::new("config/train.toml"))
                 .expect("shipped config/train.toml parses");
+        c.car = None;
+        c.vehicle = None;
         c.check().expect("shipped config/train.toml is valid");
         c
     }
@@ -123,15 +178,25 @@ impl TrainConfig {
             ));
         }
         let d = &self.data;
-        if d.drives == 0
-            || !(d.drive_duration_s > 0.0 && d.drive_duration_s.is_finite())
+        if d.drives == 0 && d.recorded.is_empty() {
+            return Err(
+                "data: no training data: set drives (simulated) or list [[data.recorded]] drives"
+                    .into(),
+            );
+        }
+        if !(d.drive_duration_s > 0.0 && d.drive_duration_s.is_finite())
             || d.every == 0
             || d.tires.is_empty()
         {
             return Err(
-                "data: drives, drive_duration_s and every must be positive and tires non-empty"
-                    .into(),
+                "data: drive_duration_s and every must be positive and tires non-empty".into(),
             );
+        }
+        if !(d.min_speed_mps >= 0.0 && d.min_speed_mps.is_finite()) {
+            return Err(format!(
+                "data: min_speed_mps = {}: expected >= 0",
+                d.min_speed_mps
+            ));
         }
         Ok(())
     }
@@ -156,13 +221,13 @@ impl TrainConfig {
 /// The shipped training config.
 pub use crate::assets::TRAIN_TOML as SHIPPED;
 
-/// Simulates the configured training drives and collects the dataset.
+/// Simulates the configured training drives (their frames read with `map` on `db`)
+/// and collects the dataset.
 pub fn simulate_dataset(
     cfg: &TrainConfig,
-    params: &VehicleParams,
+    map: &SignalMap,
     db: &Database,
 ) -> anyhow::Result<Dataset> {
-    let map = SignalMap::sideslip_dbc(params.steering_ratio);
     let specs = cfg.specs();
     let mut all = Dataset::new(cfg.inputs.clone());
     for k in 0..cfg.data.drives {
@@ -170,7 +235,8 @@ pub fn simulate_dataset(
         sc.seed = cfg.data.first_seed + k as u64;
         sc.duration_s = Some(cfg.data.drive_duration_s);
         sc.tire = cfg.data.tires[k % cfg.data.tires.len()];
-        let d = dataset::from_scenario(&sc, &specs, &map, db, cfg.data.every)
+        sc.vehicle = cfg.vehicle.clone();
+        let d = dataset::from_scenario(&sc, &specs, map, db, cfg.data.every)
             .with_context(|| format!("training drive {k} (seed {})", sc.seed))?;
         all.extend(&d);
     }

@@ -10,6 +10,13 @@ pub struct KinematicIntegrator {
     last_t: Option<f64>,
 }
 
+impl KinematicIntegrator {
+    /// Sets β (deg), e.g. to a reference at the start of a scored window.
+    pub fn reset(&mut self, beta_deg: f64) {
+        self.beta = beta_deg.to_radians();
+    }
+}
+
 impl Observer for KinematicIntegrator {
     fn name(&self) -> &'static str {
         "integrator"

@@ -37,12 +37,17 @@ pub struct Measurements {
 
 impl Measurements {
     /// The latest values of `stage` at `t` seconds: its channels exactly as the network
-    /// inputs are computed, plus the raw wheel speeds.
+    /// inputs are computed, plus the raw wheel speeds. A car without wheel speeds in its
+    /// map gets vx at every wheel (free rolling), one without motor torques zero torque.
     pub fn from_stage(t: f64, stage: &FeatureStage) -> Measurements {
         let a = stage.assembler();
+        let vx = stage.channel(Channel::Vx);
+        let wheel = |q: Quantity| {
+            if stage.is_mapped(q) { a.value(q) } else { vx }
+        };
         Measurements {
             t,
-            vx: stage.channel(Channel::Vx),
+            vx,
             ax: stage.channel(Channel::Ax),
             ay: stage.channel(Channel::Ay),
             yaw_rate: stage.channel(Channel::YawRate),
@@ -52,10 +57,10 @@ impl Measurements {
                 stage.channel(Channel::TorqueRr),
             ],
             wheel: [
-                a.value(Quantity::WheelFl),
-                a.value(Quantity::WheelFr),
-                a.value(Quantity::WheelRl),
-                a.value(Quantity::WheelRr),
+                wheel(Quantity::WheelFl),
+                wheel(Quantity::WheelFr),
+                wheel(Quantity::WheelRl),
+                wheel(Quantity::WheelRr),
             ],
         }
     }

@@ -1,7 +1,8 @@
 # sideslip-sim live -> sideslipd -> candump on vcan0; a broken config on SIGHUP is
 # rejected and the old one keeps running; a good one whose DBC moves the IMU to 0x131
 # is applied (new kernel filters); SIGTERM stops it with exit 0.
-{ echo 'metrics_listen = "127.0.0.1:9464"'; cat config/sideslipd.toml; } > /tmp/d.toml
+# Copies in /tmp: the config's paths (relative to its own folder) made absolute.
+{ echo 'metrics_listen = "127.0.0.1:9464"'; sed "s|\"\.\./|\"$PWD/|" config/sideslipd.toml; } > /tmp/d.toml
 cp /tmp/d.toml /tmp/good.toml
 sed 's/ 304/ 305/' dbc/sideslip.dbc > /tmp/moved.dbc
 sed -i 's|^dbc = .*|dbc = "/tmp/moved.dbc"|' /tmp/good.toml

@@ -1,0 +1,150 @@
+//! The car profile: one file that describes a car's bus (its DBC files, which signal
+//! feeds each quantity, the output message) and is read by every command, so training,
+//! eval, replay and the daemon cannot disagree about the car. It is sideslipd's config
+//! file: the daemon adds only its runtime keys (interface, logging, metrics).
+//!
+//! Relative paths in it resolve against the folder of the file itself, never the
+//! working directory, so `sideslipd --check-config` from a shell and the unit agree.
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::can::Database;
+use crate::estimator::SignalMap;
+
+/// config/sideslipd.toml.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CarProfile {
+    /// CAN interface, e.g. can0.
+    pub interface: String,
+    /// DBC file(s) of the input and output frames: the car's own and the one holding
+    /// the output message. Empty for a car known only from measurement files.
+    #[serde(deserialize_with = "one_or_many")]
+    pub dbc: Vec<PathBuf>,
+    /// Model file.
+    #[serde(default = "default_model")]
+    pub model: PathBuf,
+    /// Message the estimates are sent in.
+    #[serde(default = "default_output")]
+    pub output_message: String,
+    /// tracing filter, e.g. `info` or `sideslip=debug`.
+    #[serde(default = "default_log_level")]
+    pub log_level: String,
+    /// Seconds between stats lines (0: none).
+    #[serde(default = "default_stats")]
+    pub stats_interval_s: f64,
+    /// Prometheus scrape endpoint, e.g. `127.0.0.1:9464`; loopback only; absent: off.
+    #[serde(default)]
+    pub metrics_listen: Option<SocketAddr>,
+    /// Which signals feed the estimator.
+    pub signals: SignalMap,
+}
+
+fn one_or_many<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<PathBuf>, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged, expecting = "a DBC path or a list of DBC paths")]
+    enum OneOrMany {
+        One(PathBuf),
+        Many(Vec<PathBuf>),
+    }
+    Ok(match OneOrMany::deserialize(d)? {
+        OneOrMany::One(p) => vec![p],
+        OneOrMany::Many(v) => v,
+    })
+}
+
+fn default_model() -> PathBuf {
+    "models/default.json".into()
+}
+fn default_output() -> String {
+    "SIDESLIP".into()
+}
+fn default_log_level() -> String {
+    "info".into()
+}
+fn default_stats() -> f64 {
+    10.0
+}
+
+/// `p` against the folder of the config file `config` (absolute paths unchanged).
+pub fn resolve(config: &Path, p: &Path) -> PathBuf {
+    if p.is_absolute() {
+        return p.to_owned();
+    }
+    match config.parent() {
+        Some(dir) if !dir.as_os_str().is_empty() => dir.join(p),
+        _ => p.to_owned(),
+    }
+}
+
+impl CarProfile {
+    /// Reads `path` with its relative paths resolved against its folder.
+    pub fn read(path: &Path) -> Result<CarProfile, crate::config_file::ConfigError> {
+        let (mut c, _): (CarProfile, _) = crate::config_file::read_toml(path)?;
+        c.resolve_paths(path);
+        Ok(c)
+    }
+
+    /// Resolves the DBC and model paths against the folder of `path`.
+    pub fn resolve_paths(&mut self, path: &Path) {
+        for d in &mut self.dbc {
+            *d = resolve(path, d);
+        }
+        self.model = resolve(path, &self.model);
+    }
+
+    /// Loads and merges its DBC files (none: an empty database).
+    pub fn database(&self) -> Result<Database, crate::can::DbcError> {
+        let parts = self
+            .dbc
+            .iter()
+            .map(Database::load)
+            .collect::<Result<Vec<_>, _>>()?;
+        Database::merge(parts)
+    }
+}
+
+/// A car profile with its DBC files loaded and its signal map checked against them:
+/// what the offline commands need (the model is theirs to choose).
+#[derive(Clone, Debug)]
+pub struct Car {
+    /// The profile (paths resolved).
+    pub profile: CarProfile,
+    /// Its DBC files, merged.
+    pub db: Database,
+    /// The file it came from.
+    pub path: PathBuf,
+}
+
+impl Car {
+    /// Loads `path` and its DBC files; every problem of the signal map, each naming the
+    /// file and key.
+    pub fn load(path: &Path) -> anyhow::Result<Car> {
+        let profile = CarProfile::read(path)?;
+        let at = path.display();
+        let db = profile
+            .database()
+            .map_err(|e| anyhow::anyhow!("{at}: dbc: {e}"))?;
+        let problems = profile.signals.problems(&db);
+        if !problems.is_empty() {
+            let list: Vec<String> = problems
+                .iter()
+                .map(|p| format!("{at}: signals.{p}"))
+                .collect();
+            anyhow::bail!("{}", list.join("\n"));
+        }
+        Ok(Car {
+            profile,
+            db,
+            path: path.to_owned(),
+        })
+    }
+
+    /// The signal map.
+    pub fn map(&self) -> &SignalMap {
+        &self.profile.signals
+    }
+}

@@ -31,6 +31,27 @@ pub struct SensorConfig {
     pub wheel_speed_noise_kmh: f64,
     pub torque_gain_error_max: f64,
     pub torque_noise_nm: f64,
+    /// A reference slip-angle sensor (REF_SENSOR frames, like a Kistler Correvit or an
+    /// OxTS INS on a test day): off unless asked for.
+    #[serde(default)]
+    pub reference_sensor: bool,
+    #[serde(default = "default_reference_rate")]
+    pub reference_rate_hz: f64,
+    #[serde(default = "default_reference_phase")]
+    pub reference_phase_ms: f64,
+    /// RMS white noise of the measured β, deg.
+    #[serde(default = "default_reference_noise")]
+    pub reference_noise_deg: f64,
+}
+
+fn default_reference_rate() -> f64 {
+    100.0
+}
+fn default_reference_phase() -> f64 {
+    5.0
+}
+fn default_reference_noise() -> f64 {
+    0.1
 }
 
 /// The shipped sensor file, compiled in.
@@ -127,6 +148,7 @@ impl SensorConfig {
                 ("wheel_speed_noise_kmh", self.wheel_speed_noise_kmh),
                 ("torque_gain_error_max", self.torque_gain_error_max),
                 ("torque_noise_nm", self.torque_noise_nm),
+                ("reference_noise_deg", self.reference_noise_deg),
             ],
             |v| v.is_finite() && v >= 0.0,
             "a finite number, 0 or more",
@@ -134,8 +156,14 @@ impl SensorConfig {
     }
 
     /// (rate key, rate, phase key, phase) of each channel.
-    fn channels(&self) -> [(&'static str, f64, &'static str, f64); 4] {
+    fn channels(&self) -> [(&'static str, f64, &'static str, f64); 5] {
         [
+            (
+                "reference_rate_hz",
+                self.reference_rate_hz,
+                "reference_phase_ms",
+                self.reference_phase_ms,
+            ),
             (
                 "wheel_speed_rate_hz",
                 self.wheel_speed_rate_hz,
@@ -188,6 +216,8 @@ pub struct TrueSignals {
     pub steering_wheel: f64,
     /// Rear motor torques (left, right), N·m.
     pub torque: [f64; 2],
+    /// Sideslip at the CG, rad (what a reference sensor measures).
+    pub beta: f64,
 }
 
 /// One sensor reading, in the units the DBC carries.
@@ -220,6 +250,11 @@ pub enum Reading {
         /// Motor (= wheel) speed, rpm.
         speed_rpm: f64,
     },
+    /// Reference sensor's sideslip, deg.
+    Reference {
+        /// deg.
+        beta_deg: f64,
+    },
 }
 
 /// The sensor cluster of one run: its configuration, the biases drawn for it, its RNG.
@@ -231,6 +266,9 @@ pub struct SensorSuite {
     imu: Schedule,
     steering: Schedule,
     inverter: Schedule,
+    reference: Schedule,
+    /// The reference sensor's own noise stream: switching it on changes no other reading.
+    reference_rng: ChaCha8Rng,
     /// Drawn biases: yaw rate (deg/s), ax, ay (m/s²).
     pub bias: (f64, f64, f64),
     /// Drawn inverter gain errors (left, right).
@@ -265,6 +303,15 @@ impl SensorSuite {
             imu: SensorConfig::schedule(config.imu_rate_hz, config.imu_phase_ms),
             steering: SensorConfig::schedule(config.steering_rate_hz, config.steering_phase_ms),
             inverter: SensorConfig::schedule(config.inverter_rate_hz, config.inverter_phase_ms),
+            reference: if config.reference_sensor {
+                SensorConfig::schedule(config.reference_rate_hz, config.reference_phase_ms)
+            } else {
+                Schedule {
+                    period_ns: i64::MAX,
+                    next_ns: i64::MAX,
+                }
+            },
+            reference_rng: ChaCha8Rng::seed_from_u64(seed ^ 0x2EF0_5E45_0000_0001),
             config,
             rng,
             bias,
@@ -293,7 +340,8 @@ impl SensorSuite {
             .next_ns
             .min(self.imu.next_ns)
             .min(self.steering.next_ns)
-            .min(self.inverter.next_ns);
+            .min(self.inverter.next_ns)
+            .min(self.reference.next_ns);
     }
 
     fn noise(&mut self, rms: f64) -> f64 {
@@ -304,7 +352,8 @@ impl SensorSuite {
         rms * z
     }
 
-    /// Readings due at `t_ns`, in a fixed order (wheel, steering, IMU, inverters).
+    /// Readings due at `t_ns`, in a fixed order (wheel, steering, reference, IMU,
+    /// inverters: a reference sample due with the IMU's is on the bus before it).
     pub fn sample(&mut self, t_ns: i64, truth: &TrueSignals, out: &mut Vec<Reading>) {
         if self.wheel.due(t_ns) {
             let mut ws = [0.0; 4];
@@ -328,6 +377,19 @@ impl SensorSuite {
                 rate_dps,
             });
             self.steering.advance(t_ns);
+        }
+        if self.reference.due(t_ns) {
+            let rms = self.config.reference_noise_deg;
+            let n = if rms > 0.0 {
+                let z: f64 = StandardNormal.sample(&mut self.reference_rng);
+                rms * z
+            } else {
+                0.0
+            };
+            out.push(Reading::Reference {
+                beta_deg: truth.beta.to_degrees() + n,
+            });
+            self.reference.advance(t_ns);
         }
         if self.imu.due(t_ns) {
             let yaw_rate_dps = truth.yaw_rate.to_degrees()

@@ -17,6 +17,21 @@ fn tool(args: &[&str]) -> Output {
         .unwrap()
 }
 
+/// A 2 s step steer simulated to `dir/in.log`.
+fn step_steer_log(dir: &Path) -> std::path::PathBuf {
+    let log = dir.join("in.log");
+    let o = sim(&[
+        "--maneuver",
+        "step-steer",
+        "--duration",
+        "2",
+        "--log",
+        log.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    log
+}
+
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
@@ -342,6 +357,29 @@ fn config_paths_resolve_against_the_config_folder_not_the_working_directory() {
     let cfg = write(d.path(), "car.toml", &text);
     let o = daemon(&["--check-config", &cfg]);
     assert!(o.status.success(), "{}", stderr(&o));
+    // `replay --config` runs that profile: the same frames as the shipped one gives.
+    let log = step_steer_log(d.path());
+    let replay = |config: &str| {
+        let o = tool(&[
+            "replay",
+            "--config",
+            config,
+            "--log",
+            log.to_str().unwrap(),
+            "--out",
+            "-",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        o.stdout
+    };
+    let ours = replay(&cfg);
+    assert_eq!(
+        ours.split(|b| *b == b'\n')
+            .filter(|l| !l.is_empty())
+            .count(),
+        200
+    );
+    assert_eq!(ours, replay("config/sideslipd.toml"));
     // The same message in both files is refused, naming both.
     write(d.path(), "out.dbc", &dbc);
     let o = daemon(&["--check-config", &cfg]);
@@ -449,16 +487,7 @@ fn sideslipd_refuses_an_interface_that_is_not_can_with_exit_78() {
 #[test]
 fn replay_writes_to_standard_output_with_out_dash() {
     let d = tempfile::tempdir().unwrap();
-    let log = d.path().join("in.log");
-    let o = sim(&[
-        "--maneuver",
-        "step-steer",
-        "--duration",
-        "2",
-        "--log",
-        log.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    let log = step_steer_log(d.path());
     let file = d.path().join("out.log");
     let a = tool(&[
         "replay",

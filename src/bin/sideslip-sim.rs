@@ -46,6 +46,11 @@ struct Args {
     /// Sensor settings (default: the shipped config/sensors.toml).
     #[arg(long, value_name = "FILE")]
     sensors: Option<PathBuf>,
+    /// Also send a reference slip-angle sensor's frames (REF_SENSOR, 100 Hz, with that
+    /// sensor's noise; config/sensors.toml): the log is then a recorded drive with a
+    /// measured beta.
+    #[arg(long)]
+    reference_sensor: bool,
     /// DBC to encode frames with (default: the shipped dbc/sideslip.dbc).
     #[arg(long, value_name = "FILE")]
     dbc: Option<PathBuf>,
@@ -127,6 +132,7 @@ fn run(args: Args) -> anyhow::Result<()> {
         vehicle: args.vehicle,
         sensors: args.sensors,
         dbc: args.dbc,
+        reference_sensor: args.reference_sensor,
         truth_rate_hz: 100.0,
     };
     let mut sim = scenario.build()?;

@@ -18,8 +18,10 @@ use sideslip::recorded::{DriveFile, Window};
 use sideslip::tools::capture::capture;
 use sideslip::tools::decode::decode_log;
 use sideslip::tools::eval::{EvalOptions, evaluate};
+use sideslip::tools::identify::{IdentifyOptions, identify, write_vehicle};
 use sideslip::tools::replay::replay;
 use sideslip::tools::train::{self, TrainOverrides};
+use sideslip::vehicle::VehicleParams;
 
 #[derive(Parser, Debug)]
 #[command(version, about = "Offline tools of the sideslip soft sensor")]
@@ -106,18 +108,9 @@ enum Command {
         /// (for recorded drives they run only when it is given).
         #[arg(long)]
         vehicle: Option<PathBuf>,
-        /// Recorded drive, a candump log (repeatable): scored against beta_reference.
-        #[arg(long)]
-        log: Vec<PathBuf>,
-        /// Recorded drive, a measurement CSV (gzip allowed; repeatable).
-        #[arg(long)]
-        csv: Vec<PathBuf>,
-        /// Scored window of recorded drives: from this many seconds after the first sample.
-        #[arg(long)]
-        from: Option<f64>,
-        /// ... to this many.
-        #[arg(long)]
-        to: Option<f64>,
+        /// Recorded drives: scored against beta_reference instead of the simulated maneuvers.
+        #[command(flatten)]
+        drives: DriveArgs,
         /// Recorded drives: instants below this speed are not scored, m/s.
         #[arg(long, default_value_t = sideslip::recorded::MIN_SPEED_MPS)]
         min_speed: f64,
@@ -150,6 +143,28 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Fit the single-track model's axle cornering stiffnesses and the yaw inertia to
+    /// recorded drives with a reference beta; write a vehicle file.
+    Identify {
+        /// Car profile whose signal map reads the drives.
+        #[arg(long)]
+        config: PathBuf,
+        /// Base vehicle file: mass and CG position (kept), and every other parameter.
+        #[arg(long)]
+        vehicle: PathBuf,
+        /// The drives, with a reference beta.
+        #[command(flatten)]
+        drives: DriveArgs,
+        /// Instants with |ay| above this (m/s^2) are outside the tyres' linear range.
+        #[arg(long, default_value_t = 4.0)]
+        max_ay: f64,
+        /// Print the fit as JSON.
+        #[arg(long)]
+        json: bool,
+        /// Vehicle file to write.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Choose the derivative inputs by greedy forward selection (README: ablation).
     Ablation {
         /// Training config (its data, seed, hidden, differentiator).
@@ -162,6 +177,38 @@ enum Command {
         #[arg(long, default_value_t = 4)]
         rounds: usize,
     },
+}
+
+/// Recorded drives on the command line: logs and CSVs, and the window of each.
+#[derive(clap::Args, Debug)]
+struct DriveArgs {
+    /// Recorded drive, a candump log (repeatable).
+    #[arg(long)]
+    log: Vec<PathBuf>,
+    /// Recorded drive, a measurement CSV, gzip allowed (repeatable).
+    #[arg(long)]
+    csv: Vec<PathBuf>,
+    /// Window start, s after each drive's first sample.
+    #[arg(long)]
+    from: Option<f64>,
+    /// Window end, s after each drive's first sample.
+    #[arg(long)]
+    to: Option<f64>,
+}
+
+impl DriveArgs {
+    fn files(&self) -> Vec<DriveFile> {
+        self.log
+            .iter()
+            .cloned()
+            .map(DriveFile::Log)
+            .chain(self.csv.iter().cloned().map(DriveFile::Csv))
+            .collect()
+    }
+
+    fn window(&self) -> anyhow::Result<Window> {
+        Window::new(self.from, self.to).map_err(anyhow::Error::msg)
+    }
 }
 
 fn parse_id(s: &str) -> Result<CanId, String> {
@@ -231,27 +278,19 @@ fn run(args: Args) -> anyhow::Result<()> {
             model,
             config,
             vehicle,
-            log,
-            csv,
-            from,
-            to,
+            drives,
             min_speed,
             paper,
             json,
             plots,
             seed,
         } => {
-            let drives = log
-                .into_iter()
-                .map(DriveFile::Log)
-                .chain(csv.into_iter().map(DriveFile::Csv))
-                .collect();
             let report = evaluate(&EvalOptions {
                 model,
                 config,
                 vehicle,
-                drives,
-                window: Window::new(from, to).map_err(anyhow::Error::msg)?,
+                window: drives.window()?,
+                drives: drives.files(),
                 min_speed_mps: min_speed,
                 paper,
                 plots,
@@ -286,6 +325,41 @@ fn run(args: Args) -> anyhow::Result<()> {
                 stats
             };
             eprintln!("{stats}");
+        }
+        Command::Identify {
+            config,
+            vehicle,
+            drives,
+            max_ay,
+            json,
+            out,
+        } => {
+            let car = Car::load(&config)?;
+            let base = VehicleParams::load(&vehicle)?;
+            let files = drives.files();
+            if files.is_empty() {
+                anyhow::bail!("identify: give at least one --log or --csv drive");
+            }
+            let report = identify(
+                &car,
+                &files,
+                &base,
+                &IdentifyOptions {
+                    max_ay_mps2: max_ay,
+                    min_speed_mps: sideslip::recorded::MIN_SPEED_MPS,
+                    window: drives.window()?,
+                },
+            )?;
+            write_vehicle(&report, &vehicle, &out)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                eprintln!(
+                    "{report}
+wrote {}",
+                    out.display()
+                );
+            }
         }
         Command::Ablation {
             config,

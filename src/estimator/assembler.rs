@@ -365,4 +365,123 @@ mod tests {
             imu_bits
         );
     }
+
+    /// A car with one multiplexed IMU message (page 0: yaw rate, page 1: ay), its own
+    /// 8-bit checksum, and a vehicle-speed signal.
+    const MUX_DBC: &str = "VERSION \"\"\nBS_:\nBU_: A\n\
+BO_ 100 IMU: 8 A\n SG_ PAGE M : 0|8@1+ (1,0) [0|1] \"\" A\n SG_ YAW m0 : 8|16@1- (0.01,0) [0|0] \"deg/s\" A\n SG_ LAT m1 : 8|16@1- (0.001,0) [0|0] \"m/s2\" A\n SG_ CHK : 56|8@1+ (1,0) [0|255] \"\" A\n\
+BO_ 101 SPEED: 8 A\n SG_ VEH : 0|16@1+ (0.01,0) [0|0] \"km/h\" A\n SG_ CHK4 : 60|4@1+ (1,0) [0|15] \"\" A\n SG_ ALIVE : 56|4@1+ (1,0) [0|15] \"\" A\n";
+
+    fn mux_map() -> SignalMap {
+        let src = |s: &str, f: f64| crate::estimator::signal_map::SignalSource {
+            signal: Some(s.into()),
+            column: None,
+            factor: f,
+            offset: 0.0,
+            timeout_ms: 50.0,
+        };
+        let none = crate::estimator::signal_map::E2eSpec {
+            profile: crate::estimator::signal_map::E2eProfile::None,
+            counter: None,
+            crc: None,
+        };
+        SignalMap {
+            reference: Some("IMU".into()),
+            steering_ratio: 1.0,
+            vx_wheels: vec![],
+            time_column: None,
+            e2e: [
+                ("IMU".to_string(), none.clone()),
+                ("SPEED".to_string(), none),
+            ]
+            .into_iter()
+            .collect(),
+            vx: Some(src("SPEED.VEH", 1.0 / 3.6)),
+            wheel_fl: None,
+            wheel_fr: None,
+            wheel_rl: None,
+            wheel_rr: None,
+            ax: None,
+            ay: Some(src("IMU.LAT", 1.0)),
+            yaw_rate: Some(src("IMU.YAW", 1.0_f64.to_radians())),
+            steering_wheel: None,
+            torque_rl: None,
+            torque_rr: None,
+            beta_reference: None,
+        }
+    }
+
+    #[test]
+    fn multiplexed_signals_count_only_on_their_page_and_e2e_none_accepts_a_foreign_checksum() {
+        let db = Database::parse(MUX_DBC, "mux.dbc").unwrap();
+        let mut a = Assembler::new(&mux_map(), &db).unwrap();
+        let m = db.message_by_name("IMU").unwrap();
+        let page = |p: f64, v: f64, sig: &str| {
+            let mut d = m.zeroed();
+            m.signal("PAGE").unwrap().encode(&mut d, p).unwrap();
+            m.signal(sig).unwrap().encode(&mut d, v).unwrap();
+            d[7] = 0xA5; // the car's own checksum: not ours to check (profile none)
+            Frame::new(m.id, &d).unwrap()
+        };
+        let r = a.accept(1_000, &page(0.0, 12.5, "YAW"));
+        assert!(r.reference);
+        // Page 0 carries the yaw rate only: the same bits read as LAT are not data.
+        assert_eq!(r.updated, Quantity::YawRate.bit());
+        assert!((a.value(Quantity::YawRate) - 12.5f64.to_radians()).abs() < 1e-9);
+        assert_eq!(a.stamp(Quantity::Ay), None);
+        let r = a.accept(2_000, &page(1.0, 3.25, "LAT"));
+        assert_eq!(r.updated, Quantity::Ay.bit());
+        assert!((a.value(Quantity::Ay) - 3.25).abs() < 1e-9);
+        assert!((a.value(Quantity::YawRate) - 12.5f64.to_radians()).abs() < 1e-9);
+        assert_eq!(a.counts().crc_errors, 0);
+        assert_eq!(a.take_flags(), InputFlags::default());
+        // The vehicle-speed signal feeds vx.
+        let s = db.message_by_name("SPEED").unwrap();
+        let mut d = s.zeroed();
+        s.signal("VEH").unwrap().encode(&mut d, 90.0).unwrap();
+        a.accept(3_000, &Frame::new(s.id, &d).unwrap());
+        assert!((a.value(Quantity::Vx) - 25.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn e2e_is_explicit_per_message_and_a_checksum_that_is_not_a_byte_is_a_config_error() {
+        let db = Database::parse(MUX_DBC, "mux.dbc").unwrap();
+        let mut map = mux_map();
+        map.e2e.remove("SPEED");
+        let p: Vec<String> = map.problems(&db).iter().map(|e| e.to_string()).collect();
+        assert!(
+            p.iter()
+                .any(|e| e
+                    .starts_with("e2e: message SPEED carries a mapped signal but has no entry")),
+            "{p:?}"
+        );
+        use crate::estimator::signal_map::{E2eProfile, E2eSpec};
+        map.e2e.insert(
+            "SPEED".into(),
+            E2eSpec {
+                profile: E2eProfile::Crc8SaeJ1850,
+                counter: Some("ALIVE".into()),
+                crc: Some("CHK4".into()),
+            },
+        );
+        let p: Vec<String> = map.problems(&db).iter().map(|e| e.to_string()).collect();
+        assert_eq!(
+            p,
+            vec!["e2e.SPEED: message SPEED: CRC signal CHK4 must be 8 bits on a byte boundary"]
+        );
+        map.e2e.get_mut("SPEED").unwrap().profile = E2eProfile::None;
+        let p: Vec<String> = map.problems(&db).iter().map(|e| e.to_string()).collect();
+        assert!(
+            p[0].contains("profile \"none\" takes no counter or crc"),
+            "{p:?}"
+        );
+        // Our CRC-8 on a message that has it: a wrong CRC drops the frame.
+        let shipped = SignalMap::sideslip_dbc(16.0);
+        let (sdb, mut a) = setup();
+        assert_eq!(shipped.problems(&sdb), vec![]);
+        let mut bad = imu(&sdb, 1.0, 0).data().to_vec();
+        bad[7] ^= 1;
+        a.accept(1, &Frame::new(CanId::Standard(0x130), &bad).unwrap());
+        assert_eq!(a.counts().crc_errors, 1);
+    }
 }

@@ -58,6 +58,8 @@ pub struct FrameEncoder {
     steering: Slot,
     imu: Slot,
     inverters: [Slot; 2],
+    /// REF_SENSOR, when the DBC has it (only a run with a reference sensor needs it).
+    reference: Option<Slot>,
 }
 
 impl FrameEncoder {
@@ -107,6 +109,7 @@ impl FrameEncoder {
                 slot("INVERTER_RL", &["TORQUE", "SPEED"])?,
                 slot("INVERTER_RR", &["TORQUE", "SPEED"])?,
             ],
+            reference: slot("REF_SENSOR", &["BETA"]).ok(),
             db,
         })
     }
@@ -143,6 +146,15 @@ impl FrameEncoder {
             } => (
                 &mut self.inverters[side.min(1)],
                 [torque_nm, speed_rpm, 0.0, 0.0],
+            ),
+            Reading::Reference { beta_deg } => (
+                self.reference
+                    .as_mut()
+                    .ok_or_else(|| EncoderError::MissingMessage {
+                        dbc: self.db.path.display().to_string(),
+                        message: "REF_SENSOR",
+                    })?,
+                [beta_deg, 0.0, 0.0, 0.0],
             ),
         };
         let m: &Message = &self.db.messages()[slot.message];

@@ -251,6 +251,7 @@ impl Simulation {
                     yaw_rate: x[idx::GAMMA],
                     steering_wheel,
                     torque: [u.drive_torque[2], u.drive_torque[3]],
+                    beta: sideslip(x),
                 };
                 self.readings.clear();
                 sensors.sample(self.t_ns, &signals, &mut self.readings);

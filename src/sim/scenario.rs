@@ -96,6 +96,9 @@ pub struct Scenario {
     pub sensors: Option<PathBuf>,
     /// DBC the frames are encoded with (None: the shipped one).
     pub dbc: Option<PathBuf>,
+    /// Add the reference slip-angle sensor (REF_SENSOR frames) whatever the sensor
+    /// file says.
+    pub reference_sensor: bool,
     /// Truth rows per second (1000 gives one per simulator step, so truth exists at
     /// every frame's instant, as datasets need).
     pub truth_rate_hz: f64,
@@ -114,6 +117,7 @@ impl Scenario {
             vehicle: None,
             sensors: None,
             dbc: None,
+            reference_sensor: false,
             truth_rate_hz: 100.0,
         }
     }
@@ -132,6 +136,10 @@ impl Scenario {
         let sensors = match &self.sensors {
             Some(p) => SensorConfig::load(p, config.step_ns)?,
             None => SensorConfig::default(),
+        };
+        let sensors = SensorConfig {
+            reference_sensor: sensors.reference_sensor || self.reference_sensor,
+            ..sensors
         };
         if let Some(mu) = self.mu
             && !(mu > 0.0 && mu <= 2.0)

@@ -4,5 +4,6 @@
 pub mod capture;
 pub mod decode;
 pub mod eval;
+pub mod identify;
 pub mod replay;
 pub mod train;

@@ -1,0 +1,450 @@
+//! Recorded drives and car profiles: a simulated drive logged with its reference sensor
+//! is the same dataset as the drive itself; measurement CSVs with bad cells, windows
+//! outside the drive and drives without a reference fail with the file, line and
+//! column; and the race car's results (README, "Results on a real car") are what eval
+//! computes, and beat the figures the issue measured for a linear map.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use nalgebra::{DMatrix, DVector};
+use sideslip::car::Car;
+use sideslip::recorded::{DriveFile, MIN_SPEED_MPS, Window};
+use sideslip::sim::Scenario;
+use sideslip::tools::eval::{EvalOptions, evaluate};
+use sideslip::train::dataset;
+use sideslip::train::ensemble::TrainConfig;
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The shipped car profile with its paths absolute, plus `extra` under [signals] and
+/// `e2e` entries, written to `dir/car.toml`.
+fn car_profile(dir: &Path, signals_extra: &str, e2e_extra: &str) -> PathBuf {
+    let text = std::fs::read_to_string(root().join("config/sideslipd.toml"))
+        .unwrap()
+        .replace("\"../", &format!("\"{}/", root().display()))
+        .replace("[signals]\n", &format!("[signals]\n{signals_extra}\n"))
+        .replace("[signals.e2e]\n", &format!("[signals.e2e]\n{e2e_extra}\n"));
+    let p = dir.join("car.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn a_simulated_drive_logged_with_its_reference_sensor_is_the_same_dataset_as_the_drive() {
+    let d = tempfile::tempdir().unwrap();
+    // A noise-free reference sensor: the log's β is the truth, quantised to 0.01 deg.
+    let sensors = d.path().join("sensors.toml");
+    std::fs::write(
+        &sensors,
+        sideslip::assets::SENSORS_TOML
+            .replace("reference_noise_deg = 0.1", "reference_noise_deg = 0.0"),
+    )
+    .unwrap();
+    let log = d.path().join("drive.log");
+    let o = Command::new(env!("CARGO_BIN_EXE_sideslip-sim"))
+        .args([
+            "--maneuver",
+            "training",
+            "--seed",
+            "1003",
+            "--duration",
+            "20",
+        ])
+        .args(["--reference-sensor", "--sensors"])
+        .arg(&sensors)
+        .arg("--log")
+        .arg(&log)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let car = Car::load(&car_profile(
+        d.path(),
+        "beta_reference = { signal = \"REF_SENSOR.BETA\" }",
+        "REF_SENSOR = { profile = \"crc8-sae-j1850\", counter = \"COUNTER\", crc = \"CRC\" }",
+    ))
+    .unwrap();
+    let cfg = TrainConfig::shipped();
+    let specs = cfg.specs();
+    let recorded = dataset::from_recorded(
+        &DriveFile::Log(log),
+        Window::all(),
+        &specs,
+        car.map(),
+        &car.db,
+        0.0,
+        1,
+    )
+    .unwrap();
+    // The same drive, simulated straight into the feature stage with the true β (no
+    // reference sensor: its frames change no other reading).
+    let mut sc = Scenario::named("training");
+    sc.seed = 1003;
+    sc.duration_s = Some(20.0);
+    sc.sensors = Some(sensors);
+    let direct = dataset::from_scenario(
+        &sc,
+        &specs,
+        &sideslip::estimator::SignalMap::sideslip_dbc(16.0),
+        &sideslip::assets::sideslip_db(),
+        1,
+    )
+    .unwrap();
+    assert_eq!(recorded.len(), direct.len());
+    assert!(recorded.len() > 1900, "{} rows", recorded.len());
+    assert_eq!(recorded.rows, direct.rows, "the features are the same");
+    let worst = recorded
+        .targets
+        .iter()
+        .zip(&direct.targets)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(worst <= 0.005 + 1e-9, "targets differ by up to {worst} deg");
+    assert!(
+        worst > 0.0,
+        "the reference passes through the DBC's 0.01 deg steps"
+    );
+}
+
+/// A car profile for a small measurement CSV.
+fn csv_car(dir: &Path) -> PathBuf {
+    let p = dir.join("csv-car.toml");
+    std::fs::write(
+        &p,
+        r#"interface = "can0"
+dbc = []
+[signals]
+steering_ratio = 1.0
+time_column = "time"
+vx = { column = "speed_kmh", factor = 0.2777777777777778 }
+ax = { column = "ax" }
+ay = { column = "ay" }
+yaw_rate = { column = "yaw" }
+steering_wheel = { column = "delta" }
+beta_reference = { column = "beta" }
+"#,
+    )
+    .unwrap();
+    p
+}
+
+fn csv_rows(n: usize, bad: Option<(usize, &str)>) -> String {
+    let mut s = String::from("time,speed_kmh,ax,ay,yaw,delta,beta\n");
+    for k in 0..n {
+        let t = k as f64 * 0.01;
+        let ay = (t * 2.0).sin();
+        let cell = match bad {
+            Some((row, v)) if row == k => v.to_string(),
+            _ => format!("{ay:.4}"),
+        };
+        s += &format!(
+            "{t:.2},72.0,0.1,{cell},{:.5},{:.5},{:.4}\n",
+            ay / 20.0,
+            ay / 200.0,
+            ay
+        );
+    }
+    s
+}
+
+fn eval_csv(
+    car: &Path,
+    csv: &Path,
+    from: Option<f64>,
+    to: Option<f64>,
+) -> anyhow::Result<sideslip::tools::eval::EvalReport> {
+    let plots = tempfile::tempdir().unwrap();
+    evaluate(&EvalOptions {
+        model: Some(root().join("models/race-car.json")),
+        config: Some(car.to_owned()),
+        vehicle: None,
+        drives: vec![DriveFile::Csv(csv.to_owned())],
+        window: Window::new(from, to).unwrap(),
+        min_speed_mps: MIN_SPEED_MPS,
+        paper: false,
+        plots: plots.path().to_owned(),
+        seed: 7,
+    })
+}
+
+#[test]
+fn measurement_csvs_read_gzip_or_plain_and_bad_input_names_file_line_and_column() {
+    let d = tempfile::tempdir().unwrap();
+    let car = csv_car(d.path());
+    let plain = d.path().join("ok.csv");
+    std::fs::write(&plain, csv_rows(300, None)).unwrap();
+    let gz = d.path().join("ok.csv.gz");
+    {
+        use std::io::Write;
+        let mut e = flate2::write::GzEncoder::new(
+            std::fs::File::create(&gz).unwrap(),
+            flate2::Compression::default(),
+        );
+        e.write_all(csv_rows(300, None).as_bytes()).unwrap();
+        e.finish().unwrap();
+    }
+    let a = eval_csv(&car, &plain, None, None).unwrap();
+    let b = eval_csv(&car, &gz, None, None).unwrap();
+    assert_eq!(a.results[0].samples, 300);
+    assert_eq!(a.results[0].rmse_deg[0], b.results[0].rmse_deg[0]);
+    // Without vehicle parameters the linear KF and EKF do not run.
+    assert!(a.results[0].rmse_deg[2].is_nan() && a.results[0].rmse_deg[3].is_nan());
+    let bad = d.path().join("bad.csv");
+    std::fs::write(&bad, csv_rows(300, Some((41, "n/a")))).unwrap();
+    let e = format!("{:#}", eval_csv(&car, &bad, None, None).unwrap_err());
+    assert!(
+        e.contains("bad.csv: line 43, column ay: expected a finite number, found \"n/a\""),
+        "{e}"
+    );
+    let e = format!(
+        "{:#}",
+        eval_csv(&car, &plain, Some(10.0), None).unwrap_err()
+    );
+    assert!(
+        e.contains(
+            "the window 10..inf s is outside the drive (its reference instants span 0..2.99 s)"
+        ),
+        "{e}"
+    );
+    let nobeta = std::fs::read_to_string(&car)
+        .unwrap()
+        .replace("beta_reference = { column = \"beta\" }\n", "");
+    std::fs::write(&car, nobeta).unwrap();
+    let e = format!("{:#}", eval_csv(&car, &plain, None, None).unwrap_err());
+    assert!(
+        e.contains("ok.csv: the car profile has no signals.beta_reference"),
+        "{e}"
+    );
+    let renamed = std::fs::read_to_string(&car)
+        .unwrap()
+        .replace("\"speed_kmh\"", "\"v_kmh\"")
+        + "beta_reference = { column = \"beta\" }\n";
+    std::fs::write(&car, renamed).unwrap();
+    let e = format!("{:#}", eval_csv(&car, &plain, None, None).unwrap_err());
+    assert!(
+        e.contains("ok.csv: line 1: no column \"v_kmh\" (signals.vx)"),
+        "{e}"
+    );
+    // A profile without bus signals is not a daemon config.
+    let o = Command::new(env!("CARGO_BIN_EXE_sideslipd"))
+        .arg("--check-config")
+        .arg(root().join("config/cars/race-car.toml"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(78));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("signals.vx: only a measurement-file column: the daemon needs signal"),
+        "{err}"
+    );
+}
+
+/// The race car's measurement file: (t, vx, ax, ay, yaw rate, delta, beta deg).
+fn race_car_rows() -> Vec<[f64; 7]> {
+    use std::io::Read;
+    let mut text = String::new();
+    flate2::read::GzDecoder::new(
+        std::fs::File::open(root().join("data/race-car/drive.csv.gz")).unwrap(),
+    )
+    .read_to_string(&mut text)
+    .unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |n: &str| header.iter().position(|h| *h == n).unwrap();
+    let cols = [
+        "t_s",
+        "vx_mps",
+        "ax_mps2",
+        "ay_mps2",
+        "yaw_rate_radps",
+        "delta_rad",
+        "beta_rad",
+    ]
+    .map(col);
+    lines
+        .map(|l| {
+            let f: Vec<f64> = l.split(',').map(|c| c.parse().unwrap()).collect();
+            let mut r = cols.map(|c| f[c]);
+            r[6] = r[6].to_degrees();
+            r
+        })
+        .collect()
+}
+
+/// RMSE on t >= 330 s of a least-squares linear map [1, vx, ax, ay, γ, δ] → β fitted on
+/// t < 330 s (instants above 5 m/s): the static baseline the issue measured (0.52 deg).
+fn linear_map_rmse(rows: &[[f64; 7]]) -> f64 {
+    let feats = |r: &[f64; 7]| [1.0, r[1], r[2], r[3], r[4], r[5]];
+    let train: Vec<&[f64; 7]> = rows
+        .iter()
+        .filter(|r| r[0] < 330.0 && r[1] >= 5.0)
+        .collect();
+    let a = DMatrix::from_fn(train.len(), 6, |i, j| feats(train[i])[j]);
+    let b = DVector::from_iterator(train.len(), train.iter().map(|r| r[6]));
+    let x = a.svd(true, true).solve(&b, 1e-12).unwrap();
+    let test: Vec<&[f64; 7]> = rows
+        .iter()
+        .filter(|r| r[0] >= 330.0 && r[1] >= 5.0)
+        .collect();
+    let s2: f64 = test
+        .iter()
+        .map(|r| {
+            let f = feats(r);
+            let y: f64 = (0..6).map(|j| f[j] * x[j]).sum();
+            (y - r[6]).powi(2)
+        })
+        .sum();
+    (s2 / test.len() as f64).sqrt()
+}
+
+/// The README's race-car row: NNLI, integrator, linear KF, EKF as (rmse, max), VALID %.
+fn readme_race_car_row() -> ([(f64, f64); 4], f64, f64) {
+    let text = std::fs::read_to_string(root().join("README.md")).unwrap();
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("| race car, test part"))
+        .expect("README has the race-car row");
+    let cells: Vec<&str> = line.trim_matches('|').split('|').map(str::trim).collect();
+    let pair = |c: &str| {
+        let (a, b) = c.split_once(" / ").unwrap();
+        (a.parse::<f64>().unwrap(), b.parse::<f64>().unwrap())
+    };
+    let est = [
+        pair(cells[2]),
+        pair(cells[3]),
+        pair(cells[4]),
+        pair(cells[5]),
+    ];
+    let valid: f64 = cells[6].trim_end_matches(" %").parse().unwrap();
+    let linear: f64 = cells[7].parse().unwrap();
+    (est, valid, linear)
+}
+
+#[test]
+fn race_car_test_part_meets_its_targets_and_is_what_the_readme_says() {
+    let plots = tempfile::tempdir().unwrap();
+    let report = evaluate(&EvalOptions {
+        model: None, // the car profile's: models/race-car.json
+        config: Some(root().join("config/cars/race-car.toml")),
+        vehicle: Some(root().join("config/cars/race-car-vehicle.toml")),
+        drives: vec![DriveFile::Csv(root().join("data/race-car/drive.csv.gz"))],
+        window: Window::new(Some(330.0), None).unwrap(),
+        min_speed_mps: MIN_SPEED_MPS,
+        paper: false,
+        plots: plots.path().to_owned(),
+        seed: 7,
+    })
+    .unwrap();
+    let r = &report.results[0];
+    let linear = linear_map_rmse(&race_car_rows());
+    eprintln!("{report}\nlinear map RMSE {linear:.3} deg");
+    // The issue's targets.
+    assert!(r.rmse_deg[0] <= 0.39, "NNLI RMSE {}", r.rmse_deg[0]);
+    assert!(
+        r.rmse_deg[0] <= 0.75 * linear,
+        "NNLI {} vs linear map {linear}",
+        r.rmse_deg[0]
+    );
+    assert!(report.targets.iter().all(|t| t.met), "{report}");
+    // The README's figures, each to its printed rounding.
+    let (est, valid, quoted_linear) = readme_race_car_row();
+    for (k, (rmse, max)) in est.iter().enumerate() {
+        assert!(
+            (r.rmse_deg[k] - rmse).abs() <= 0.0005 + 1e-9,
+            "estimator {k}: rmse {} vs README {rmse}",
+            r.rmse_deg[k]
+        );
+        assert!(
+            (r.max_error_deg[k] - max).abs() <= 0.005 + 1e-9,
+            "estimator {k}: max {} vs README {max}",
+            r.max_error_deg[k]
+        );
+    }
+    assert!(
+        (100.0 * r.valid_fraction - valid).abs() <= 0.005 + 1e-9,
+        "VALID {} %",
+        100.0 * r.valid_fraction
+    );
+    assert!(
+        (linear - quoted_linear).abs() <= 0.005 + 1e-9,
+        "linear map {linear} vs README {quoted_linear}"
+    );
+}
+
+#[test]
+fn race_car_training_reproduces_the_shipped_race_car_model() {
+    let report = sideslip::tools::train::train(
+        &root().join("config/cars/race-car-train.toml"),
+        None,
+        &Default::default(),
+        |_| {},
+    )
+    .unwrap();
+    let shipped = sideslip::estimator::Model::load(&root().join("models/race-car.json")).unwrap();
+    assert_eq!(report.model.inputs, shipped.inputs);
+    assert_eq!(
+        report.model.nets, shipped.nets,
+        "retrain and commit models/race-car.json"
+    );
+}
+
+#[test]
+fn identify_recovers_the_simulated_cars_cornering_stiffness_and_yaw_inertia() {
+    let d = tempfile::tempdir().unwrap();
+    let mut logs = Vec::new();
+    for m in ["circle", "double-lane-change"] {
+        let log = d.path().join(format!("{m}.log"));
+        let o = Command::new(env!("CARGO_BIN_EXE_sideslip-sim"))
+            .args([
+                "--maneuver",
+                m,
+                "--speed",
+                "80",
+                "--mu",
+                "1.0",
+                "--reference-sensor",
+                "--log",
+            ])
+            .arg(&log)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        logs.push(DriveFile::Log(log));
+    }
+    let car = Car::load(&car_profile(
+        d.path(),
+        "beta_reference = { signal = \"REF_SENSOR.BETA\" }",
+        "REF_SENSOR = { profile = \"crc8-sae-j1850\", counter = \"COUNTER\", crc = \"CRC\" }",
+    ))
+    .unwrap();
+    let sedan = sideslip::vehicle::VehicleParams::default_sedan();
+    let opts = sideslip::tools::identify::IdentifyOptions {
+        max_ay_mps2: 4.0,
+        min_speed_mps: MIN_SPEED_MPS,
+        window: Window::all(),
+    };
+    let r = sideslip::tools::identify::identify(&car, &logs, &sedan, &opts).unwrap();
+    eprintln!("{r}");
+    let (cf, cr) = sedan.axle_cornering_stiffness();
+    let rel = |got: f64, want: f64| (got - want).abs() / want;
+    assert!(
+        rel(r.axle_cornering_stiffness_n_per_rad[0], cf) < 0.05,
+        "{r}"
+    );
+    assert!(
+        rel(r.axle_cornering_stiffness_n_per_rad[1], cr) < 0.10,
+        "{r}"
+    );
+    assert!(
+        rel(r.yaw_inertia_kgm2, sedan.yaw_inertia_kgm2) < 0.10,
+        "{r}"
+    );
+    // The vehicle file it writes is one the simulator and the baselines load.
+    let out = d.path().join("identified.toml");
+    sideslip::tools::identify::write_vehicle(&r, Path::new("config/vehicle.toml"), &out).unwrap();
+    let back = sideslip::vehicle::VehicleParams::load(&out).unwrap();
+    assert_eq!(back, r.params);
+    assert_eq!(back.mass_kg, sedan.mass_kg);
+}

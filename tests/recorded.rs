@@ -448,3 +448,18 @@ fn identify_recovers_the_simulated_cars_cornering_stiffness_and_yaw_inertia() {
     assert_eq!(back, r.params);
     assert_eq!(back.mass_kg, sedan.mass_kg);
 }
+
+#[test]
+fn simulated_drives_on_a_car_profile_that_cannot_read_them_are_an_error_not_an_empty_dataset() {
+    let mut cfg = TrainConfig::load(&root().join("config/cars/race-car-train.toml")).unwrap();
+    cfg.data.drives = 1;
+    cfg.data.drive_duration_s = 5.0;
+    let e = format!(
+        "{:#}",
+        sideslip::tools::train::training_data(&cfg).unwrap_err()
+    );
+    assert!(
+        e.contains("training drive 0 (seed 1000) gave no rows: the car profile's signal map does not read the simulator's frames"),
+        "{e}"
+    );
+}

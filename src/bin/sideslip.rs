@@ -63,6 +63,9 @@ enum Command {
         /// Training config.
         #[arg(long, default_value = "config/train.toml")]
         config: PathBuf,
+        /// Vehicle file of the simulated drives (default: the training config's `vehicle`).
+        #[arg(long)]
+        vehicle: Option<PathBuf>,
         /// Output CSV.
         #[arg(long)]
         out: PathBuf,
@@ -72,6 +75,9 @@ enum Command {
         /// Training config.
         #[arg(long, default_value = "config/train.toml")]
         config: PathBuf,
+        /// Vehicle file of the simulated drives (default: the training config's `vehicle`).
+        #[arg(long)]
+        vehicle: Option<PathBuf>,
         /// Train on this CSV (from `sideslip dataset`) instead of simulating.
         #[arg(long)]
         data: Option<PathBuf>,
@@ -170,6 +176,9 @@ enum Command {
         /// Training config (its data, seed, hidden, differentiator).
         #[arg(long, default_value = "config/train.toml")]
         config: PathBuf,
+        /// Vehicle file of the simulated drives (default: the training config's `vehicle`).
+        #[arg(long)]
+        vehicle: Option<PathBuf>,
         /// Override lm.max_epochs (each candidate's training).
         #[arg(long)]
         epochs: Option<usize>,
@@ -231,11 +240,16 @@ fn parse_seconds(s: &str) -> Result<f64, String> {
 
 fn run(args: Args) -> anyhow::Result<()> {
     match args.command {
-        Command::Dataset { config, out } => {
-            eprintln!("{}", train::dataset(&config, &out)?);
+        Command::Dataset {
+            config,
+            vehicle,
+            out,
+        } => {
+            eprintln!("{}", train::dataset(&config, vehicle.as_deref(), &out)?);
         }
         Command::Train {
             config,
+            vehicle,
             data,
             epochs,
             hidden,
@@ -257,6 +271,7 @@ fn run(args: Args) -> anyhow::Result<()> {
                 nets,
                 seed,
                 threads,
+                vehicle,
             };
             let report = train::train(&config, data.as_deref(), &overrides, |p| {
                 bar.set_length((p.nets * p.max_epochs) as u64);
@@ -363,10 +378,11 @@ wrote {}",
         }
         Command::Ablation {
             config,
+            vehicle,
             epochs,
             rounds,
         } => {
-            let samples = train::ablation(&config, epochs, rounds, |t| {
+            let samples = train::ablation(&config, vehicle.as_deref(), epochs, rounds, |t| {
                 println!(
                     "round {}: val RMSE {:.4} deg with +{}",
                     t.round,

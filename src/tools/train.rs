@@ -116,9 +116,19 @@ impl fmt::Display for DatasetReport {
     }
 }
 
-/// Simulates the drives of the training config at `config` and writes the CSV `out`.
-pub fn dataset(config: &Path, out: &Path) -> anyhow::Result<DatasetReport> {
-    let cfg = TrainConfig::load(config)?;
+/// The training config at `config`, its vehicle file replaced by `vehicle` if given.
+fn load(config: &Path, vehicle: Option<&Path>) -> anyhow::Result<TrainConfig> {
+    let mut cfg = TrainConfig::load(config)?;
+    if let Some(v) = vehicle {
+        cfg.vehicle = Some(v.to_owned());
+    }
+    Ok(cfg)
+}
+
+/// The drives of the training config at `config` (on `vehicle` if given) through the
+/// feature stage, written to the CSV `out`.
+pub fn dataset(config: &Path, vehicle: Option<&Path>, out: &Path) -> anyhow::Result<DatasetReport> {
+    let cfg = load(config, vehicle)?;
     let t = Instant::now();
     let (d, _) = training_data(&cfg)?;
     d.write_csv(out)?;
@@ -143,6 +153,8 @@ pub struct TrainOverrides {
     pub seed: Option<u64>,
     /// Worker threads (not a config setting: the result is the same for any count).
     pub threads: Option<usize>,
+    /// Vehicle file of the simulated drives (instead of the config's `vehicle`).
+    pub vehicle: Option<std::path::PathBuf>,
 }
 
 /// One progress report: member `net` (from 0) at `epoch`, its MSE and μ.
@@ -208,7 +220,7 @@ pub fn train(
     overrides: &TrainOverrides,
     mut progress: impl FnMut(Progress),
 ) -> anyhow::Result<TrainReport> {
-    let mut cfg = TrainConfig::load(config)?;
+    let mut cfg = load(config, overrides.vehicle.as_deref())?;
     if let Some(e) = overrides.epochs {
         cfg.lm.max_epochs = e;
     }
@@ -252,11 +264,12 @@ pub fn train(
 /// candidate trained for `epochs` when given (else the config's lm.max_epochs).
 pub fn ablation(
     config: &Path,
+    vehicle: Option<&Path>,
     epochs: Option<usize>,
     rounds: usize,
     on_round: impl FnMut(&Trial),
 ) -> anyhow::Result<usize> {
-    let mut cfg = TrainConfig::load(config)?;
+    let mut cfg = load(config, vehicle)?;
     if let Some(e) = epochs {
         cfg.lm.max_epochs = e;
     }

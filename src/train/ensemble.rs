@@ -238,6 +238,12 @@ pub fn simulate_dataset(
         sc.vehicle = cfg.vehicle.clone();
         let d = dataset::from_scenario(&sc, &specs, map, db, cfg.data.every)
             .with_context(|| format!("training drive {k} (seed {})", sc.seed))?;
+        if d.is_empty() {
+            anyhow::bail!(
+                "training drive {k} (seed {}) gave no rows: the car profile's signal map does not read the simulator's frames (dbc/sideslip.dbc); set data.drives = 0 for a car known only from recorded drives",
+                sc.seed
+            );
+        }
         all.extend(&d);
     }
     Ok(all)

@@ -463,3 +463,101 @@ fn simulated_drives_on_a_car_profile_that_cannot_read_them_are_an_error_not_an_e
         "{e}"
     );
 }
+
+#[test]
+fn a_logged_drive_trains_and_evaluates_from_the_command_line_with_paths_beside_the_config() {
+    let d = tempfile::tempdir().unwrap();
+    let sim = |args: &[&str], log: &str| {
+        let o = Command::new(env!("CARGO_BIN_EXE_sideslip-sim"))
+            .args(args)
+            .args(["--reference-sensor", "--log"])
+            .arg(d.path().join(log))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    sim(
+        &[
+            "--maneuver",
+            "training",
+            "--seed",
+            "1001",
+            "--duration",
+            "30",
+        ],
+        "train.log",
+    );
+    sim(
+        &["--maneuver", "step-steer", "--speed", "90", "--mu", "0.4"],
+        "test.log",
+    );
+    car_profile(
+        d.path(),
+        "beta_reference = { signal = \"REF_SENSOR.BETA\" }",
+        "REF_SENSOR = { profile = \"crc8-sae-j1850\", counter = \"COUNTER\", crc = \"CRC\" }",
+    );
+    // A training config with relative paths: the car and the log beside it.
+    let shipped = sideslip::assets::TRAIN_TOML;
+    let body = &shipped[shipped.find("seed = 1").unwrap()..shipped.find("[data]").unwrap()];
+    let cfg = d.path().join("train.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "car = \"car.toml\"\n{body}[data]\ndrives = 0\n[[data.recorded]]\nlog = \"train.log\"\nfrom_s = 1.0\n"
+        )
+        .replace("max_epochs = 300", "max_epochs = 20")
+        .replace("nets = 5 ", "nets = 2 "),
+    )
+    .unwrap();
+    let tool = |args: &[&str]| {
+        let o = Command::new(env!("CARGO_BIN_EXE_sideslip"))
+            .args(args)
+            .current_dir("/")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert!(o.status.success(), "{args:?}: {err}");
+        (String::from_utf8_lossy(&o.stdout).into_owned(), err)
+    };
+    let model = d.path().join("car.json");
+    let (_, err) = tool(&[
+        "train",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        model.to_str().unwrap(),
+    ]);
+    assert!(
+        err.contains("rows of ") && err.contains("train.log (1..inf s)"),
+        "{err}"
+    );
+    let car = d.path().join("car.toml");
+    let test_log = d.path().join("test.log");
+    let plots = d.path().join("plots");
+    let (json, _) = tool(&[
+        "eval",
+        "--config",
+        car.to_str().unwrap(),
+        "--model",
+        model.to_str().unwrap(),
+        "--log",
+        test_log.to_str().unwrap(),
+        "--vehicle",
+        root().join("config/vehicle.toml").to_str().unwrap(),
+        "--json",
+        "--plots",
+        plots.to_str().unwrap(),
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    let r = &v["results"][0];
+    assert!(
+        r["label"].as_str().unwrap().starts_with("test.log 0-"),
+        "{r}"
+    );
+    assert!(r["samples"].as_u64().unwrap() > 700, "{r}");
+    // Every estimator ran and scored against the logged reference.
+    for k in 0..4 {
+        let rmse = r["rmse_deg"][k].as_f64().unwrap();
+        assert!(rmse.is_finite() && rmse > 0.0, "{r}");
+    }
+}

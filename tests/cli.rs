@@ -324,6 +324,15 @@ fn shipped_config_text() -> String {
         .replace("\"../", &format!("\"{root}/"))
 }
 
+/// The shipped config on `interface`, written to `dir/d.toml`.
+fn shipped_config_on(dir: &Path, interface: &str) -> String {
+    let text = shipped_config_text().replace(
+        "interface = \"vcan0\"",
+        &format!("interface = \"{interface}\""),
+    );
+    write(dir, "d.toml", &text)
+}
+
 #[test]
 fn config_paths_resolve_against_the_config_folder_not_the_working_directory() {
     // The shipped config from another working directory: its ../dbc and ../models are
@@ -435,12 +444,7 @@ fn sideslipd_waits_for_a_missing_interface_and_stops_on_sigterm() {
     // No such interface here (this kernel has no CAN at all): the daemon must wait for
     // it, not exit, and SIGTERM must still stop it with exit 0.
     let d = tempfile::tempdir().unwrap();
-    let text = shipped_config_text();
-    let cfg = write(
-        d.path(),
-        "d.toml",
-        &text.replace("interface = \"vcan0\"", "interface = \"vcan9\""),
-    );
+    let cfg = shipped_config_on(d.path(), "vcan9");
     let child = Command::new(env!("CARGO_BIN_EXE_sideslipd"))
         .args(["--config", &cfg])
         .stderr(std::process::Stdio::piped())
@@ -468,12 +472,7 @@ fn sideslipd_waits_for_a_missing_interface_and_stops_on_sigterm() {
 fn sideslipd_refuses_an_interface_that_is_not_can_with_exit_78() {
     // Waiting cannot help an Ethernet port: exit at once with EX_CONFIG, no retry loop.
     let d = tempfile::tempdir().unwrap();
-    let text = shipped_config_text();
-    let cfg = write(
-        d.path(),
-        "lo.toml",
-        &text.replace("interface = \"vcan0\"", "interface = \"lo\""),
-    );
+    let cfg = shipped_config_on(d.path(), "lo");
     let o = daemon(&["--config", &cfg]);
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(78), "{err}");

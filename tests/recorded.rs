@@ -362,6 +362,12 @@ fn race_car_test_part_meets_its_targets_and_is_what_the_readme_says() {
             r.max_error_deg[k]
         );
     }
+    assert_eq!(r.samples, 22001, "the README's count of test instants");
+    assert!(
+        (100.0 * r.within_2_sigma - 91.2).abs() <= 0.05 + 1e-9,
+        "the README's 91.2 % within 2 sigma: {}",
+        100.0 * r.within_2_sigma
+    );
     assert!(
         (100.0 * r.valid_fraction - valid).abs() <= 0.005 + 1e-9,
         "VALID {} %",
@@ -383,6 +389,7 @@ fn race_car_training_reproduces_the_shipped_race_car_model() {
     )
     .unwrap();
     let shipped = sideslip::estimator::Model::load(&root().join("models/race-car.json")).unwrap();
+    assert_eq!(report.samples, 32941, "the README's count of training rows");
     assert_eq!(report.model.inputs, shipped.inputs);
     assert_eq!(
         report.model.nets, shipped.nets,

@@ -1,11 +1,38 @@
 //! End-to-end protection of a frame: a rolling 4-bit counter and a CRC-8, as
-//! production ECUs put on safety-relevant frames.
+//! production ECUs put on safety-relevant frames, and the per-message profile a car's
+//! signal map states (`[signals.e2e]`).
 //!
 //! The CRC is CRC-8/SAE-J1850 (polynomial 0x1D, initial value 0xFF, no reflection,
 //! final XOR 0xFF; check value 0x4B) over every payload byte except the CRC byte
 //! itself, in payload order. The CRC signal must be one whole, byte-aligned byte.
 
+use serde::{Deserialize, Serialize};
+
 use super::dbc::Message;
+
+/// End-to-end protection of one message.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct E2eSpec {
+    /// Which protection.
+    pub profile: E2eProfile,
+    /// Rolling counter signal (`crc8-sae-j1850` only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub counter: Option<String>,
+    /// CRC signal, one whole byte (`crc8-sae-j1850` only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub crc: Option<String>,
+}
+
+/// The protection profiles.
+#[derive(Copy, Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum E2eProfile {
+    /// Not checked (a car's own checksum we do not implement is also `none`).
+    None,
+    /// CRC-8/SAE-J1850 over the payload and a rolling counter (below).
+    Crc8SaeJ1850,
+}
 
 /// CRC-8/SAE-J1850.
 pub const CRC8: crc::Crc<u8> = crc::Crc::<u8>::new(&crc::CRC_8_SAE_J1850);
@@ -66,9 +93,8 @@ impl Protection {
     /// The protection a signal map's e2e entry asks for (None for profile `none`).
     pub fn from_spec(
         message: &Message,
-        spec: &crate::estimator::signal_map::E2eSpec,
+        spec: &E2eSpec,
     ) -> Result<Option<Protection>, ProtectionError> {
-        use crate::estimator::signal_map::E2eProfile;
         let problem = |p: &str| ProtectionError::Spec {
             message: message.name.clone(),
             problem: p.to_owned(),

@@ -6,6 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::can::e2e::{E2eProfile, E2eSpec};
 use crate::can::{Database, Message};
 
 /// A measured quantity, in SI units once converted (m/s, m/s², rad/s, rad, N·m), and
@@ -133,30 +134,6 @@ impl SignalSource {
 
 /// Staleness timeout of the default map: five periods of a 100 Hz signal.
 pub const DEFAULT_TIMEOUT_MS: f64 = 50.0;
-
-/// End-to-end protection of one message.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct E2eSpec {
-    /// Which protection.
-    pub profile: E2eProfile,
-    /// Rolling counter signal (`crc8-sae-j1850` only).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub counter: Option<String>,
-    /// CRC signal, one whole byte (`crc8-sae-j1850` only).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub crc: Option<String>,
-}
-
-/// The protection profiles.
-#[derive(Copy, Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum E2eProfile {
-    /// Not checked (a car's own checksum we do not implement is also `none`).
-    None,
-    /// CRC-8/SAE-J1850 over the payload and a rolling counter (src/can/e2e.rs).
-    Crc8SaeJ1850,
-}
 
 /// The whole map.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

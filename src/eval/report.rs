@@ -62,25 +62,33 @@ fn best_baseline(r: &CaseResult) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
+impl Target {
+    /// A target met when nothing missed it.
+    fn from_misses(name: &str, misses: Vec<String>) -> Target {
+        Target {
+            name: name.into(),
+            met: misses.is_empty(),
+            detail: misses.join("; "),
+        }
+    }
+}
+
+/// The miss of "NNLI below every baseline that ran", if it is one.
+fn above_a_baseline(r: &CaseResult) -> Option<String> {
+    let best = best_baseline(r);
+    (r.rmse_deg[0] >= best).then(|| format!("NNLI {:.3} vs best baseline {best:.3}", r.rmse_deg[0]))
+}
+
 /// The targets of recorded drives (README, "Results on a real car"): below every
 /// baseline that ran, VALID on at least 95 % of the scored instants.
 pub fn recorded_targets(results: &[CaseResult]) -> Vec<Target> {
     let all: Vec<&CaseResult> = results.iter().collect();
-    let mk = |name: &str, misses: Vec<String>| Target {
-        name: name.into(),
-        met: misses.is_empty(),
-        detail: misses.join("; "),
-    };
     vec![
-        mk(
+        Target::from_misses(
             "recorded drives: NNLI RMSE below every baseline",
-            miss(&all, &|r| {
-                let best = best_baseline(r);
-                (r.rmse_deg[0] >= best)
-                    .then(|| format!("NNLI {:.3} vs best baseline {best:.3}", r.rmse_deg[0]))
-            }),
+            miss(&all, &above_a_baseline),
         ),
-        mk(
+        Target::from_misses(
             "recorded drives: VALID on >= 95 % of the instants above the minimum speed",
             miss(&all, &|r| {
                 (r.valid_fraction < 0.95)
@@ -97,13 +105,7 @@ pub fn targets(results: &[CaseResult]) -> Vec<Target> {
         .iter()
         .filter(|r| r.case.as_ref().is_some_and(|c| c.paper))
         .collect();
-    let mut push = |name: &str, misses: Vec<String>| {
-        out.push(Target {
-            name: name.into(),
-            met: misses.is_empty(),
-            detail: misses.join("; "),
-        })
-    };
+    let mut push = |name: &str, misses: Vec<String>| out.push(Target::from_misses(name, misses));
     push(
         "paper maneuvers: NNLI RMSE <= 0.15 deg and <= 10 % of peak |beta|, max |error| <= 0.5 deg",
         miss(&paper, &|r| {
@@ -125,11 +127,7 @@ pub fn targets(results: &[CaseResult]) -> Vec<Target> {
     );
     push(
         "NNLI RMSE below every baseline on every maneuver",
-        miss(&all, &|r| {
-            let best = best_baseline(r);
-            (r.rmse_deg[0] >= best)
-                .then(|| format!("NNLI {:.3} vs best baseline {best:.3}", r.rmse_deg[0]))
-        }),
+        miss(&all, &above_a_baseline),
     );
     let mu04: Vec<&CaseResult> = results
         .iter()

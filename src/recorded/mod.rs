@@ -283,34 +283,3 @@ pub fn walk<F: Feed>(
     }
     Ok(stats)
 }
-
-/// The drive's file with relative paths resolved against `config` (the file that
-/// lists it).
-pub fn resolved(drive: &RecordedDrive, config: &Path) -> anyhow::Result<(DriveFile, Window)> {
-    let file = drive
-        .file()
-        .map_err(|e| anyhow::anyhow!("{}: {e}", config.display()))?;
-    let window = drive
-        .window()
-        .map_err(|e| anyhow::anyhow!("{}: {e}", config.display()))?;
-    let file = match file {
-        DriveFile::Log(p) => DriveFile::Log(crate::car::resolve(config, &p)),
-        DriveFile::Csv(p) => DriveFile::Csv(crate::car::resolve(config, &p)),
-    };
-    Ok((file, window))
-}
-
-/// `.csv`, `.csv.gz`, `.tsv`: a measurement file; anything else: a candump log.
-pub fn file_by_name(p: &Path) -> DriveFile {
-    let name = p.to_string_lossy().to_lowercase();
-    if name.ends_with(".csv") || name.ends_with(".csv.gz") {
-        DriveFile::Csv(p.to_owned())
-    } else {
-        DriveFile::Log(p.to_owned())
-    }
-}
-
-/// Context for errors of a drive.
-pub fn describe(file: &DriveFile) -> String {
-    format!("recorded drive {}", file.path().display())
-}

@@ -1,5 +1,9 @@
-//! What ordinary sensors report about the simulated car: rates, white noise and a bias
-//! drawn once per run. Quantisation happens later, in the DBC encoding.
+//! What ordinary sensors report about the simulated car: rates, latencies, white noise,
+//! turn-on biases that then wander (a random walk: bias instability), scale-factor
+//! errors, and the wheel radii the ESC does not know exactly; all drawn from the run's
+//! seed. Gravity through roll, pitch, bank and grade and the IMU's lever arm come with
+//! the true specific force ([`TrueSignals`]). Quantisation happens later, in the DBC
+//! encoding.
 
 use std::path::Path;
 
@@ -31,6 +35,15 @@ pub struct SensorConfig {
     pub wheel_speed_noise_kmh: f64,
     pub torque_gain_error_max: f64,
     pub torque_noise_nm: f64,
+    pub yaw_rate_bias_walk_dps_per_sqrt_s: f64,
+    pub accel_bias_walk_mps2_per_sqrt_s: f64,
+    pub yaw_rate_scale_error_max: f64,
+    pub accel_scale_error_max: f64,
+    pub wheel_radius_error_max: f64,
+    pub wheel_speed_latency_ms: f64,
+    pub imu_latency_ms: f64,
+    pub steering_latency_ms: f64,
+    pub inverter_latency_ms: f64,
     /// A reference slip-angle sensor (REF_SENSOR frames, like a Kistler Correvit or an
     /// OxTS INS on a test day): off unless asked for.
     #[serde(default)]
@@ -149,10 +162,43 @@ impl SensorConfig {
                 ("torque_gain_error_max", self.torque_gain_error_max),
                 ("torque_noise_nm", self.torque_noise_nm),
                 ("reference_noise_deg", self.reference_noise_deg),
+                (
+                    "yaw_rate_bias_walk_dps_per_sqrt_s",
+                    self.yaw_rate_bias_walk_dps_per_sqrt_s,
+                ),
+                (
+                    "accel_bias_walk_mps2_per_sqrt_s",
+                    self.accel_bias_walk_mps2_per_sqrt_s,
+                ),
             ],
             |v| v.is_finite() && v >= 0.0,
             "a finite number, 0 or more",
+        )?;
+        check_all(
+            path,
+            &[
+                ("yaw_rate_scale_error_max", self.yaw_rate_scale_error_max),
+                ("accel_scale_error_max", self.accel_scale_error_max),
+                ("wheel_radius_error_max", self.wheel_radius_error_max),
+            ],
+            |v| (0.0..0.5).contains(&v),
+            "a fraction in [0, 0.5)",
+        )?;
+        check_all(
+            path,
+            &[
+                ("wheel_speed_latency_ms", self.wheel_speed_latency_ms),
+                ("imu_latency_ms", self.imu_latency_ms),
+                ("steering_latency_ms", self.steering_latency_ms),
+                ("inverter_latency_ms", self.inverter_latency_ms),
+            ],
+            |ms| (0.0..=1000.0).contains(&ms) && multiple_of_step(ms * 1e6),
+            &format!("a multiple of the {step_ms} ms step, 0 to 1000"),
         )
+    }
+
+    fn latency_ns(ms: f64) -> i64 {
+        (ms * 1e6).round() as i64
     }
 
     /// (rate key, rate, phase key, phase) of each channel.
@@ -269,10 +315,16 @@ pub struct SensorSuite {
     reference: Schedule,
     /// The reference sensor's own noise stream: switching it on changes no other reading.
     reference_rng: ChaCha8Rng,
-    /// Drawn biases: yaw rate (deg/s), ax, ay (m/s²).
+    /// Biases now: yaw rate (deg/s), ax, ay (m/s²); drawn at turn-on, then wandering.
     pub bias: (f64, f64, f64),
+    /// Drawn scale factors: yaw rate, ax, ay (1 + error).
+    pub scale: (f64, f64, f64),
+    /// Drawn wheel-radius factors (true radius over the one the ESC assumes), FL..RR.
+    pub wheel_radius: [f64; 4],
     /// Drawn inverter gain errors (left, right).
     pub torque_gain: [f64; 2],
+    /// Readings taken, waiting out their channel's latency: (release ns, reading).
+    in_flight: Vec<(i64, Reading)>,
     last_steer_deg: Option<f64>,
     next_any: i64,
 }
@@ -298,6 +350,12 @@ impl SensorSuite {
             1.0 + sym(config.torque_gain_error_max),
             1.0 + sym(config.torque_gain_error_max),
         ];
+        let scale = (
+            1.0 + sym(config.yaw_rate_scale_error_max),
+            1.0 + sym(config.accel_scale_error_max),
+            1.0 + sym(config.accel_scale_error_max),
+        );
+        let wheel_radius = [(); 4].map(|_| 1.0 + sym(config.wheel_radius_error_max));
         let mut suite = SensorSuite {
             wheel: SensorConfig::schedule(config.wheel_speed_rate_hz, config.wheel_speed_phase_ms),
             imu: SensorConfig::schedule(config.imu_rate_hz, config.imu_phase_ms),
@@ -315,7 +373,10 @@ impl SensorSuite {
             config,
             rng,
             bias,
+            scale,
+            wheel_radius,
             torque_gain,
+            in_flight: Vec::with_capacity(8),
             last_steer_deg: None,
             next_any: 0,
         };
@@ -342,6 +403,14 @@ impl SensorSuite {
             .min(self.steering.next_ns)
             .min(self.inverter.next_ns)
             .min(self.reference.next_ns);
+        for (release, _) in &self.in_flight {
+            self.next_any = self.next_any.min(*release);
+        }
+    }
+
+    /// Bias random walk over `dt` s: one step of σ·√dt.
+    fn walk(&mut self, sigma_per_sqrt_s: f64, dt: f64) -> f64 {
+        self.noise(sigma_per_sqrt_s * dt.sqrt())
     }
 
     fn noise(&mut self, rms: f64) -> f64 {
@@ -352,16 +421,28 @@ impl SensorSuite {
         rms * z
     }
 
-    /// Readings due at `t_ns`, in a fixed order (wheel, steering, reference, IMU,
-    /// inverters: a reference sample due with the IMU's is on the bus before it).
+    /// Readings due at `t_ns`: each channel samples the truth on its schedule, and the
+    /// reading reaches the bus its latency later. Readings sampled together leave in a
+    /// fixed order (wheel, steering, reference, IMU, inverters: a reference sample due
+    /// with the IMU's is on the bus before it).
     pub fn sample(&mut self, t_ns: i64, truth: &TrueSignals, out: &mut Vec<Reading>) {
+        let c = &self.config;
+        let latency = [
+            SensorConfig::latency_ns(c.wheel_speed_latency_ms),
+            SensorConfig::latency_ns(c.steering_latency_ms),
+            0,
+            SensorConfig::latency_ns(c.imu_latency_ms),
+            SensorConfig::latency_ns(c.inverter_latency_ms),
+        ];
         if self.wheel.due(t_ns) {
             let mut ws = [0.0; 4];
             for (i, w) in ws.iter_mut().enumerate() {
                 let n = self.noise(self.config.wheel_speed_noise_kmh);
-                *w = (truth.omega[i].abs() * truth.wheel_radius_m * 3.6 + n).max(0.0);
+                *w = (truth.omega[i].abs() * truth.wheel_radius_m * self.wheel_radius[i] * 3.6 + n)
+                    .max(0.0);
             }
-            out.push(Reading::WheelSpeeds(ws));
+            self.in_flight
+                .push((t_ns + latency[0], Reading::WheelSpeeds(ws)));
             self.wheel.advance(t_ns);
         }
         if self.steering.due(t_ns) {
@@ -372,10 +453,13 @@ impl SensorSuite {
                 .last_steer_deg
                 .map_or(0.0, |prev| (angle_deg - prev) / period);
             self.last_steer_deg = Some(angle_deg);
-            out.push(Reading::Steering {
-                angle_deg,
-                rate_dps,
-            });
+            self.in_flight.push((
+                t_ns + latency[1],
+                Reading::Steering {
+                    angle_deg,
+                    rate_dps,
+                },
+            ));
             self.steering.advance(t_ns);
         }
         if self.reference.due(t_ns) {
@@ -386,22 +470,38 @@ impl SensorSuite {
             } else {
                 0.0
             };
-            out.push(Reading::Reference {
-                beta_deg: truth.beta.to_degrees() + n,
-            });
+            self.in_flight.push((
+                t_ns + latency[2],
+                Reading::Reference {
+                    beta_deg: truth.beta.to_degrees() + n,
+                },
+            ));
             self.reference.advance(t_ns);
         }
         if self.imu.due(t_ns) {
-            let yaw_rate_dps = truth.yaw_rate.to_degrees()
+            let dt = self.imu.period_ns as f64 * 1e-9;
+            let (gw, aw) = (
+                self.config.yaw_rate_bias_walk_dps_per_sqrt_s,
+                self.config.accel_bias_walk_mps2_per_sqrt_s,
+            );
+            self.bias.0 += self.walk(gw, dt);
+            self.bias.1 += self.walk(aw, dt);
+            self.bias.2 += self.walk(aw, dt);
+            let yaw_rate_dps = truth.yaw_rate.to_degrees() * self.scale.0
                 + self.bias.0
                 + self.noise(self.config.yaw_rate_noise_dps);
-            let ax = truth.ax + self.bias.1 + self.noise(self.config.accel_noise_mps2);
-            let ay = truth.ay + self.bias.2 + self.noise(self.config.accel_noise_mps2);
-            out.push(Reading::Imu {
-                yaw_rate_dps,
-                ax,
-                ay,
-            });
+            let ax =
+                truth.ax * self.scale.1 + self.bias.1 + self.noise(self.config.accel_noise_mps2);
+            let ay =
+                truth.ay * self.scale.2 + self.bias.2 + self.noise(self.config.accel_noise_mps2);
+            self.in_flight.push((
+                t_ns + latency[3],
+                Reading::Imu {
+                    yaw_rate_dps,
+                    ax,
+                    ay,
+                },
+            ));
             self.imu.advance(t_ns);
         }
         if self.inverter.due(t_ns) {
@@ -409,14 +509,23 @@ impl SensorSuite {
                 let torque_nm = truth.torque[side] * self.torque_gain[side]
                     + self.noise(self.config.torque_noise_nm);
                 let speed_rpm = truth.omega[2 + side] * 60.0 / (2.0 * std::f64::consts::PI);
-                out.push(Reading::Inverter {
-                    side,
-                    torque_nm,
-                    speed_rpm,
-                });
+                self.in_flight.push((
+                    t_ns + latency[4],
+                    Reading::Inverter {
+                        side,
+                        torque_nm,
+                        speed_rpm,
+                    },
+                ));
             }
             self.inverter.advance(t_ns);
         }
+        // Oldest first; at equal release times in the order sampled (stable sort).
+        self.in_flight.sort_by_key(|(release, _)| *release);
+        let ready = self
+            .in_flight
+            .partition_point(|(release, _)| *release <= t_ns);
+        out.extend(self.in_flight.drain(..ready).map(|(_, r)| r));
         self.update_next_any();
     }
 }

@@ -14,7 +14,7 @@ use sideslip::can::{CanId, Database, Frame, Timestamp};
 use sideslip::daemon::stats::Reloads;
 use sideslip::daemon::{Control, Loaded, RunStats, control, serve};
 use sideslip::estimator::pipeline::status;
-use sideslip::estimator::{Model, SignalMap};
+use sideslip::estimator::{Model, Pipeline, SignalMap};
 use sideslip::sim::{MemorySink, Scenario};
 use sideslip::tools::replay::replay;
 use sideslip::vehicle::VehicleParams;
@@ -120,8 +120,7 @@ fn replayed(s: &Setup, input: &[(i64, Frame)]) -> Vec<Frame> {
     let map = SignalMap::sideslip_dbc(VehicleParams::default_sedan().steering_ratio);
     let (stats, out) = replay(
         LogReader::new(&log[..], "in.log"),
-        model,
-        &map,
+        Pipeline::new(model, &map, &db).unwrap(),
         &db,
         "SIDESLIP",
         Vec::new(),

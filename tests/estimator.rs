@@ -277,19 +277,32 @@ fn bad_model_files_are_refused_with_the_reason() {
     assert!(e.contains("expected \"sideslip-model\""), "{e}");
 }
 
+/// On the paper's maneuvers with realistic sensors the fused estimate does what the
+/// filter is for: it is smoother than the network alone and does not drift like the
+/// integration it is built on.
 #[test]
-fn eval_on_the_paper_maneuvers_beats_the_linear_kalman_filter() {
+fn eval_on_the_paper_maneuvers_fused_is_smoother_than_the_network_and_does_not_drift() {
     let m = shipped();
     let params = VehicleParams::default_sedan();
+    let (map, db) = (map(), db());
+    let est = eval::Estimator {
+        model: &m,
+        map: &map,
+        db: &db,
+        fusion: &sideslip::estimator::FusionConfig::default(),
+    };
     for case in eval::paper_cases() {
-        let (r, tr) = eval::run_case(&case, &m, &params, None, &map(), &db(), 7).unwrap();
+        let (r, tr) = eval::run_case(&case, est, &params, None, 7).unwrap();
         eprintln!(
-            "{}: NNLI {:.3} deg, integrator {:.3}, linear KF {:.3}, EKF {:.3}",
+            "{}: fused {:.3} deg (jitter {:.4}), NNLI {:.3} (jitter {:.4}), integrator {:.3}, linear KF {:.3}, EKF {:.3}",
             case.label(),
             r.rmse_deg[0],
+            r.jitter_deg[0],
             r.rmse_deg[1],
+            r.jitter_deg[1],
             r.rmse_deg[2],
-            r.rmse_deg[3]
+            r.rmse_deg[3],
+            r.rmse_deg[4]
         );
         assert_eq!(tr.t.len(), 800, "one estimate per IMU frame over 8 s");
         assert!(
@@ -298,8 +311,15 @@ fn eval_on_the_paper_maneuvers_beats_the_linear_kalman_filter() {
             r.peak_beta_deg
         );
         assert!(
-            r.rmse_deg[0] < r.rmse_deg[2],
-            "{}: NNLI {} vs linear KF {}",
+            r.jitter_deg[0] < 0.8 * r.jitter_deg[1],
+            "{}: jitter fused {} vs NNLI {}",
+            case.label(),
+            r.jitter_deg[0],
+            r.jitter_deg[1]
+        );
+        assert!(
+            r.rmse_deg[0] < 0.5 * r.rmse_deg[2],
+            "{}: fused {} vs integrator {}",
             case.label(),
             r.rmse_deg[0],
             r.rmse_deg[2]

@@ -1,52 +1,54 @@
 //! The README's results table is what the eval computes: `sideslip eval --paper --json`
-//! for the paper's four rows, the library's evaluation for all 22, every cell within the
-//! rounding it is printed with (RMSE to 0.001°, peaks and max errors to 0.01°,
-//! percentages to 0.1 %). A change that moves the accuracy fails here until the table
+//! for the paper's four rows, the library's evaluation for every row, every cell within
+//! the rounding it is printed with (RMSE to 0.001°, peaks and max errors to 0.01°,
+//! percentages to 0.1 %). Each simulated row is the median and 90th percentile over the
+//! default 20 sensor seeds. A change that moves the accuracy fails here until the table
 //! is updated with the new figures.
 
 use std::collections::HashMap;
 use std::path::Path;
 use std::process::Command;
 
+use sideslip::eval::DEFAULT_SEEDS;
 use sideslip::recorded::{MIN_SPEED_MPS, Window};
 use sideslip::tools::eval::{EvalOptions, evaluate};
 
-/// One README row: peak, then (rmse, max) for the NNLI and the three baselines, then
-/// in ±2σ and VALID (percent).
+/// One README row: median peak, then per estimator (RMSE median, RMSE 90th percentile,
+/// max |error| 90th percentile), then the median shares in ±2σ and VALID (percent).
 #[derive(Debug)]
 struct Row {
     peak: f64,
-    rmse: [f64; 4],
-    max: [f64; 4],
+    est: [[f64; 3]; 5],
     within_2_sigma_pct: f64,
     valid_pct: f64,
+}
+
+fn is_row(line: &str) -> bool {
+    line.starts_with("| ") && (line.contains(" km/h mu ") || line.contains("| long drive "))
 }
 
 fn readme_rows() -> HashMap<String, Row> {
     let text = std::fs::read_to_string("README.md").unwrap();
     let mut rows = HashMap::new();
-    for line in text
-        .lines()
-        .filter(|l| l.starts_with("| ") && l.contains(" km/h mu "))
-    {
+    for line in text.lines().filter(|l| is_row(l)) {
         let cells: Vec<&str> = line.trim_matches('|').split('|').map(str::trim).collect();
-        assert_eq!(cells.len(), 8, "README row: {line}");
-        let pair = |c: &str| -> (f64, f64) {
-            let (a, b) = c
-                .split_once(" / ")
-                .unwrap_or_else(|| panic!("{c} in {line}"));
-            (a.parse().unwrap(), b.parse().unwrap())
+        assert_eq!(cells.len(), 9, "README row: {line}");
+        let triple = |c: &str| -> [f64; 3] {
+            let v: Vec<f64> = c
+                .split(" / ")
+                .map(|x| x.parse().unwrap_or_else(|_| panic!("{c} in {line}")))
+                .collect();
+            assert_eq!(v.len(), 3, "{c} in {line}");
+            [v[0], v[1], v[2]]
         };
         let pct = |c: &str| -> f64 { c.trim_end_matches(" %").parse().unwrap() };
-        let est: Vec<(f64, f64)> = cells[2..6].iter().map(|c| pair(c)).collect();
         rows.insert(
             cells[0].to_owned(),
             Row {
                 peak: cells[1].parse().unwrap(),
-                rmse: [0, 1, 2, 3].map(|k| est[k].0),
-                max: [0, 1, 2, 3].map(|k| est[k].1),
-                within_2_sigma_pct: pct(cells[6]),
-                valid_pct: pct(cells[7]),
+                est: [0, 1, 2, 3, 4].map(|k| triple(cells[2 + k])),
+                within_2_sigma_pct: pct(cells[7]),
+                valid_pct: pct(cells[8]),
             },
         );
     }
@@ -54,36 +56,63 @@ fn readme_rows() -> HashMap<String, Row> {
 }
 
 /// Checks one computed row against the README's, each cell to its printed rounding.
-fn check(label: &str, row: &Row, peak: f64, rmse: [f64; 4], max: [f64; 4], w2s: f64, valid: f64) {
+fn check(label: &str, row: &Row, got: &Row) {
     let near = |what: &str, got: f64, quoted: f64, half_ulp: f64| {
         assert!(
             (got - quoted).abs() <= half_ulp + 1e-9,
             "{label}: {what} is {got}, the README says {quoted}"
         );
     };
-    near("peak |beta|", peak, row.peak, 0.005);
-    for k in 0..4 {
+    near("peak |beta|", got.peak, row.peak, 0.005);
+    for k in 0..5 {
         near(
-            &format!("RMSE of estimator {k}"),
-            rmse[k],
-            row.rmse[k],
+            &format!("RMSE median of estimator {k}"),
+            got.est[k][0],
+            row.est[k][0],
             0.0005,
         );
         near(
-            &format!("max error of estimator {k}"),
-            max[k],
-            row.max[k],
+            &format!("RMSE p90 of estimator {k}"),
+            got.est[k][1],
+            row.est[k][1],
+            0.0005,
+        );
+        near(
+            &format!("max p90 of estimator {k}"),
+            got.est[k][2],
+            row.est[k][2],
             0.005,
         );
     }
-    near("in 2 sigma", 100.0 * w2s, row.within_2_sigma_pct, 0.05);
-    near("VALID", 100.0 * valid, row.valid_pct, 0.05);
+    near(
+        "in 2 sigma",
+        got.within_2_sigma_pct,
+        row.within_2_sigma_pct,
+        0.05,
+    );
+    near("VALID", got.valid_pct, row.valid_pct, 0.05);
+}
+
+fn from_json(r: &serde_json::Value) -> Row {
+    let f = |x: &serde_json::Value| x.as_f64().unwrap();
+    Row {
+        peak: f(&r["peak_beta_deg"]["median"]),
+        est: [0, 1, 2, 3, 4].map(|k| {
+            [
+                f(&r["rmse_deg"][k]["median"]),
+                f(&r["rmse_deg"][k]["p90"]),
+                f(&r["max_error_deg"][k]["p90"]),
+            ]
+        }),
+        within_2_sigma_pct: 100.0 * f(&r["within_2_sigma"]["median"]),
+        valid_pct: 100.0 * f(&r["valid_fraction"]["median"]),
+    }
 }
 
 #[test]
 fn eval_paper_json_matches_the_readme_table() {
     let rows = readme_rows();
-    assert_eq!(rows.len(), 22, "the README table has 22 rows");
+    assert_eq!(rows.len(), 34, "the README table has 34 rows");
     let plots = tempfile::tempdir().unwrap();
     let o = Command::new(env!("CARGO_BIN_EXE_sideslip"))
         .args(["eval", "--paper", "--json", "--plots"])
@@ -94,32 +123,18 @@ fn eval_paper_json_matches_the_readme_table() {
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let results = v["results"].as_array().unwrap();
     assert_eq!(results.len(), 4);
-    let f = |x: &serde_json::Value| x.as_f64().unwrap();
-    let four = |x: &serde_json::Value| -> [f64; 4] {
-        let a = x.as_array().unwrap();
-        [f(&a[0]), f(&a[1]), f(&a[2]), f(&a[3])]
-    };
     for r in results {
-        let c = &r["case"];
-        let label = format!(
-            "{} {:.0} km/h mu {} {}",
-            c["maneuver"].as_str().unwrap(),
-            f(&c["speed_kmh"]),
-            f(&c["mu"]),
-            c["tire"].as_str().unwrap()
+        let label = r["label"].as_str().unwrap();
+        assert_eq!(r["seeds"].as_array().unwrap().len(), 20, "{label}");
+        assert_eq!(
+            r["runs"].as_array().unwrap().len(),
+            20,
+            "{label}: every run listed"
         );
         let row = rows
-            .get(&label)
+            .get(label)
             .unwrap_or_else(|| panic!("no README row {label}"));
-        check(
-            &label,
-            row,
-            f(&r["peak_beta_deg"]),
-            four(&r["rmse_deg"]),
-            four(&r["max_error_deg"]),
-            f(&r["within_2_sigma"]),
-            f(&r["valid_fraction"]),
-        );
+        check(label, row, &from_json(r));
     }
     assert!(v["targets"].as_array().is_some_and(|t| !t.is_empty()));
 }
@@ -137,23 +152,15 @@ fn every_row_of_the_readme_table_is_what_eval_computes() {
         min_speed_mps: MIN_SPEED_MPS,
         paper: false,
         plots: plots.path().to_owned(),
-        seed: 7,
+        seeds: DEFAULT_SEEDS.collect(),
     })
     .unwrap();
     assert_eq!(report.results.len(), rows.len());
     for r in &report.results {
-        let label = r.label.clone();
         let row = rows
-            .get(&label)
-            .unwrap_or_else(|| panic!("no README row {label}"));
-        check(
-            &label,
-            row,
-            r.peak_beta_deg,
-            r.rmse_deg,
-            r.max_error_deg,
-            r.within_2_sigma,
-            r.valid_fraction,
-        );
+            .get(&r.label)
+            .unwrap_or_else(|| panic!("no README row {}", r.label));
+        let v = serde_json::to_value(r).unwrap();
+        check(&r.label, row, &from_json(&v));
     }
 }

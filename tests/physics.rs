@@ -1,7 +1,7 @@
 //! The vehicle model checked against closed forms and its own invariants.
 
 use sideslip::can::{Frame, Timestamp};
-use sideslip::maneuver::{Command, Drive, Maneuver};
+use sideslip::maneuver::{Command, Drive, Maneuver, Road};
 use sideslip::sim::{SimConfig, SimSink, Simulation, TruthRow};
 use sideslip::vehicle::{G, State, TireModel, Vehicle, VehicleParams};
 
@@ -26,6 +26,7 @@ impl Maneuver for Hold {
                 },
             },
             mu: self.mu,
+            road: Road::FLAT,
         }
     }
     fn duration(&self) -> f64 {
@@ -152,6 +153,7 @@ fn lateral_acceleration_saturates_near_mu_g_on_a_slow_ramp() {
                         yaw_torque_nm: 0.0,
                     },
                     mu: self.0,
+                    road: Road::FLAT,
                 }
             }
             fn duration(&self) -> f64 {

@@ -165,7 +165,7 @@ fn eval_csv(
         min_speed_mps: MIN_SPEED_MPS,
         paper: false,
         plots: plots.path().to_owned(),
-        seed: 7,
+        seeds: Vec::new(),
     })
 }
 
@@ -187,10 +187,12 @@ fn measurement_csvs_read_gzip_or_plain_and_bad_input_names_file_line_and_column(
     }
     let a = eval_csv(&car, &plain, None, None).unwrap();
     let b = eval_csv(&car, &gz, None, None).unwrap();
-    assert_eq!(a.results[0].samples, 300);
-    assert_eq!(a.results[0].rmse_deg[0], b.results[0].rmse_deg[0]);
+    let (a, b) = (&a.results[0].runs[0], &b.results[0].runs[0]);
+    assert_eq!(a.samples, 300);
+    assert_eq!(a.rmse_deg[0], b.rmse_deg[0]);
+    assert_eq!(a.rmse_deg[1], b.rmse_deg[1]);
     // Without vehicle parameters the linear KF and EKF do not run.
-    assert!(a.results[0].rmse_deg[2].is_nan() && a.results[0].rmse_deg[3].is_nan());
+    assert!(a.rmse_deg[3].is_nan() && a.rmse_deg[4].is_nan());
     let bad = d.path().join("bad.csv");
     std::fs::write(&bad, csv_rows(300, Some((41, "n/a")))).unwrap();
     let e = format!("{:#}", eval_csv(&car, &bad, None, None).unwrap_err());
@@ -299,8 +301,9 @@ fn linear_map_rmse(rows: &[[f64; 7]]) -> f64 {
     (s2 / test.len() as f64).sqrt()
 }
 
-/// The README's race-car row: NNLI, integrator, linear KF, EKF as (rmse, max), VALID %.
-fn readme_race_car_row() -> ([(f64, f64); 4], f64, f64) {
+/// The README's race-car row: fused, NNLI, integrator, linear KF, EKF as (rmse, max),
+/// in ±2σ %, VALID %, the linear map's RMSE.
+fn readme_race_car_row() -> ([(f64, f64); 5], f64, f64, f64) {
     let text = std::fs::read_to_string(root().join("README.md")).unwrap();
     let line = text
         .lines()
@@ -311,15 +314,10 @@ fn readme_race_car_row() -> ([(f64, f64); 4], f64, f64) {
         let (a, b) = c.split_once(" / ").unwrap();
         (a.parse::<f64>().unwrap(), b.parse::<f64>().unwrap())
     };
-    let est = [
-        pair(cells[2]),
-        pair(cells[3]),
-        pair(cells[4]),
-        pair(cells[5]),
-    ];
-    let valid: f64 = cells[6].trim_end_matches(" %").parse().unwrap();
-    let linear: f64 = cells[7].parse().unwrap();
-    (est, valid, linear)
+    let est = [2, 3, 4, 5, 6].map(|k| pair(cells[k]));
+    let pct = |c: &str| -> f64 { c.trim_end_matches(" %").parse().unwrap() };
+    let linear: f64 = cells[9].parse().unwrap();
+    (est, pct(cells[7]), pct(cells[8]), linear)
 }
 
 #[test]
@@ -334,22 +332,33 @@ fn race_car_test_part_meets_its_targets_and_is_what_the_readme_says() {
         min_speed_mps: MIN_SPEED_MPS,
         paper: false,
         plots: plots.path().to_owned(),
-        seed: 7,
+        seeds: Vec::new(),
     })
     .unwrap();
-    let r = &report.results[0];
+    let r = &report.results[0].runs[0];
     let linear = linear_map_rmse(&race_car_rows());
     eprintln!("{report}\nlinear map RMSE {linear:.3} deg");
-    // The targets.
-    assert!(r.rmse_deg[0] <= 0.39, "NNLI RMSE {}", r.rmse_deg[0]);
+    // The targets: the recorded-drives issue's for the network, the fused estimate's.
+    assert!(r.rmse_deg[1] <= 0.39, "NNLI RMSE {}", r.rmse_deg[1]);
     assert!(
-        r.rmse_deg[0] <= 0.75 * linear,
+        r.rmse_deg[1] <= 0.75 * linear,
         "NNLI {} vs linear map {linear}",
-        r.rmse_deg[0]
+        r.rmse_deg[1]
     );
-    assert!(report.targets.iter().all(|t| t.met), "{report}");
+    assert!(r.rmse_deg[0] <= 0.30, "fused RMSE {}", r.rmse_deg[0]);
+    let met = |name: &str| {
+        report
+            .targets
+            .iter()
+            .find(|t| t.name.contains(name))
+            .unwrap_or_else(|| panic!("no target {name}"))
+            .met
+    };
+    assert!(met("fused RMSE <= 0.30"), "{report}");
+    assert!(met("below every baseline"), "{report}");
+    assert!(met("VALID on >= 95 %"), "{report}");
     // The README's figures, each to its printed rounding.
-    let (est, valid, quoted_linear) = readme_race_car_row();
+    let (est, within, valid, quoted_linear) = readme_race_car_row();
     for (k, (rmse, max)) in est.iter().enumerate() {
         assert!(
             (r.rmse_deg[k] - rmse).abs() <= 0.0005 + 1e-9,
@@ -364,8 +373,8 @@ fn race_car_test_part_meets_its_targets_and_is_what_the_readme_says() {
     }
     assert_eq!(r.samples, 22001, "the README's count of test instants");
     assert!(
-        (100.0 * r.within_2_sigma - 91.2).abs() <= 0.05 + 1e-9,
-        "the README's 91.2 % within 2 sigma: {}",
+        (100.0 * r.within_2_sigma - within).abs() <= 0.05 + 1e-9,
+        "the README's {within} % within 2 sigma: {}",
         100.0 * r.within_2_sigma
     );
     assert!(
@@ -561,9 +570,10 @@ fn a_logged_drive_trains_and_evaluates_from_the_command_line_with_paths_beside_t
         r["label"].as_str().unwrap().starts_with("test.log 0-"),
         "{r}"
     );
+    let r = &r["runs"][0];
     assert!(r["samples"].as_u64().unwrap() > 700, "{r}");
     // Every estimator ran and scored against the logged reference.
-    for k in 0..4 {
+    for k in 0..5 {
         let rmse = r["rmse_deg"][k].as_f64().unwrap();
         assert!(rmse.is_finite() && rmse > 0.0, "{r}");
     }

@@ -386,8 +386,13 @@ fn daemon_estimates_live_reloads_safely_and_its_output_replays_exactly() {
     let db = sideslip::can::Database::load("dbc/sideslip.dbc").unwrap();
     let params = sideslip::vehicle::VehicleParams::default_sedan();
     let map = sideslip::estimator::SignalMap::sideslip_dbc(params.steering_ratio);
-    let (offline, _) =
-        sideslip::eval::run_case(&case, &model, &params, None, &map, &db, 1).unwrap();
+    let est = sideslip::eval::Estimator {
+        model: &model,
+        map: &map,
+        db: &db,
+        fusion: &sideslip::estimator::FusionConfig::default(),
+    };
+    let (offline, _) = sideslip::eval::run_case(&case, est, &params, None, 1).unwrap();
     eprintln!(
         "live RMSE {live:.4} deg over {n} frames ({valid} of 800 VALID) vs offline eval {:.4} deg",
         offline.rmse_deg[0]

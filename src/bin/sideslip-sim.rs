@@ -37,6 +37,10 @@ struct Args {
     /// Seed for sensor noise/bias and the training drive.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Seed of the sensor errors alone (default: --seed), to drive one random drive
+    /// with many draws of biases, scale factors and wheel radii
+    #[arg(long)]
+    sensor_seed: Option<u64>,
     /// Length, s (default: the maneuver's).
     #[arg(long, value_name = "S")]
     duration: Option<f64>,
@@ -128,6 +132,7 @@ fn run(args: Args) -> anyhow::Result<()> {
         mu: args.mu,
         tire,
         seed: args.seed,
+        sensor_seed: args.sensor_seed,
         duration_s: args.duration,
         vehicle: args.vehicle,
         sensors: args.sensors,

@@ -129,9 +129,13 @@ enum Command {
         /// Directory for the plots (SVG, and PNG when a font is found).
         #[arg(long, default_value = "out/eval")]
         plots: PathBuf,
-        /// Sensor-noise seed.
-        #[arg(long, default_value_t = 7)]
-        seed: u64,
+        /// Sensor seeds: every simulated case runs once per seed, first-seed to
+        /// first-seed + seeds - 1 (training drives use seeds 1000 and up).
+        #[arg(long, default_value_t = 20)]
+        seeds: u64,
+        /// First sensor seed.
+        #[arg(long, default_value_t = 1)]
+        first_seed: u64,
     },
     /// Run the estimator over a candump log as sideslipd would; write its output frames
     /// as a candump log.
@@ -298,7 +302,8 @@ fn run(args: Args) -> anyhow::Result<()> {
             paper,
             json,
             plots,
-            seed,
+            seeds,
+            first_seed,
         } => {
             let report = evaluate(&EvalOptions {
                 model,
@@ -309,7 +314,7 @@ fn run(args: Args) -> anyhow::Result<()> {
                 min_speed_mps: min_speed,
                 paper,
                 plots,
-                seed,
+                seeds: (first_seed..first_seed.saturating_add(seeds)).collect(),
             })?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
@@ -325,17 +330,18 @@ fn run(args: Args) -> anyhow::Result<()> {
         } => {
             let car = Car::load(&config)?;
             let m = Model::load(model.as_deref().unwrap_or(&car.profile.model))?;
-            let (map, db, output) = (&car.profile.signals, &car.db, &car.profile.output_message);
+            let (db, output) = (&car.db, &car.profile.output_message);
+            let pipeline = car.profile.pipeline(m, db)?;
             let reader = LogReader::open(&log)?;
             let stats = if out.as_os_str() == "-" {
                 let stdout = std::io::stdout();
                 let w = BufWriter::with_capacity(1 << 16, stdout.lock());
-                let (stats, mut w) = replay(reader, m, map, db, output, w)?;
+                let (stats, mut w) = replay(reader, pipeline, db, output, w)?;
                 w.flush().context("cannot write standard output")?;
                 stats
             } else {
                 let file = AtomicFile::create(&out)?;
-                let (stats, _) = replay(reader, m, map, db, output, file.writer()?)?;
+                let (stats, _) = replay(reader, pipeline, db, output, file.writer()?)?;
                 file.commit()?;
                 stats
             };

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use crate::can::Database;
-use crate::estimator::SignalMap;
+use crate::estimator::{FusionConfig, Publish, SignalMap};
 
 /// config/sideslipd.toml.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
@@ -41,6 +41,12 @@ pub struct CarProfile {
     pub metrics_listen: Option<SocketAddr>,
     /// Which signals feed the estimator.
     pub signals: SignalMap,
+    /// Which estimate BETA and BETA_SIGMA carry: `fused` (default) or `nnli`.
+    #[serde(default)]
+    pub estimate: Publish,
+    /// Settings of the fused estimate (`[fusion]`, every key optional).
+    #[serde(default)]
+    pub fusion: FusionConfig,
 }
 
 fn one_or_many<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<PathBuf>, D::Error> {
@@ -96,6 +102,26 @@ impl CarProfile {
         self.model = resolve(path, &self.model);
     }
 
+    /// The estimator pipeline for `model` on this car's map and `db`, with its fusion
+    /// settings and published estimate.
+    pub fn pipeline(
+        &self,
+        model: crate::estimator::Model,
+        db: &Database,
+    ) -> Result<crate::estimator::Pipeline, crate::estimator::pipeline::PipelineError> {
+        Ok(crate::estimator::Pipeline::new(model, &self.signals, db)?
+            .with_fusion(self.fusion.clone(), self.estimate))
+    }
+
+    /// Every problem of the `[fusion]` table, each naming `path` and the key.
+    pub fn fusion_problems(&self, path: &Path) -> Vec<String> {
+        self.fusion
+            .problems()
+            .into_iter()
+            .map(|(k, what)| format!("{}: fusion.{k}: expected {what}", path.display()))
+            .collect()
+    }
+
     /// Loads and merges its DBC files (none: an empty database).
     pub fn database(&self) -> Result<Database, crate::can::DbcError> {
         let parts = self
@@ -128,12 +154,14 @@ impl Car {
         let db = profile
             .database()
             .map_err(|e| anyhow::anyhow!("{at}: dbc: {e}"))?;
-        let problems = profile.signals.problems(&db);
-        if !problems.is_empty() {
-            let list: Vec<String> = problems
-                .iter()
-                .map(|p| format!("{at}: signals.{p}"))
-                .collect();
+        let mut list: Vec<String> = profile
+            .signals
+            .problems(&db)
+            .iter()
+            .map(|p| format!("{at}: signals.{p}"))
+            .collect();
+        list.extend(profile.fusion_problems(path));
+        if !list.is_empty() {
             anyhow::bail!("{}", list.join("\n"));
         }
         Ok(Car {

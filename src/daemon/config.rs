@@ -30,7 +30,9 @@ pub struct Loaded {
 impl Loaded {
     /// A fresh pipeline and output encoder for this config.
     pub fn pipeline(&self) -> (Pipeline, OutputEncoder) {
-        let p = Pipeline::new(self.model.clone(), &self.config.signals, &self.db)
+        let p = self
+            .config
+            .pipeline(self.model.clone(), &self.db)
             .expect("checked by Loaded::load");
         let e = OutputEncoder::new(&self.db, &self.config.output_message)
             .expect("checked by Loaded::load");
@@ -85,6 +87,7 @@ impl Loaded {
         if let Err(e) = tracing_subscriber::EnvFilter::try_new(&config.log_level) {
             problems.push(format!("{at}: log_level = {:?}: {e}", config.log_level));
         }
+        problems.extend(config.fusion_problems(path));
         let db = db
             .map_err(|e| problems.push(format!("{at}: dbc: {e}")))
             .ok();
@@ -122,7 +125,7 @@ impl Loaded {
         }
         if problems.is_empty()
             && let (Some(db), Some(model)) = (&db, &model)
-            && let Err(e) = Pipeline::new(model.clone(), &config.signals, db)
+            && let Err(e) = config.pipeline(model.clone(), db)
         {
             problems.push(format!("{at}: the model does not fit the signal map: {e}"));
         }

@@ -294,6 +294,11 @@ impl FeatureBuilder {
         }
     }
 
+    /// True when the map gives a longitudinal speed.
+    pub fn has_vx(&self) -> bool {
+        !self.vx_wheels.is_empty()
+    }
+
     /// Feeds the differentiators whose channel the frame at `t_ns` updated.
     pub fn on_frame(&mut self, t_ns: i64, accepted: &Accepted, a: &Assembler) {
         if accepted.updated == 0 {

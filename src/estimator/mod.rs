@@ -1,21 +1,23 @@
 //! The estimator side: the NNLI soft sensor and the baselines it is compared with.
 //!
 //! frames → [`assembler`] (latest values, counters, CRC) → [`features`] (channels and
-//! [`differentiator`]s) → normalisation → [`mlp`] ensemble → β, σ, status
-//! ([`pipeline`]) → SIDESLIP frame ([`output_frame`]); [`frame_step`] is one frame in,
-//! the output frame out, as the daemon and replay run it.
+//! [`differentiator`]s) → normalisation → [`mlp`] ensemble → β, σ, status → [`fusion`]
+//! with the kinematics ([`pipeline`]) → SIDESLIP frame ([`output_frame`]);
+//! [`frame_step`] is one frame in, the output frame out, as the daemon and replay run it.
 
 pub mod assembler;
 pub mod baselines;
 pub mod differentiator;
 pub mod features;
 pub mod frame_step;
+pub mod fusion;
 pub mod mlp;
 pub mod model_file;
 pub mod output_frame;
 pub mod pipeline;
 pub mod signal_map;
 
+pub use fusion::FusionConfig;
 pub use model_file::Model;
-pub use pipeline::{Estimate, FeatureStage, Pipeline};
+pub use pipeline::{Estimate, FeatureStage, Pipeline, Publish};
 pub use signal_map::SignalMap;

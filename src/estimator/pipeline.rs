@@ -1,5 +1,5 @@
 //! The one feature pipeline: frames → sample assembler → differentiators → features →
-//! normalisation → ensemble → β, σ, status. Dataset generation, `sideslip replay`,
+//! normalisation → ensemble → β, σ, status → the fused estimate. Dataset generation, `sideslip replay`,
 //! `sideslip eval` and the daemon all run this code; time comes only from the frames'
 //! timestamps, so a replay is bit-for-bit reproducible.
 
@@ -7,6 +7,7 @@ use crate::can::{Database, Frame, Timestamp};
 
 use super::assembler::{Accepted, Assembler, InputFlags};
 use super::features::{Channel, FeatureBuilder, InputSpec};
+use super::fusion::{Fusion, FusionConfig, Kinematics, NetworkBeta};
 use super::mlp::MinMax;
 use super::model_file::Model;
 use super::signal_map::{MapError, QUANTITIES, SignalMap};
@@ -24,10 +25,13 @@ pub mod status {
     pub const COUNTER: u8 = 1 << 3;
     /// An input frame was dropped: wrong CRC, wrong length, or a value not a number.
     pub const INTEGRITY: u8 = 1 << 4;
+    /// The grip is lost (the kinematics and the network disagree on how β changes: a
+    /// spin); β follows the kinematics alone.
+    pub const LOST_GRIP: u8 = 1 << 5;
     /// Bits that clear VALID.
-    pub const INVALIDATING: u8 = STALE | OUT_OF_DOMAIN | SATURATED;
+    pub const INVALIDATING: u8 = STALE | OUT_OF_DOMAIN | SATURATED | LOST_GRIP;
     /// Every defined bit.
-    pub const ALL: u8 = STALE | OUT_OF_DOMAIN | SATURATED | COUNTER | INTEGRITY;
+    pub const ALL: u8 = STALE | OUT_OF_DOMAIN | SATURATED | COUNTER | INTEGRITY | LOST_GRIP;
 }
 
 /// The pipeline cannot be built.
@@ -134,19 +138,38 @@ impl FeatureStage {
     }
 }
 
+/// Which estimate is published (BETA, BETA_SIGMA): a car profile's `estimate`.
+#[derive(Copy, Clone, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Publish {
+    /// The kinematic observer aided by the network ([`super::fusion`]).
+    #[default]
+    Fused,
+    /// The network ensemble's mean and spread.
+    Nnli,
+}
+
 /// One estimate.
 #[derive(Copy, Clone, Debug, PartialEq)]
 pub struct Estimate {
     /// Timestamp of the reference frame.
     pub t: Timestamp,
-    /// Ensemble mean, deg.
+    /// The published β, deg: `fused_beta_deg` or `nnli_beta_deg` (see [`Publish`]).
     pub beta_deg: f64,
-    /// Ensemble spread (sample standard deviation × the model's sigma_scale), deg.
+    /// Its standard deviation, deg.
     pub sigma_deg: f64,
     /// [`status`] bits.
     pub status: u8,
     /// No invalidating status bit.
     pub valid: bool,
+    /// The network ensemble's mean, deg.
+    pub nnli_beta_deg: f64,
+    /// Ensemble spread (sample standard deviation × the model's sigma_scale), deg.
+    pub nnli_sigma_deg: f64,
+    /// The fused β, deg (the network's where the map lacks vx, ay or the yaw rate).
+    pub fused_beta_deg: f64,
+    /// Its standard deviation, deg.
+    pub fused_sigma_deg: f64,
 }
 
 /// An input's accepted range: the training domain widened by the model's margin.
@@ -167,6 +190,9 @@ pub struct Pipeline {
     /// Per input: the values accepted as inside the training domain.
     accept: Vec<Domain>,
     normalised: Vec<f64>,
+    /// The kinematic observer; None when the map lacks vx, ay or the yaw rate.
+    fusion: Option<Fusion>,
+    publish: Publish,
 }
 
 impl Pipeline {
@@ -194,10 +220,31 @@ impl Pipeline {
                 min: vec![model.output.min],
                 max: vec![model.output.max],
             },
+            fusion: None,
+            publish: Publish::Fused,
             stage,
             model,
             accept,
-        })
+        }
+        .with_fusion(FusionConfig::default(), Publish::Fused))
+    }
+
+    /// The same pipeline with fusion settings `cfg`, publishing `publish`.
+    pub fn with_fusion(mut self, cfg: FusionConfig, publish: Publish) -> Pipeline {
+        use super::signal_map::Quantity;
+        let kinematics = self.stage.is_mapped(Quantity::Ay)
+            && self.stage.is_mapped(Quantity::YawRate)
+            && self.stage.builder.has_vx();
+        let out = &self.model.output;
+        let limit = out.min.abs().max(out.max.abs());
+        self.fusion = kinematics.then(|| Fusion::new(cfg, limit));
+        self.publish = publish;
+        self
+    }
+
+    /// Which estimate is published.
+    pub fn publish(&self) -> Publish {
+        self.publish
     }
 
     /// Takes one frame; returns an estimate at each reference frame.
@@ -259,12 +306,41 @@ impl Pipeline {
         if !(mean >= out.min - m && mean <= out.max + m) {
             st |= status::SATURATED;
         }
+        let (fused_beta_deg, fused_sigma_deg) = match &mut self.fusion {
+            None => (mean, sigma),
+            Some(f) => {
+                let k = Kinematics {
+                    vx: self.stage.channel(Channel::Vx),
+                    ax: self.stage.channel(Channel::Ax),
+                    ay: self.stage.channel(Channel::Ay),
+                    yaw_rate: self.stage.channel(Channel::YawRate),
+                };
+                let nn = NetworkBeta {
+                    beta_deg: mean,
+                    sigma_deg: sigma,
+                    trusted: st & status::INVALIDATING == 0,
+                };
+                let fused = f.update(tick.t.0, &k, &nn);
+                if fused.lost_grip {
+                    st |= status::LOST_GRIP;
+                }
+                (fused.beta_deg, fused.sigma_deg)
+            }
+        };
+        let (beta_deg, sigma_deg) = match self.publish {
+            Publish::Fused => (fused_beta_deg, fused_sigma_deg),
+            Publish::Nnli => (mean, sigma),
+        };
         Estimate {
             t: tick.t,
-            beta_deg: mean,
-            sigma_deg: sigma,
+            beta_deg,
+            sigma_deg,
             status: st,
             valid: st & status::INVALIDATING == 0,
+            nnli_beta_deg: mean,
+            nnli_sigma_deg: sigma,
+            fused_beta_deg,
+            fused_sigma_deg,
         }
     }
 

@@ -1,5 +1,5 @@
-//! Plots like the paper's Figs. 7–8: β truth vs the estimates (with the NNLI's ±2σ
-//! band) above, the steering-wheel angle below, as SVG and PNG. plotters lays text out
+//! Plots like the paper's Figs. 7–8: β truth vs the estimates (with the fused estimate's
+//! ±2σ band) above, the steering-wheel angle below, as SVG and PNG. plotters lays text out
 //! with a TrueType font even for SVG, and we do not bundle one: a system DejaVu Sans
 //! (Debian: fonts-dejavu-core) or $SIDESLIP_FONT is used; without one, plots are
 //! skipped with a warning.
@@ -36,7 +36,8 @@ fn font_ready() -> bool {
     })
 }
 
-const COLORS: [RGBColor; 4] = [
+const COLORS: [RGBColor; 5] = [
+    RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
     RGBColor(148, 103, 189),
@@ -77,7 +78,7 @@ where
         .zip(&tr.sigma)
         .map(|(b, s)| b - 2.0 * s)
         .collect();
-    // The y range follows the truth and the NNLI's band: a baseline that drifts away is
+    // The y range follows the truth and the fused estimate's band: a baseline that drifts away is
     // cut at the edge rather than flattening everything else.
     let series: Vec<&[f64]> = vec![&tr.truth, &upper, &lower];
     let yr = range(&series);
@@ -104,7 +105,7 @@ where
         .collect();
     c.draw_series(std::iter::once(Polygon::new(band, COLORS[0].mix(0.15))))
         .map_err(e)?
-        .label("NNLI +-2 sigma")
+        .label("fused +-2 sigma")
         .legend(|(x, y)| {
             Rectangle::new([(x, y - 4), (x + 16, y + 4)], COLORS[0].mix(0.15).filled())
         });
@@ -123,7 +124,7 @@ where
             .collect();
         c.draw_series(LineSeries::new(
             pts(&clamped),
-            color.stroke_width(if k == 0 { 2 } else { 1 }),
+            color.stroke_width(if k <= 1 { 2 } else { 1 }),
         ))
         .map_err(e)?
         .label(ESTIMATORS[k])

@@ -1,36 +1,49 @@
-//! The eval table and the accuracy targets, checked on the results.
+//! The eval table and the accuracy targets, checked on the rows.
 
 use std::fmt::Write;
 
-use super::{CaseResult, ESTIMATORS};
+use super::ESTIMATORS;
+use super::rows::{Row, grip_target_text};
+use super::{BASELINES, FUSED};
 
-/// The table: one row per run, RMSE and max |error| per estimator.
-pub fn table(results: &[CaseResult]) -> String {
+/// The table: one row per case, per estimator the median and 90th-percentile RMSE and
+/// the 90th-percentile max |error| over the sensor seeds.
+pub fn table(rows: &[Row]) -> String {
     let mut s = String::new();
-    let _ = write!(s, "{:<44} {:>6}", "maneuver (truth tyre)", "peak");
+    let _ = write!(s, "{:<46} {:>6}", "maneuver (truth tyre)", "peak");
     for e in ESTIMATORS {
-        let _ = write!(s, " | {e:>13}");
+        let _ = write!(s, " | {e:>20}");
     }
-    let _ = writeln!(s, " | {:>5} {:>5}", "2sig", "valid");
-    let _ = write!(s, "{:<44} {:>6}", "", "|b|deg");
+    let _ = writeln!(s, " | {:>5} {:>5} {:>5}", "2sig", "2sig", "valid");
+    let _ = write!(s, "{:<46} {:>6}", "", "|b|deg");
     for _ in ESTIMATORS {
-        let _ = write!(s, " | {:>6} {:>6}", "rmse", "max");
+        let _ = write!(s, " | {:>6} {:>6} {:>6}", "rmse50", "rmse90", "max90");
     }
-    let _ = writeln!(s, " | {:>5} {:>5}", "%", "%");
-    for r in results {
-        let _ = write!(s, "{:<44} {:>6.2}", r.label, r.peak_beta_deg);
+    let _ = writeln!(s, " | {:>5} {:>5} {:>5}", "fused", "nnli", "%");
+    for r in rows {
+        let label = if r.seeds.len() > 1 {
+            format!("{} x{}", r.label, r.seeds.len())
+        } else {
+            r.label.clone()
+        };
+        let _ = write!(s, "{label:<46} {:>6.2}", r.peak_beta_deg.median);
         for k in 0..ESTIMATORS.len() {
-            if r.rmse_deg[k].is_nan() {
-                let _ = write!(s, " | {:>6} {:>6}", "-", "-");
+            if r.rmse_deg[k].median.is_nan() {
+                let _ = write!(s, " | {:>6} {:>6} {:>6}", "-", "-", "-");
             } else {
-                let _ = write!(s, " | {:>6.3} {:>6.2}", r.rmse_deg[k], r.max_error_deg[k]);
+                let _ = write!(
+                    s,
+                    " | {:>6.3} {:>6.3} {:>6.2}",
+                    r.rmse_deg[k].median, r.rmse_deg[k].p90, r.max_error_deg[k].p90
+                );
             }
         }
         let _ = writeln!(
             s,
-            " | {:>5.1} {:>5.1}",
-            100.0 * r.within_2_sigma,
-            100.0 * r.valid_fraction
+            " | {:>5.1} {:>5.1} {:>5.1}",
+            100.0 * r.within_2_sigma.median,
+            100.0 * r.nnli_within_2_sigma.median,
+            100.0 * r.valid_fraction.median
         );
     }
     s
@@ -47,21 +60,6 @@ pub struct Target {
     pub detail: String,
 }
 
-fn miss(rs: &[&CaseResult], bad: &dyn Fn(&CaseResult) -> Option<String>) -> Vec<String> {
-    rs.iter()
-        .filter_map(|r| bad(r).map(|d| format!("{}: {d}", r.label)))
-        .collect()
-}
-
-/// Best RMSE among the baselines that ran.
-fn best_baseline(r: &CaseResult) -> f64 {
-    r.rmse_deg[1..]
-        .iter()
-        .cloned()
-        .filter(|v| !v.is_nan())
-        .fold(f64::INFINITY, f64::min)
-}
-
 impl Target {
     /// A target met when nothing missed it.
     fn from_misses(name: &str, misses: Vec<String>) -> Target {
@@ -73,76 +71,121 @@ impl Target {
     }
 }
 
-/// The miss of "NNLI below every baseline that ran", if it is one.
-fn above_a_baseline(r: &CaseResult) -> Option<String> {
-    let best = best_baseline(r);
-    (r.rmse_deg[0] >= best).then(|| format!("NNLI {:.3} vs best baseline {best:.3}", r.rmse_deg[0]))
+fn miss(rs: &[&Row], bad: &dyn Fn(&Row) -> Option<String>) -> Vec<String> {
+    rs.iter()
+        .filter_map(|r| bad(r).map(|d| format!("{}: {d}", r.label)))
+        .collect()
 }
 
-/// The targets of recorded drives (README, "Results on a real car"): below every
-/// baseline that ran, VALID on at least 95 % of the scored instants.
-pub fn recorded_targets(results: &[CaseResult]) -> Vec<Target> {
-    let all: Vec<&CaseResult> = results.iter().collect();
+/// Best 90th-percentile RMSE among the baselines that ran.
+fn best_baseline(r: &Row) -> f64 {
+    r.rmse_deg[BASELINES..]
+        .iter()
+        .map(|s| s.p90)
+        .filter(|v| !v.is_nan())
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// The miss of "fused no worse than the best baseline" (`factor` 1), or "at most
+/// `factor` of it".
+fn above_best_baseline(r: &Row, factor: f64) -> Option<String> {
+    let best = best_baseline(r);
+    let fused = r.rmse_deg[FUSED].p90;
+    (fused > factor * best).then(|| format!("fused {fused:.3} vs best baseline {best:.3}"))
+}
+
+fn coverage(r: &Row) -> Option<String> {
+    let w = r.within_2_sigma.median;
+    (!(0.90..=0.98).contains(&w)).then(|| format!("{:.1} %", 100.0 * w))
+}
+
+fn grip(r: &Row) -> Option<String> {
+    let g = r.grip_loss.as_ref()?;
+    let late = g.worst_flag_delay_s.is_none_or(|d| d > 0.2);
+    (g.worst_valid_clear_fraction < 0.9 || late).then(|| {
+        format!(
+            "VALID clear on {:.1} % (worst run), flagged after {}",
+            100.0 * g.worst_valid_clear_fraction,
+            g.worst_flag_delay_s
+                .map_or("never".to_owned(), |d| format!("{:.0} ms", 1e3 * d))
+        )
+    })
+}
+
+/// The targets of recorded drives (README, "Results on a real car").
+pub fn recorded_targets(rows: &[Row]) -> Vec<Target> {
+    let all: Vec<&Row> = rows.iter().collect();
     vec![
         Target::from_misses(
-            "recorded drives: NNLI RMSE below every baseline",
-            miss(&all, &above_a_baseline),
+            "recorded drives: fused RMSE <= 0.30 deg",
+            miss(&all, &|r| {
+                let v = r.rmse_deg[FUSED].p90;
+                (v > 0.30).then(|| format!("fused {v:.3}"))
+            }),
+        ),
+        Target::from_misses(
+            "recorded drives: fused RMSE below every baseline",
+            miss(&all, &|r| above_best_baseline(r, 1.0)),
         ),
         Target::from_misses(
             "recorded drives: VALID on >= 95 % of the instants above the minimum speed",
             miss(&all, &|r| {
-                (r.valid_fraction < 0.95)
-                    .then(|| format!("VALID {:.1} %", 100.0 * r.valid_fraction))
+                let v = r.valid_fraction.median;
+                (v < 0.95).then(|| format!("VALID {:.1} %", 100.0 * v))
             }),
+        ),
+        Target::from_misses(
+            "recorded drives: +-2 sigma covers the truth on 90-98 % of the instants",
+            miss(&all, &coverage),
         ),
     ]
 }
 
-/// The accuracy targets (README, Results) against these results.
-pub fn targets(results: &[CaseResult]) -> Vec<Target> {
+/// The accuracy targets (README, Results) against these rows; every RMSE and max is
+/// the 90th percentile over the sensor seeds.
+pub fn targets(rows: &[Row]) -> Vec<Target> {
     let mut out = Vec::new();
-    let paper: Vec<&CaseResult> = results
-        .iter()
-        .filter(|r| r.case.as_ref().is_some_and(|c| c.paper))
-        .collect();
+    let select = |f: &dyn Fn(&super::Case) -> bool| -> Vec<&Row> {
+        rows.iter()
+            .filter(|r| r.case.as_ref().is_some_and(f))
+            .collect()
+    };
+    let paper = select(&|c| c.paper);
+    let long = select(&|c| c.long_drive.is_some());
+    let all: Vec<&Row> = rows.iter().collect();
     let mut push = |name: &str, misses: Vec<String>| out.push(Target::from_misses(name, misses));
     push(
-        "paper maneuvers: NNLI RMSE <= 0.15 deg and <= 10 % of peak |beta|, max |error| <= 0.5 deg",
+        "paper maneuvers: fused RMSE <= 0.10 deg and <= 5 % of peak |beta|, max |error| <= 0.3 deg",
         miss(&paper, &|r| {
-            let (rmse, max) = (r.rmse_deg[0], r.max_error_deg[0]);
-            (rmse > 0.15 || rmse > 0.1 * r.peak_beta_deg || max > 0.5).then(|| {
+            let (rmse, max) = (r.rmse_deg[FUSED].p90, r.max_error_deg[FUSED].p90);
+            let peak = r.peak_beta_deg.median;
+            (rmse > 0.10 || rmse > 0.05 * peak || max > 0.3).then(|| {
                 format!(
-                    "rmse {rmse:.3}, {:.0} % of peak, max {max:.2}",
-                    100.0 * rmse / r.peak_beta_deg
+                    "rmse {rmse:.3}, {:.1} % of peak, max {max:.2}",
+                    100.0 * rmse / peak
                 )
             })
         }),
     );
-    let all: Vec<&CaseResult> = results.iter().collect();
     push(
-        "every maneuver, either tyre: NNLI RMSE <= 0.3 deg",
+        "every simulated row: fused RMSE <= 0.2 deg",
         miss(&all, &|r| {
-            (r.rmse_deg[0] > 0.3).then(|| format!("rmse {:.3}", r.rmse_deg[0]))
+            let v = r.rmse_deg[FUSED].p90;
+            (v > 0.2).then(|| format!("rmse {v:.3}"))
         }),
     );
     push(
-        "NNLI RMSE below every baseline on every maneuver",
-        miss(&all, &above_a_baseline),
+        "every simulated row: fused RMSE no worse than the best baseline",
+        miss(&all, &|r| above_best_baseline(r, 1.0)),
     );
-    let mu04: Vec<&CaseResult> = results
-        .iter()
-        .filter(|r| r.case.as_ref().is_some_and(|c| (c.mu - 0.4).abs() < 1e-9))
-        .collect();
     push(
-        "mu 0.4 maneuvers: NNLI RMSE <= half the linear KF's",
-        miss(&mu04, &|r| {
-            (r.rmse_deg[0] > 0.5 * r.rmse_deg[2]).then(|| {
-                format!(
-                    "NNLI {:.3} vs linear KF {:.3}",
-                    r.rmse_deg[0], r.rmse_deg[2]
-                )
-            })
-        }),
+        "long drives: fused RMSE at most half the best baseline's",
+        miss(&long, &|r| above_best_baseline(r, 0.5)),
     );
+    push(
+        "every row: +-2 sigma covers the truth on 90-98 % of the instants (median over seeds)",
+        miss(&all, &coverage),
+    );
+    push(&grip_target_text(), miss(&all, &grip));
     out
 }

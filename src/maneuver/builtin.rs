@@ -2,7 +2,7 @@
 
 use std::f64::consts::PI;
 
-use super::{Command, Drive, Maneuver};
+use super::{Command, Drive, Maneuver, Road};
 use crate::vehicle::{G, State, VehicleParams, idx, speed};
 
 /// Fraction of μ·g that the default amplitudes aim at.
@@ -27,7 +27,21 @@ pub enum BuiltinKind {
     Circle,
     /// Steering chirp 0.1 → 2 Hz.
     Sweep,
+    /// A steady turn, then the road's friction falls to [`MU_DROP_FACTOR`] of its value
+    /// (wet paint, ice): the car spins.
+    MuDrop,
+    /// A steady turn, then a burst of torque on both rear motors: the rear breaks away.
+    PowerOversteer,
 }
+
+/// Friction after the drop of `mu-drop`, as a share of the friction before (0.8 → 0.35).
+pub const MU_DROP_FACTOR: f64 = 0.35 / 0.8;
+/// When the loss-of-grip maneuvers (`mu-drop`, `power-oversteer`) start it, s.
+pub const GRIP_LOSS_T_S: f64 = 6.0;
+/// How long `power-oversteer` holds its torque, s.
+const POWER_ON_S: f64 = 1.0;
+/// Share of the motors' maximum torque `power-oversteer` applies.
+const POWER_ON_SHARE: f64 = 0.3;
 
 /// A named maneuver and its defaults.
 #[derive(Copy, Clone, Debug)]
@@ -121,6 +135,22 @@ pub const LIST: &[ManeuverInfo] = &[
         1.0,
         24.0,
         "steering chirp, 0.1 to 2 Hz over 20 s",
+    ),
+    info(
+        "mu-drop",
+        Some(BuiltinKind::MuDrop),
+        50.0,
+        0.8,
+        12.0,
+        "steady turn at 85 % of mu*g (steering ramped in over 2 s), then at 6 s the friction falls to 0.44 of mu (0.8 to 0.35): loss of grip, a spin (not sized)",
+    ),
+    info(
+        "power-oversteer",
+        Some(BuiltinKind::PowerOversteer),
+        60.0,
+        0.6,
+        12.0,
+        "steady turn at 85 % of mu*g, then at 6 s 30 % of the maximum torque on both rear motors for 1 s: the rear breaks away (not sized)",
     ),
     info(
         "training",
@@ -297,7 +327,9 @@ impl BuiltinManeuver {
                 }
             }
             BuiltinKind::RampSteer => a * (s / 16.0).min(1.0),
-            BuiltinKind::Circle => a * (s / 2.0).min(1.0),
+            BuiltinKind::Circle | BuiltinKind::MuDrop | BuiltinKind::PowerOversteer => {
+                a * (s / 2.0).min(1.0)
+            }
             BuiltinKind::Sweep => {
                 let (f0, f1, len) = (0.1, 2.0, 20.0);
                 if s < len {
@@ -340,19 +372,42 @@ impl Maneuver for BuiltinManeuver {
         // Speed is held by the controller during the lead-in; from the first steering
         // input the driver holds the accelerator still (ISO 7401, ISO 3888-1), except on
         // the steady circle and the ramp steer, driven at constant speed (ISO 4138).
-        let drive =
-            if t < LEAD_IN_S || matches!(self.kind, BuiltinKind::Circle | BuiltinKind::RampSteer) {
-                Drive::TargetSpeed {
-                    speed_mps: self.speed_mps,
-                    yaw_torque_nm: 0.0,
-                }
-            } else {
-                Drive::HoldTorque { yaw_torque_nm: 0.0 }
-            };
+        let grip_loss = t >= GRIP_LOSS_T_S;
+        let drive = if self.kind == BuiltinKind::PowerOversteer
+            && grip_loss
+            && t < GRIP_LOSS_T_S + POWER_ON_S
+        {
+            let burst = self.params.max_motor_torque_nm * POWER_ON_SHARE;
+            Drive::Torques {
+                rl: burst,
+                rr: burst,
+            }
+        } else if t < LEAD_IN_S
+            || matches!(
+                self.kind,
+                BuiltinKind::Circle
+                    | BuiltinKind::RampSteer
+                    | BuiltinKind::MuDrop
+                    | BuiltinKind::PowerOversteer
+            )
+        {
+            Drive::TargetSpeed {
+                speed_mps: self.speed_mps,
+                yaw_torque_nm: 0.0,
+            }
+        } else {
+            Drive::HoldTorque { yaw_torque_nm: 0.0 }
+        };
+        let mu = if self.kind == BuiltinKind::MuDrop && grip_loss {
+            self.mu * MU_DROP_FACTOR
+        } else {
+            self.mu
+        };
         Command {
             steering_wheel_rad: sw.clamp(-max, max),
             drive,
-            mu: self.mu,
+            mu,
+            road: Road::FLAT,
         }
     }
 

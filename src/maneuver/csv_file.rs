@@ -2,13 +2,17 @@
 //!
 //! Header: `t_s,steering_wheel_deg` plus either `speed_kmh` (a target speed for the
 //! speed controller) or `torque_rl_nm,torque_rr_nm` (rear motor torques), and
-//! optionally `mu`. Values are interpolated linearly in time; two rows with the same
+//! optionally `mu`, `bank_deg` (cross slope, positive with the road's left edge higher)
+//! and `grade_deg` (positive uphill). Values are interpolated linearly in time; two rows with the same
 //! time make a jump (e.g. a μ step from dry to ice).
 
 use std::path::{Path, PathBuf};
 
 use super::{Command, Drive, Maneuver};
-use crate::vehicle::State;
+use crate::vehicle::{Road, State};
+
+/// Steepest bank or grade a CSV may give, deg (a 36 % slope: beyond any public road).
+const MAX_SLOPE_DEG: f64 = 20.0;
 
 /// A CSV maneuver that cannot be used.
 #[derive(Debug, thiserror::Error)]
@@ -47,6 +51,9 @@ pub struct CsvManeuver {
     steer_deg: Vec<f64>,
     mode: Mode,
     mu: Option<Vec<f64>>,
+    /// Bank and grade, rad (None: level).
+    bank: Option<Vec<f64>>,
+    grade: Option<Vec<f64>>,
     default_mu: f64,
     initial_speed_mps: f64,
 }
@@ -110,12 +117,14 @@ impl CsvManeuver {
             "torque_rl_nm",
             "torque_rr_nm",
             "mu",
+            "bank_deg",
+            "grade_deg",
         ];
         if let Some(h) = headers.iter().find(|h| !known.contains(h)) {
             return Err(err(
                 1,
                 format!(
-                    "unknown column `{h}`; expected t_s, steering_wheel_deg, then speed_kmh or torque_rl_nm,torque_rr_nm, optionally mu"
+                    "unknown column `{h}`; expected t_s, steering_wheel_deg, then speed_kmh or torque_rl_nm,torque_rr_nm, optionally mu, bank_deg, grade_deg"
                 ),
             ));
         }
@@ -135,7 +144,9 @@ impl CsvManeuver {
             }
         };
         let cmu = col("mu");
+        let (cbank, cgrade) = (col("bank_deg"), col("grade_deg"));
         let (mut t, mut steer, mut a, mut b, mut mu) = (vec![], vec![], vec![], vec![], vec![]);
+        let (mut bank, mut grade) = (vec![], vec![]);
         for rec in rdr.records() {
             let rec = rec.map_err(|e| {
                 let line = e.position().map(|p| p.line()).unwrap_or(0);
@@ -182,6 +193,21 @@ impl CsvManeuver {
                 }
                 mu.push(m);
             }
+            for (c, name, out) in [
+                (cbank, "bank_deg", &mut bank),
+                (cgrade, "grade_deg", &mut grade),
+            ] {
+                if let Some(c) = c {
+                    let v = get(c, name)?;
+                    if v.abs() > MAX_SLOPE_DEG {
+                        return Err(err(
+                            line,
+                            format!("{name} = {v} must be within ±{MAX_SLOPE_DEG} deg"),
+                        ));
+                    }
+                    out.push(v.to_radians());
+                }
+            }
         }
         if t.is_empty() {
             return Err(err(1, "no data rows".into()));
@@ -201,6 +227,8 @@ impl CsvManeuver {
             t,
             steer_deg: steer,
             mu: cmu.map(|_| mu),
+            bank: cbank.map(|_| bank),
+            grade: cgrade.map(|_| grade),
             default_mu,
             initial_speed_mps,
         })
@@ -226,6 +254,10 @@ impl Maneuver for CsvManeuver {
                 .mu
                 .as_ref()
                 .map_or(self.default_mu, |m| interp(&self.t, m, t)),
+            road: Road {
+                bank_rad: self.bank.as_ref().map_or(0.0, |v| interp(&self.t, v, t)),
+                grade_rad: self.grade.as_ref().map_or(0.0, |v| interp(&self.t, v, t)),
+            },
         }
     }
 

@@ -52,7 +52,11 @@ pub struct Command {
     pub drive: Drive,
     /// Tyre–road friction coefficient.
     pub mu: f64,
+    /// The road's slopes under the car.
+    pub road: Road,
 }
+
+pub use crate::vehicle::Road;
 
 /// A driving scenario.
 pub trait Maneuver: Send {

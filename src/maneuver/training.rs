@@ -6,19 +6,28 @@
 //! (0.2–1.0), one to three steering tones (0.05–2 Hz) — or, in 30 % of them, a steering
 //! step (ramped in 0.15–1 s, then held) — sized for 20–98 % of μ·g in a steady turn
 //! (skewed toward the limit), and, in half of them, a left/right rear torque difference
-//! of up to ±300·μ N·m.
+//! of up to ±300·μ N·m. The road under each segment has its own bank and grade (up to
+//! ±[`MAX_BANK_DEG`] and ±[`MAX_GRADE_DEG`]), blended in over its first [`ROAD_BLEND_S`],
+//! so a body-fixed accelerometer sees gravity as it does on real roads.
 
 use std::f64::consts::PI;
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::{Command, Drive, Maneuver};
+use super::{Command, Drive, Maneuver, Road};
 use crate::vehicle::{G, State, VehicleParams, sideslip, speed};
 
 /// Crossfade at both ends of a segment, s: steering and yaw torque fade to zero there,
 /// so friction and speed-target jumps between segments happen while driving straight.
 const FADE_S: f64 = 0.75;
+/// Largest road bank of a segment, deg: highway superelevation reaches 6–8 % (3.4–4.6°);
+/// ordinary crossfall is 2–2.5 % (about 1.3°).
+pub const MAX_BANK_DEG: f64 = 4.0;
+/// Largest grade of a segment, deg (7 %, a steep main road).
+pub const MAX_GRADE_DEG: f64 = 4.0;
+/// Time over which one segment's road slopes blend into the next's, s.
+pub const ROAD_BLEND_S: f64 = 3.0;
 
 #[derive(Clone, Debug)]
 struct Segment {
@@ -32,6 +41,8 @@ struct Segment {
     yaw_torque_nm: f64,
     /// Instead of the tones, a steering step: ramp time s and sign, then held.
     step: Option<(f64, f64)>,
+    /// Road slopes, rad.
+    road: Road,
 }
 
 /// A random drive, reproducible from its seed.
@@ -96,6 +107,12 @@ impl TrainingDrive {
                         if rng.random_bool(0.5) { 1.0 } else { -1.0 },
                     )
                 }),
+                road: Road {
+                    bank_rad: rng.random_range(-MAX_BANK_DEG..=MAX_BANK_DEG).to_radians(),
+                    grade_rad: rng
+                        .random_range(-MAX_GRADE_DEG..=MAX_GRADE_DEG)
+                        .to_radians(),
+                },
             });
             t += len;
         }
@@ -110,12 +127,29 @@ impl TrainingDrive {
         }
     }
 
-    fn segment(&self, t: f64) -> &Segment {
-        let i = self
-            .segments
+    fn index(&self, t: f64) -> usize {
+        self.segments
             .partition_point(|s| s.start <= t)
-            .saturating_sub(1);
-        &self.segments[i]
+            .saturating_sub(1)
+    }
+
+    fn segment(&self, t: f64) -> &Segment {
+        &self.segments[self.index(t)]
+    }
+
+    /// The road at `t`: the segment's slopes, blended from the previous segment's.
+    fn road(&self, t: f64) -> Road {
+        let i = self.index(t);
+        let now = self.segments[i].road;
+        let Some(prev) = i.checked_sub(1).map(|p| self.segments[p].road) else {
+            return now;
+        };
+        let u = ((t - self.segments[i].start) / ROAD_BLEND_S).clamp(0.0, 1.0);
+        let w = u * u * (3.0 - 2.0 * u);
+        Road {
+            bank_rad: prev.bank_rad + w * (now.bank_rad - prev.bank_rad),
+            grade_rad: prev.grade_rad + w * (now.grade_rad - prev.grade_rad),
+        }
     }
 }
 
@@ -168,6 +202,7 @@ impl Maneuver for TrainingDrive {
                 yaw_torque_nm: seg.yaw_torque_nm * seg.mu * window * keep,
             },
             mu: seg.mu,
+            road: self.road(t),
         }
     }
 

@@ -212,6 +212,7 @@ impl Simulation {
             drive_torque: [0.0, 0.0, rl.clamp(-max, max), rr.clamp(-max, max)],
             brake_torque: [0.0; 4],
             mu: cmd.mu,
+            road: cmd.road,
         };
         (inputs, cmd.steering_wheel_rad)
     }
@@ -238,6 +239,7 @@ impl Simulation {
             }
             let ts = self.config.start.add_nanos(self.t_ns);
             if let (true, Some((sensors, encoder))) = (sensors_due, self.bus.as_mut()) {
+                let (imu_ax, imu_ay) = self.vehicle.imu_specific_force(x, &ev, &u.road);
                 let signals = TrueSignals {
                     omega: [
                         x[idx::OMEGA],
@@ -246,8 +248,8 @@ impl Simulation {
                         x[idx::OMEGA + 3],
                     ],
                     wheel_radius_m: self.vehicle.params.wheel_radius_m,
-                    ax: ev.ax,
-                    ay: ev.ay,
+                    ax: imu_ax,
+                    ay: imu_ay,
                     yaw_rate: x[idx::GAMMA],
                     steering_wheel,
                     torque: [u.drive_torque[2], u.drive_torque[3]],

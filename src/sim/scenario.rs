@@ -88,6 +88,9 @@ pub struct Scenario {
     pub tire: TireModel,
     /// Seed for sensors and the training drive.
     pub seed: u64,
+    /// Seed for the sensors alone (None: `seed`), so one drive can be driven with many
+    /// sensor draws.
+    pub sensor_seed: Option<u64>,
     /// Duration override, s.
     pub duration_s: Option<f64>,
     /// Vehicle parameter file (None: the shipped one).
@@ -113,6 +116,7 @@ impl Scenario {
             mu: None,
             tire: TireModel::Dugoff,
             seed: 1,
+            sensor_seed: None,
             duration_s: None,
             vehicle: None,
             sensors: None,
@@ -178,7 +182,10 @@ impl Scenario {
                     )
                 })?;
                 let mut m = BuiltinManeuver::new(kind, self.speed_kmh, self.mu, &params);
-                if kind != BuiltinKind::RampSteer {
+                if !matches!(
+                    kind,
+                    BuiltinKind::RampSteer | BuiltinKind::MuDrop | BuiltinKind::PowerOversteer
+                ) {
                     // Sized over the maneuver's own length: --duration never changes the size.
                     size_by_simulation(&mut m, &Vehicle::new(params.clone(), self.tire))?;
                 }
@@ -198,7 +205,7 @@ impl Scenario {
         Ok(Simulation::new(
             vehicle,
             maneuver,
-            SensorSuite::new(sensors, self.seed),
+            SensorSuite::new(sensors, self.sensor_seed.unwrap_or(self.seed)),
             encoder,
             config,
         ))

@@ -5,9 +5,10 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use crate::car::Car;
-use crate::estimator::{Model, SignalMap};
+use crate::estimator::{FusionConfig, Model, SignalMap};
 use crate::eval::report::{self, Target};
-use crate::eval::{self as cases, CaseResult};
+use crate::eval::rows::Row;
+use crate::eval::{self as cases, Case, CaseResult, Estimator, Trace};
 use crate::recorded::{DriveFile, Window};
 use crate::vehicle::VehicleParams;
 
@@ -31,8 +32,8 @@ pub struct EvalOptions {
     pub paper: bool,
     /// Folder for the plots.
     pub plots: PathBuf,
-    /// Sensor-noise seed.
-    pub seed: u64,
+    /// Sensor seeds: every simulated case is run once per seed.
+    pub seeds: Vec<u64>,
 }
 
 /// The results.
@@ -40,8 +41,8 @@ pub struct EvalOptions {
 pub struct EvalReport {
     /// The model file.
     pub model: PathBuf,
-    /// One row per maneuver.
-    pub results: Vec<CaseResult>,
+    /// One row per maneuver (simulated: over the sensor seeds).
+    pub results: Vec<Row>,
     /// The accuracy targets, met or missed.
     pub targets: Vec<Target>,
     /// Plot files written.
@@ -65,6 +66,9 @@ pub fn evaluate(opts: &EvalOptions) -> anyhow::Result<EvalReport> {
         .as_deref()
         .map(VehicleParams::load)
         .transpose()?;
+    let fusion = car
+        .as_ref()
+        .map_or_else(FusionConfig::default, |c| c.profile.fusion.clone());
     let (map, db) = match car {
         Some(c) => (c.profile.signals, c.db),
         None => (
@@ -82,22 +86,21 @@ pub fn evaluate(opts: &EvalOptions) -> anyhow::Result<EvalReport> {
         let mut results = Vec::new();
         let mut plot_files = Vec::new();
         for (k, file) in opts.drives.iter().enumerate() {
-            let (r, trace) = cases::run_recorded(
-                file,
-                opts.window,
-                &m,
-                &map,
-                &db,
-                params.as_ref(),
-                opts.min_speed_mps,
-            )?;
+            let est = Estimator {
+                model: &m,
+                map: &map,
+                db: &db,
+                fusion: &fusion,
+            };
+            let (r, trace) =
+                cases::run_recorded(file, opts.window, est, params.as_ref(), opts.min_speed_mps)?;
             plot_files.extend(crate::eval::plots::write(
                 &opts.plots,
                 &format!("recorded-{}", k + 1),
                 &trace,
                 &r.label,
             )?);
-            results.push(r);
+            results.push(Row::of(vec![r]));
         }
         return Ok(EvalReport {
             model,
@@ -113,25 +116,27 @@ pub fn evaluate(opts: &EvalOptions) -> anyhow::Result<EvalReport> {
     } else {
         cases::all_cases()
     };
+    if opts.seeds.is_empty() {
+        anyhow::bail!("no sensor seeds to run the simulated cases with");
+    }
+    let est = Estimator {
+        model: &m,
+        map: &map,
+        db: &db,
+        fusion: &fusion,
+    };
+    let runs = run_all(&list, &opts.seeds, est, &params, opts.vehicle.as_deref())?;
     let mut results = Vec::new();
     let mut plot_files = Vec::new();
-    for case in &list {
-        let (r, trace) = cases::run_case(
-            case,
-            &m,
-            &params,
-            opts.vehicle.as_deref(),
-            &map,
-            &db,
-            opts.seed,
-        )?;
+    for (case, (runs, trace)) in list.iter().zip(runs) {
+        // The plot shows the first seed's run.
         plot_files.extend(crate::eval::plots::write(
             &opts.plots,
             &case.stem(),
             &trace,
-            &case.label(),
+            &format!("{} (sensor seed {})", case.label(), opts.seeds[0]),
         )?);
-        results.push(r);
+        results.push(Row::of(runs));
     }
     Ok(EvalReport {
         model,
@@ -140,6 +145,54 @@ pub fn evaluate(opts: &EvalOptions) -> anyhow::Result<EvalReport> {
         plot_files,
         plots: opts.plots.clone(),
     })
+}
+
+/// Every case over every seed, on all cores; per case its runs in seed order and the
+/// trace of the first seed's.
+fn run_all(
+    list: &[Case],
+    seeds: &[u64],
+    est: Estimator<'_>,
+    params: &VehicleParams,
+    vehicle: Option<&Path>,
+) -> anyhow::Result<Vec<(Vec<CaseResult>, Trace)>> {
+    use std::sync::Mutex;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let jobs: Vec<(usize, usize)> = (0..list.len())
+        .flat_map(|c| (0..seeds.len()).map(move |s| (c, s)))
+        .collect();
+    type Slot = Option<anyhow::Result<(CaseResult, Option<Trace>)>>;
+    let slots: Vec<Mutex<Slot>> = jobs.iter().map(|_| Mutex::new(None)).collect();
+    let next = AtomicUsize::new(0);
+    let workers = std::thread::available_parallelism().map_or(1, |n| n.get());
+    std::thread::scope(|scope| {
+        for _ in 0..workers.min(jobs.len()) {
+            scope.spawn(|| {
+                loop {
+                    let j = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(&(c, s)) = jobs.get(j) else { break };
+                    let out = cases::run_case(&list[c], est, params, vehicle, seeds[s])
+                        .map(|(r, tr)| (r, (s == 0).then_some(tr)));
+                    *slots[j].lock().unwrap_or_else(|e| e.into_inner()) = Some(out);
+                }
+            });
+        }
+    });
+    let mut out: Vec<(Vec<CaseResult>, Trace)> = Vec::with_capacity(list.len());
+    for (j, slot) in slots.into_iter().enumerate() {
+        let (c, s) = jobs[j];
+        let result = slot
+            .into_inner()
+            .unwrap_or_else(|e| e.into_inner())
+            .expect("every job ran");
+        let (r, trace) = result
+            .map_err(|e| e.context(format!("{} (sensor seed {})", list[c].label(), seeds[s])))?;
+        if s == 0 {
+            out.push((Vec::with_capacity(seeds.len()), trace.unwrap_or_default()));
+        }
+        out[c].0.push(r);
+    }
+    Ok(out)
 }
 
 impl EvalReport {

@@ -10,9 +10,9 @@ use crate::can::Database;
 use crate::can::bus::log::LogBus;
 use crate::can::bus::{Bus, BusEvent};
 use crate::can::candump::LogReader;
+use crate::estimator::Pipeline;
 use crate::estimator::frame_step::FrameStep;
 use crate::estimator::output_frame::OutputEncoder;
-use crate::estimator::{Model, Pipeline, SignalMap};
 
 /// What a replay saw.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -27,16 +27,15 @@ pub struct ReplayStats {
     pub inputs: crate::estimator::assembler::InputCounts,
 }
 
-/// Replays the log `reader` through `model` into `out` (candump format).
+/// Replays the log `reader` through `pipeline` into `out` (candump format), encoding
+/// message `output` of `db`.
 pub fn replay<R: BufRead, W: Write>(
     reader: LogReader<R>,
-    model: Model,
-    map: &SignalMap,
+    pipeline: Pipeline,
     db: &Database,
     output: &str,
     out: W,
 ) -> anyhow::Result<(ReplayStats, W)> {
-    let pipeline = Pipeline::new(model, map, db)?;
     let encoder = OutputEncoder::new(db, output)?;
     let mut step = FrameStep::new(pipeline, encoder);
     let mut bus = LogBus::new(reader, out);

@@ -4,6 +4,6 @@ pub mod model;
 pub mod params;
 pub mod tire;
 
-pub use model::{Evaluation, Inputs, State, Vehicle, idx, sideslip, speed};
+pub use model::{Evaluation, Inputs, Road, State, Vehicle, idx, sideslip, speed};
 pub use params::{G, VehicleParams};
 pub use tire::TireModel;

@@ -74,6 +74,35 @@ pub struct Inputs {
     pub brake_torque: [f64; 4],
     /// Tyre–road friction coefficient.
     pub mu: f64,
+    /// The road's slopes under the car (gravity in the road plane).
+    pub road: Road,
+}
+
+/// The road's slopes, relative to the car's heading.
+#[derive(Copy, Clone, Debug, PartialEq, Default)]
+pub struct Road {
+    /// Cross slope (bank), rad, positive when the road's left edge is higher: gravity
+    /// pulls the car to the right.
+    pub bank_rad: f64,
+    /// Grade, rad, positive uphill: gravity pulls the car back.
+    pub grade_rad: f64,
+}
+
+impl Road {
+    /// Gravity's components along the road plane's x and y, m/s².
+    #[inline]
+    pub fn gravity(&self) -> (f64, f64) {
+        if self.bank_rad == 0.0 && self.grade_rad == 0.0 {
+            return (0.0, 0.0);
+        }
+        (-G * self.grade_rad.sin(), -G * self.bank_rad.sin())
+    }
+
+    /// A level road.
+    pub const FLAT: Road = Road {
+        bank_rad: 0.0,
+        grade_rad: 0.0,
+    };
 }
 
 /// Everything the model computes at one instant.
@@ -81,9 +110,10 @@ pub struct Inputs {
 pub struct Evaluation {
     /// Time derivative of the state.
     pub deriv: State,
-    /// Body-frame longitudinal acceleration at the CG (what an IMU measures), m/s².
+    /// Longitudinal specific force at the CG in the road plane (what an IMU mounted level
+    /// at the CG would measure: tyre and air forces over mass, gravity not included), m/s².
     pub ax: f64,
-    /// Body-frame lateral acceleration at the CG, m/s².
+    /// Lateral specific force at the CG, m/s² (see `ax`).
     pub ay: f64,
     /// Tyre forces in each wheel's frame.
     pub tire: [TireForce; 4],
@@ -189,6 +219,27 @@ impl Vehicle {
         ev
     }
 
+    /// What a body-fixed accelerometer at the IMU position (`imu_x_m`, `imu_y_m`) reads,
+    /// (ax, ay) in m/s², given the evaluation `ev` of state `x` on `road`. The lever arm
+    /// adds the yaw acceleration and centripetal terms (a = a_cg + γ̇ × r + γ × (γ × r));
+    /// the body rolls (left side up when turning left) and pitches (nose up when
+    /// accelerating) with the lagged accelerations that drive the load transfer, so the
+    /// road-normal specific force, g on a level road, leaks into both axes.
+    pub fn imu_specific_force(&self, x: &State, ev: &Evaluation, road: &Road) -> (f64, f64) {
+        let p = &self.params;
+        let gamma = x[idx::GAMMA];
+        let gamma_dot = ev.deriv[idx::GAMMA];
+        let (rx, ry) = (p.imu_x_m, p.imu_y_m);
+        let ax = ev.ax - gamma_dot * ry - gamma * gamma * rx;
+        let ay = ev.ay + gamma_dot * rx - gamma * gamma * ry;
+        let roll = (p.roll_gradient_deg_per_g * x[idx::AY_LOAD] / G).to_radians();
+        let pitch = (p.pitch_gradient_deg_per_g * x[idx::AX_LOAD] / G).to_radians();
+        let normal = G * road.bank_rad.cos() * road.grade_rad.cos();
+        let (sr, cr) = roll.sin_cos();
+        let (sp, cp) = pitch.sin_cos();
+        (ax * cp + normal * sp, ay * cr + normal * sr)
+    }
+
     /// The state derivative and body accelerations (ax, ay). `steer_sc` is
     /// (sin δ, cos δ), computed once per step; `details`, when given, receives the tyre
     /// forces, loads and slips (it costs nothing when None: the function is inlined).
@@ -260,11 +311,14 @@ impl Vehicle {
         let drag =
             0.5 * p.air_density_kg_per_m3 * p.drag_coefficient * p.frontal_area_m2 * vx * vx.abs();
         fx_sum -= drag;
+        // ax, ay: the specific force (what an accelerometer in the road plane reads, and
+        // what drives load transfer); gravity along the road's slopes adds to the motion.
         let ax = fx_sum * self.inv_mass;
         let ay = fy_sum * self.inv_mass;
-        // Eq. 1 in body axes: ax = v̇x − γ·vy, ay = v̇y + γ·vx.
-        deriv[idx::VX] = ax + gamma * vy;
-        deriv[idx::VY] = ay - gamma * vx;
+        let (gx, gy) = u.road.gravity();
+        // Eq. 1 in body axes: ax + gx = v̇x − γ·vy, ay + gy = v̇y + γ·vx.
+        deriv[idx::VX] = ax + gx + gamma * vy;
+        deriv[idx::VY] = ay + gy - gamma * vx;
         deriv[idx::GAMMA] = mz * self.inv_yaw_inertia;
         deriv[idx::AX_LOAD] = (ax - x[idx::AX_LOAD]) * self.inv_tau;
         deriv[idx::AY_LOAD] = (ay - x[idx::AY_LOAD]) * self.inv_tau;

@@ -22,6 +22,10 @@ pub struct VehicleParams {
     pub cg_height_m: f64,
     pub roll_stiffness_front_share: f64,
     pub load_transfer_time_constant_s: f64,
+    pub roll_gradient_deg_per_g: f64,
+    pub pitch_gradient_deg_per_g: f64,
+    pub imu_x_m: f64,
+    pub imu_y_m: f64,
     pub drag_coefficient: f64,
     pub frontal_area_m2: f64,
     pub air_density_kg_per_m3: f64,
@@ -120,6 +124,21 @@ impl VehicleParams {
             &non_negative,
             |v| v.is_finite() && v >= 0.0,
             "a finite number, 0 or more",
+        )?;
+        check_all(
+            path,
+            &[
+                ("roll_gradient_deg_per_g", self.roll_gradient_deg_per_g),
+                ("pitch_gradient_deg_per_g", self.pitch_gradient_deg_per_g),
+            ],
+            |v| (0.0..=15.0).contains(&v),
+            "in [0, 15] deg per g",
+        )?;
+        check_all(
+            path,
+            &[("imu_x_m", self.imu_x_m), ("imu_y_m", self.imu_y_m)],
+            |v| v.is_finite() && v.abs() <= 3.0,
+            "a position within 3 m of the CG",
         )?;
         check_all(
             path,

@@ -60,6 +60,7 @@ impl TwoTrackEkf {
             drive_torque: [0.0, 0.0, z.torque[0], z.torque[1]],
             brake_torque: [0.0; 4],
             mu: self.mu,
+            road: crate::vehicle::Road::FLAT,
         };
         let ev = self.vehicle.evaluate(&x, &u);
         (

@@ -1,0 +1,517 @@
+//! The fused estimate: a kinematic observer aided by the network.
+//!
+//! The NNLI has no drift but no history: it jitters from frame to frame and is wrong,
+//! for seconds at a time, where the training data left it unsure. Integrating the
+//! kinematic relation β̇ = cos β·(ay·cos β − ax·sin β)/vx − γ (ay, γ corrected for their
+//! biases; ≈ ay/vx − γ − β·ax/vx at small β) has history and
+//! smoothness but drifts with every sensor bias. This (extended) Kalman filter uses the
+//! first as the drift-free measurement of the second.
+//!
+//! State: β at the IMU (rad), the network's error e (rad), the ay bias b_ay (m/s²), the
+//! yaw-rate bias b_γ (rad/s), the ay gain error and the IMU's distance ahead of the CG
+//! (m; the network gives β at the CG, β_cg = β_imu − x·γ/vx). The network's error is not white — it is the same for as long as
+//! the car stays in the same corner of the training domain — so it is a state of its
+//! own, a first-order Gauss–Markov process with time constant τ and the ensemble's
+//! spread (BETA_SIGMA) as its standard deviation: the measurement is z = β + e. A white
+//! measurement noise of that size, the textbook choice, would average a correlated error
+//! as if it were independent and publish a σ far too small. The biases are random walks:
+//! they absorb the IMU's biases, gravity through road bank and body roll, and scale
+//! errors, as far as they look like slowly varying offsets.
+//!
+//! Loss of grip: over the last `lost_grip_window_s` the kinematics and the network must
+//! tell the same change of β. In a spin the kinematics see β run away within a fraction
+//! of a second while the network, outside anything it was trained on, stays near its
+//! training range. When the two changes differ by more than `lost_grip_deg`, the filter
+//! marks the estimate (LOST_GRIP, VALID clear), restarts β on the kinematic path from the
+//! window's start and follows the kinematics alone until the network agrees again.
+
+use std::collections::VecDeque;
+
+use nalgebra::{SMatrix, SVector};
+use serde::{Deserialize, Serialize};
+
+type V = SVector<f64, 6>;
+type M = SMatrix<f64, 6, 6>;
+
+/// State indices.
+const BETA: usize = 0;
+const ERR: usize = 1;
+const B_AY: usize = 2;
+const B_GAMMA: usize = 3;
+/// Gain error of the measured ay: body roll (gravity in proportion to ay) and the
+/// accelerometer's scale factor.
+const K_AY: usize = 4;
+/// How far ahead of the CG the IMU sits, m: the kinematics there give the sideslip of
+/// that point, β_imu = β + x·γ/vx, not the CG's the network is trained on.
+const LEVER: usize = 5;
+
+/// What the filter assumes (the `[fusion]` table of a car profile; every key optional).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FusionConfig {
+    /// Correlation time of the network's error, s.
+    pub nn_error_time_s: f64,
+    /// The network error's standard deviation is BETA_SIGMA times this, but at least
+    /// `nn_sigma_floor_deg`.
+    pub nn_sigma_scale: f64,
+    /// See `nn_sigma_scale`, deg.
+    pub nn_sigma_floor_deg: f64,
+    /// White noise on β̇ for what the kinematic relation leaves out (noise, latency,
+    /// lever arm, roll), deg/√s.
+    pub beta_walk_deg_per_sqrt_s: f64,
+    /// Random walk of the ay bias (sensor drift, bank, roll), m/s²/√s.
+    pub ay_bias_walk_mps2_per_sqrt_s: f64,
+    /// Random walk of the yaw-rate bias, deg/s/√s.
+    pub yaw_rate_bias_walk_dps_per_sqrt_s: f64,
+    /// Initial standard deviation of the ay bias, m/s².
+    pub ay_bias_initial_mps2: f64,
+    /// Initial standard deviation of the yaw-rate bias, deg/s.
+    pub yaw_rate_bias_initial_dps: f64,
+    /// Initial standard deviation of the ay gain error (body roll makes a body-fixed
+    /// accelerometer read g·sin(roll) more: about 7 % at 4°/g).
+    pub ay_gain_initial: f64,
+    /// Random walk of the ay gain error, 1/√s.
+    pub ay_gain_walk_per_sqrt_s: f64,
+    /// Initial standard deviation of the IMU's distance ahead of the CG, m.
+    pub imu_x_initial_m: f64,
+    /// Window over which the kinematic and the network's change of β are compared, s.
+    pub lost_grip_window_s: f64,
+    /// Difference of the two changes that means the grip is lost, deg.
+    pub lost_grip_deg: f64,
+    /// How long the network must agree with the kinematic β before it is trusted
+    /// again, s.
+    pub regain_s: f64,
+    /// Below this speed the kinematic relation (÷ vx) is not integrated: β is the
+    /// network's, m/s.
+    pub min_speed_mps: f64,
+}
+
+impl Default for FusionConfig {
+    fn default() -> Self {
+        FusionConfig {
+            nn_error_time_s: 0.3,
+            nn_sigma_scale: 1.0,
+            nn_sigma_floor_deg: 0.1,
+            beta_walk_deg_per_sqrt_s: 1.0,
+            ay_bias_walk_mps2_per_sqrt_s: 0.1,
+            yaw_rate_bias_walk_dps_per_sqrt_s: 0.01,
+            ay_bias_initial_mps2: 0.2,
+            yaw_rate_bias_initial_dps: 0.3,
+            ay_gain_initial: 0.1,
+            ay_gain_walk_per_sqrt_s: 0.001,
+            imu_x_initial_m: 0.5,
+            lost_grip_window_s: 0.5,
+            lost_grip_deg: 4.0,
+            regain_s: 0.5,
+            min_speed_mps: 3.0,
+        }
+    }
+}
+
+impl FusionConfig {
+    /// Every value that cannot be used, as (key, what is expected).
+    pub fn problems(&self) -> Vec<(&'static str, &'static str)> {
+        let mut bad = Vec::new();
+        let positive = [
+            ("nn_error_time_s", self.nn_error_time_s),
+            ("nn_sigma_scale", self.nn_sigma_scale),
+            ("nn_sigma_floor_deg", self.nn_sigma_floor_deg),
+            ("lost_grip_window_s", self.lost_grip_window_s),
+            ("lost_grip_deg", self.lost_grip_deg),
+        ];
+        for (k, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                bad.push((k, "a finite number above 0"));
+            }
+        }
+        let non_negative = [
+            ("beta_walk_deg_per_sqrt_s", self.beta_walk_deg_per_sqrt_s),
+            (
+                "ay_bias_walk_mps2_per_sqrt_s",
+                self.ay_bias_walk_mps2_per_sqrt_s,
+            ),
+            (
+                "yaw_rate_bias_walk_dps_per_sqrt_s",
+                self.yaw_rate_bias_walk_dps_per_sqrt_s,
+            ),
+            ("ay_bias_initial_mps2", self.ay_bias_initial_mps2),
+            ("yaw_rate_bias_initial_dps", self.yaw_rate_bias_initial_dps),
+            ("ay_gain_initial", self.ay_gain_initial),
+            ("ay_gain_walk_per_sqrt_s", self.ay_gain_walk_per_sqrt_s),
+            ("imu_x_initial_m", self.imu_x_initial_m),
+            ("regain_s", self.regain_s),
+            ("min_speed_mps", self.min_speed_mps),
+        ];
+        for (k, v) in non_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                bad.push((k, "a finite number, 0 or more"));
+            }
+        }
+        bad
+    }
+}
+
+/// The IMU and speed at one tick, SI units.
+#[derive(Copy, Clone, Debug, PartialEq)]
+pub struct Kinematics {
+    /// Longitudinal speed, m/s.
+    pub vx: f64,
+    /// Longitudinal acceleration (specific force), m/s².
+    pub ax: f64,
+    /// Lateral acceleration (specific force), m/s².
+    pub ay: f64,
+    /// Yaw rate, rad/s.
+    pub yaw_rate: f64,
+}
+
+/// The network's estimate at one tick.
+#[derive(Copy, Clone, Debug, PartialEq)]
+pub struct NetworkBeta {
+    /// β, deg.
+    pub beta_deg: f64,
+    /// Ensemble spread, deg.
+    pub sigma_deg: f64,
+    /// Usable as a measurement (no invalidating status bit): else only the loss-of-grip
+    /// check reads it.
+    pub trusted: bool,
+}
+
+/// The fused estimate at one tick.
+#[derive(Copy, Clone, Debug, PartialEq)]
+pub struct Fused {
+    /// β, deg.
+    pub beta_deg: f64,
+    /// One standard deviation, deg.
+    pub sigma_deg: f64,
+    /// The grip is lost: β follows the kinematics alone.
+    pub lost_grip: bool,
+}
+
+/// One entry of the loss-of-grip window.
+#[derive(Copy, Clone, Debug)]
+struct Past {
+    t_ns: i64,
+    /// The network's β, rad.
+    network: f64,
+    /// The kinematic β̇ integrated since the filter started, rad.
+    kinematic: f64,
+    /// The state then (its biases are what the kinematics go on with after a loss of
+    /// grip: the slide's first moments have already pulled the newer ones).
+    x: V,
+}
+
+/// The filter.
+#[derive(Clone, Debug)]
+pub struct Fusion {
+    cfg: FusionConfig,
+    x: V,
+    p: M,
+    last_t_ns: Option<i64>,
+    window: VecDeque<Past>,
+    kinematic: f64,
+    lost: bool,
+    agree_since_ns: Option<i64>,
+    /// Largest |β| the network was trained on, rad.
+    beta_limit: f64,
+    /// γ/vx of the last tick (β_cg = β_imu − x·γ/vx), 1/m.
+    last_lever: f64,
+}
+
+/// A gap in the ticks longer than this restarts the filter, s.
+const RESTART_GAP_S: f64 = 0.5;
+
+impl Fusion {
+    /// A filter with settings `cfg` (checked with [`FusionConfig::problems`]) for a
+    /// network trained on |β| up to `beta_limit_deg`.
+    pub fn new(cfg: FusionConfig, beta_limit_deg: f64) -> Fusion {
+        Fusion {
+            beta_limit: beta_limit_deg.to_radians(),
+            last_lever: 0.0,
+            cfg,
+            x: V::zeros(),
+            p: M::zeros(),
+            last_t_ns: None,
+            window: VecDeque::with_capacity(64),
+            kinematic: 0.0,
+            lost: false,
+            agree_since_ns: None,
+        }
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &FusionConfig {
+        &self.cfg
+    }
+
+    /// Standard deviation of the network's error for a BETA_SIGMA of `sigma_deg`, rad.
+    fn nn_sigma(&self, sigma_deg: f64) -> f64 {
+        (self.cfg.nn_sigma_scale * sigma_deg)
+            .max(self.cfg.nn_sigma_floor_deg)
+            .to_radians()
+    }
+
+    fn start(&mut self, t_ns: i64, nn: &NetworkBeta) {
+        let s = self.nn_sigma(nn.sigma_deg);
+        self.last_lever = 0.0;
+        self.x = V::from_column_slice(&[nn.beta_deg.to_radians(), 0.0, 0.0, 0.0, 0.0, 0.0]);
+        // β + e is what the network says: β and e start with opposite errors.
+        self.p = M::from_diagonal(&V::from_column_slice(&[
+            s * s,
+            s * s,
+            self.cfg.ay_bias_initial_mps2.powi(2),
+            self.cfg.yaw_rate_bias_initial_dps.to_radians().powi(2),
+            self.cfg.ay_gain_initial.powi(2),
+            self.cfg.imu_x_initial_m.powi(2),
+        ]));
+        self.p[(BETA, ERR)] = -s * s;
+        self.p[(ERR, BETA)] = -s * s;
+        self.window.clear();
+        self.kinematic = 0.0;
+        self.lost = false;
+        self.agree_since_ns = None;
+        self.last_t_ns = Some(t_ns);
+    }
+
+    /// One tick at `t_ns`: predict with `k` since the last tick, check the grip, then
+    /// correct with the network's `nn` when it is trusted.
+    pub fn update(&mut self, t_ns: i64, k: &Kinematics, nn: &NetworkBeta) -> Fused {
+        let finite = k.vx.is_finite()
+            && k.ax.is_finite()
+            && k.ay.is_finite()
+            && k.yaw_rate.is_finite()
+            && nn.beta_deg.is_finite()
+            && nn.sigma_deg.is_finite();
+        let dt = self.last_t_ns.map(|t0| (t_ns - t0) as f64 * 1e-9);
+        let restart = match dt {
+            None => true,
+            Some(dt) => !(dt > 0.0 && dt <= RESTART_GAP_S),
+        };
+        if !finite {
+            // Nothing to go on: hold the state, say so through σ.
+            return self.output();
+        }
+        if restart {
+            self.start(t_ns, nn);
+            return self.output();
+        }
+        let dt = dt.unwrap_or(0.0);
+        self.last_t_ns = Some(t_ns);
+        if k.vx < self.cfg.min_speed_mps {
+            // Too slow for β̇ = …/vx: the network's β, uncertain as the network is.
+            self.start(t_ns, nn);
+            return self.output();
+        }
+        let beta_dot = self.predict(dt, k, self.nn_sigma(nn.sigma_deg));
+        self.check_grip(t_ns, dt, beta_dot, nn);
+        if nn.trusted && !self.lost {
+            self.correct(nn, k);
+        }
+        self.last_lever = k.yaw_rate / k.vx;
+        self.output()
+    }
+
+    /// Time update, the network's error tending to a standard deviation of `nn_sigma`;
+    /// returns the kinematic β̇ used, rad/s.
+    fn predict(&mut self, dt: f64, k: &Kinematics, nn_sigma: f64) -> f64 {
+        let c = &self.cfg;
+        let x = &mut self.x;
+        // β̇ = (vx·ay − vy·ax)/v² − γ with vx = v·cos β, exact at any β (a slide is
+        // where the small-angle form ay/vx − γ − β·ax/vx goes wrong by degrees a second).
+        let ay = k.ay * (1.0 - x[K_AY]) - x[B_AY];
+        let (sb, cb) = x[BETA].sin_cos();
+        let beta_dot = cb * (ay * cb - k.ax * sb) / k.vx - (k.yaw_rate - x[B_GAMMA]);
+        let phi = (-dt / c.nn_error_time_s).exp();
+        x[BETA] += dt * beta_dot;
+        x[ERR] *= phi;
+        let (s2, c2) = (2.0 * (x[BETA] - dt * beta_dot)).sin_cos();
+        let mut f = M::identity();
+        f[(BETA, BETA)] = 1.0 + dt * (-ay * s2 - k.ax * c2) / k.vx;
+        f[(BETA, B_AY)] = -dt * cb * cb / k.vx;
+        f[(BETA, B_GAMMA)] = dt;
+        f[(BETA, K_AY)] = -dt * k.ay * cb * cb / k.vx;
+        f[(ERR, ERR)] = phi;
+        let q = V::from_column_slice(&[
+            c.beta_walk_deg_per_sqrt_s.to_radians().powi(2) * dt,
+            // The Gauss–Markov process whose stationary deviation is the spread.
+            nn_sigma * nn_sigma * (1.0 - phi * phi),
+            c.ay_bias_walk_mps2_per_sqrt_s.powi(2) * dt,
+            c.yaw_rate_bias_walk_dps_per_sqrt_s.to_radians().powi(2) * dt,
+            c.ay_gain_walk_per_sqrt_s.powi(2) * dt,
+            0.0,
+        ]);
+        self.p = f * self.p * f.transpose() + M::from_diagonal(&q);
+        beta_dot
+    }
+
+    fn check_grip(&mut self, t_ns: i64, dt: f64, beta_dot: f64, nn: &NetworkBeta) {
+        self.kinematic += dt * beta_dot;
+        let network = nn.beta_deg.to_radians();
+        self.window.push_back(Past {
+            t_ns,
+            network,
+            kinematic: self.kinematic,
+            x: self.x,
+        });
+        let span_ns = (self.cfg.lost_grip_window_s * 1e9) as i64;
+        while self.window.front().is_some_and(|p| t_ns - p.t_ns > span_ns) {
+            self.window.pop_front();
+        }
+        let first = *self.window.front().expect("just pushed");
+        if !self.lost {
+            let kinematic_change = self.kinematic - first.kinematic;
+            let network_change = network - first.network;
+            if (kinematic_change - network_change).abs() > self.cfg.lost_grip_deg.to_radians() {
+                self.lost = true;
+                self.agree_since_ns = None;
+                // The kinematic path from before the slide takes over, with the biases
+                // of then.
+                self.x = first.x;
+                self.x[BETA] = first.network + kinematic_change;
+                self.x[ERR] = 0.0;
+                let s = self.nn_sigma(nn.sigma_deg);
+                self.p[(BETA, BETA)] += s * s;
+            }
+        } else {
+            // Back on the road when the network says the β the kinematics say, or when
+            // the two tell the same change again and are no further apart than a false
+            // alarm's drift could take them (the network then takes over at once: β's
+            // variance has grown). A car still sliding is further off than that.
+            let s = self.nn_sigma(nn.sigma_deg);
+            let same_beta = (self.x[BETA] - network).abs() < (3.0 * s).max(1f64.to_radians());
+            let same_change = ((self.kinematic - first.kinematic) - (network - first.network))
+                .abs()
+                < self.cfg.lost_grip_deg.to_radians() / 3.0;
+            let near = (self.x[BETA] - network).abs() < 2.0 * self.cfg.lost_grip_deg.to_radians();
+            let agree = same_beta || (same_change && near && self.x[BETA].abs() < self.beta_limit);
+            if !agree {
+                self.agree_since_ns = None;
+            } else {
+                let since = *self.agree_since_ns.get_or_insert(t_ns);
+                if (t_ns - since) as f64 * 1e-9 >= self.cfg.regain_s {
+                    self.lost = false;
+                    self.agree_since_ns = None;
+                }
+            }
+        }
+    }
+
+    /// Measurement update with z = β_imu − x·γ/vx + e.
+    fn correct(&mut self, nn: &NetworkBeta, k: &Kinematics) {
+        let lever = k.yaw_rate / k.vx;
+        let h = V::from_column_slice(&[1.0, 1.0, 0.0, 0.0, 0.0, -lever]);
+        let ph = self.p * h;
+        // A little white noise on top (quantisation of the network's inputs).
+        let r_white = (0.02f64).to_radians().powi(2);
+        let innovation_var = h.dot(&ph) + r_white;
+        let gain = ph / innovation_var;
+        let predicted = self.x[BETA] + self.x[ERR] - lever * self.x[LEVER];
+        let innovation = nn.beta_deg.to_radians() - predicted;
+        self.x += gain * innovation;
+        self.p -= gain * ph.transpose();
+        self.p = (self.p + self.p.transpose()) * 0.5;
+    }
+
+    fn output(&self) -> Fused {
+        // β at the CG: β_imu − x·γ/vx, and its variance.
+        let l = self.last_lever;
+        let beta = self.x[BETA] - l * self.x[LEVER];
+        let var =
+            self.p[(BETA, BETA)] - 2.0 * l * self.p[(BETA, LEVER)] + l * l * self.p[(LEVER, LEVER)];
+        Fused {
+            beta_deg: beta.to_degrees(),
+            sigma_deg: var.max(0.0).sqrt().to_degrees(),
+            lost_grip: self.lost,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn nn(beta_deg: f64) -> NetworkBeta {
+        NetworkBeta {
+            beta_deg,
+            sigma_deg: 0.2,
+            trusted: true,
+        }
+    }
+
+    /// Constant β, constant biases: the filter settles on the network's β and learns
+    /// the bias combination the kinematics need.
+    #[test]
+    fn steady_turn_with_biased_imu_settles_on_the_truth() {
+        let mut f = Fusion::new(FusionConfig::default(), 8.0);
+        let (vx, r) = (20.0, 0.2);
+        let beta: f64 = -0.02;
+        // ay = vx·γ in a steady turn; the IMU reads it 0.15 m/s² high.
+        let k = Kinematics {
+            vx,
+            ax: 0.0,
+            ay: vx * r + 0.15,
+            yaw_rate: r,
+        };
+        let mut out = f.update(0, &k, &nn(beta.to_degrees()));
+        for i in 1..=3000 {
+            out = f.update(i * 10_000_000, &k, &nn(beta.to_degrees()));
+        }
+        assert!((out.beta_deg - beta.to_degrees()).abs() < 0.02, "{out:?}");
+        assert!(!out.lost_grip);
+        // The ay bias plus vx times the yaw-rate bias carries the whole 0.15 m/s².
+        let seen = f.x[B_AY] - vx * f.x[B_GAMMA];
+        assert!((seen - 0.15).abs() < 0.01, "{seen}");
+    }
+
+    /// The kinematics run away while the network stays put: flagged within the window,
+    /// and β follows the kinematics.
+    #[test]
+    fn a_spin_is_flagged_and_followed() {
+        let mut f = Fusion::new(FusionConfig::default(), 8.0);
+        let vx = 14.0;
+        let steady = Kinematics {
+            vx,
+            ax: 0.0,
+            ay: vx * 0.3,
+            yaw_rate: 0.3,
+        };
+        for i in 0..300 {
+            let o = f.update(i * 10_000_000, &steady, &nn(-3.0));
+            assert!(!o.lost_grip);
+        }
+        // Spin: the rear lets go, γ jumps while ay falls: β̇ = ay/vx − γ ≈ −40 °/s.
+        let spin = Kinematics {
+            vx,
+            ax: 0.0,
+            ay: 3.0,
+            yaw_rate: 3.0 / vx + 40f64.to_radians(),
+        };
+        let mut first_lost = None;
+        let mut last = None;
+        for i in 300..400 {
+            let o = f.update(i * 10_000_000, &spin, &nn(-4.0));
+            if o.lost_grip && first_lost.is_none() {
+                first_lost = Some(i);
+            }
+            last = Some(o);
+        }
+        let first = first_lost.expect("the spin is flagged");
+        // 3° at about 40 °/s: within 0.1 s.
+        assert!(first - 300 <= 10, "flagged after {} ticks", first - 300);
+        let o = last.unwrap();
+        assert!(o.lost_grip);
+        // 1 s at about −40 °/s from about −3°.
+        assert!(o.beta_deg < -35.0, "{o:?}");
+    }
+
+    #[test]
+    fn bad_settings_are_named() {
+        let c = FusionConfig {
+            nn_error_time_s: 0.0,
+            regain_s: -1.0,
+            ..FusionConfig::default()
+        };
+        let keys: Vec<&str> = c.problems().iter().map(|p| p.0).collect();
+        assert_eq!(keys, ["nn_error_time_s", "regain_s"]);
+        assert!(FusionConfig::default().problems().is_empty());
+    }
+}

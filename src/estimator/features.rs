@@ -31,10 +31,17 @@ pub enum Channel {
     TorqueRl,
     /// Rear-right motor torque (T4), N·m.
     TorqueRr,
+    /// The kinematic increment: ∫(ay/vx − γ) dt over the last
+    /// [`INCREMENT_WINDOW_S`], rad — the change of β the IMU alone sees, as history
+    /// for the static network (biases enter as bias × window only).
+    KinematicIncrement,
 }
 
+/// Window of the kinematic increment, s.
+pub const INCREMENT_WINDOW_S: f64 = 1.0;
+
 /// Every channel.
-pub const CHANNELS: [Channel; 7] = [
+pub const CHANNELS: [Channel; 8] = [
     Channel::Vx,
     Channel::Ax,
     Channel::Ay,
@@ -42,6 +49,7 @@ pub const CHANNELS: [Channel; 7] = [
     Channel::Delta,
     Channel::TorqueRl,
     Channel::TorqueRr,
+    Channel::KinematicIncrement,
 ];
 
 impl Channel {
@@ -55,6 +63,7 @@ impl Channel {
             Channel::Delta => "delta",
             Channel::TorqueRl => "torque_rl",
             Channel::TorqueRr => "torque_rr",
+            Channel::KinematicIncrement => "kin_increment",
         }
     }
 
@@ -64,7 +73,7 @@ impl Channel {
             Channel::Vx => "m/s",
             Channel::Ax | Channel::Ay => "m/s^2",
             Channel::YawRate => "rad/s",
-            Channel::Delta => "rad",
+            Channel::Delta | Channel::KinematicIncrement => "rad",
             Channel::TorqueRl | Channel::TorqueRr => "N m",
         }
     }
@@ -186,6 +195,53 @@ pub struct FeatureBuilder {
     /// First timestamp seen: differentiator time is relative to it (f64 seconds since
     /// 1970 would keep only ~0.2 µs of resolution).
     epoch_ns: Option<i64>,
+    /// The kinematic increment, when an input needs it.
+    increment: Option<Increment>,
+}
+
+/// ∫(ay/vx − γ) dt over a sliding window, updated at the IMU's frames.
+#[derive(Clone, Debug, Default)]
+struct Increment {
+    /// (t ns, this step's part), oldest first.
+    steps: std::collections::VecDeque<(i64, f64)>,
+    sum: f64,
+    last_ns: Option<i64>,
+}
+
+impl Increment {
+    /// Below this speed the increment is not integrated (÷ vx), m/s.
+    const MIN_SPEED_MPS: f64 = 3.0;
+
+    fn update(&mut self, t_ns: i64, vx: f64, ay: f64, yaw_rate: f64) {
+        let window_ns = (INCREMENT_WINDOW_S * 1e9) as i64;
+        let dt = self.last_ns.map(|t0| (t_ns - t0) as f64 * 1e-9);
+        self.last_ns = Some(t_ns);
+        match dt {
+            // A gap: start again.
+            Some(dt) if dt > 0.0 && dt <= 0.5 => {
+                let part = if vx > Self::MIN_SPEED_MPS && ay.is_finite() && yaw_rate.is_finite() {
+                    (ay / vx - yaw_rate) * dt
+                } else {
+                    0.0
+                };
+                self.steps.push_back((t_ns, part));
+                self.sum += part;
+            }
+            Some(dt) if dt <= 0.0 => {}
+            _ => {
+                self.steps.clear();
+                self.sum = 0.0;
+            }
+        }
+        while self
+            .steps
+            .front()
+            .is_some_and(|(t, _)| t_ns - t >= window_ns)
+        {
+            let (_, part) = self.steps.pop_front().expect("checked");
+            self.sum -= part;
+        }
+    }
 }
 
 impl FeatureBuilder {
@@ -209,7 +265,14 @@ impl FeatureBuilder {
             vx_wheels: map.vx_sources(),
             steering_ratio: map.steering_ratio,
             epoch_ns: None,
+            increment: None,
         };
+        if b.inputs
+            .iter()
+            .any(|(n, _)| n.channel == Channel::KinematicIncrement)
+        {
+            b.increment = Some(Increment::default());
+        }
         // A derivative re-seeds after a gap longer than its signal's timeout: once the
         // signal was stale, the slope across the gap is not its derivative, and VALID
         // must wait until the differentiator has settled again.
@@ -266,6 +329,9 @@ impl FeatureBuilder {
             Channel::Delta => bit(Quantity::SteeringWheel),
             Channel::TorqueRl => bit(Quantity::TorqueRl),
             Channel::TorqueRr => bit(Quantity::TorqueRr),
+            Channel::KinematicIncrement => {
+                self.sources(Channel::Vx) | bit(Quantity::Ay) | bit(Quantity::YawRate)
+            }
         }
     }
 
@@ -291,6 +357,7 @@ impl FeatureBuilder {
             Channel::Delta => a.value(Quantity::SteeringWheel) / self.steering_ratio,
             Channel::TorqueRl => a.value(Quantity::TorqueRl),
             Channel::TorqueRr => a.value(Quantity::TorqueRr),
+            Channel::KinematicIncrement => self.increment.as_ref().map_or(0.0, |i| i.sum),
         }
     }
 
@@ -306,6 +373,13 @@ impl FeatureBuilder {
         }
         let epoch = *self.epoch_ns.get_or_insert(t_ns);
         let t = (t_ns - epoch) as f64 * 1e-9;
+        if accepted.updated & (1 << Quantity::YawRate.index()) != 0 && self.increment.is_some() {
+            let vx = self.channel(Channel::Vx, a);
+            let (ay, yaw_rate) = (a.value(Quantity::Ay), a.value(Quantity::YawRate));
+            if let Some(i) = self.increment.as_mut() {
+                i.update(t_ns, vx, ay, yaw_rate);
+            }
+        }
         for k in 0..self.inputs.len() {
             let channel = self.inputs[k].0.channel;
             if self.inputs[k].1.is_some() && self.sources(channel) & accepted.updated != 0 {
@@ -349,5 +423,20 @@ mod tests {
         }
         let e = "d_beta".parse::<InputName>().unwrap_err();
         assert!(e.contains("unknown input \"d_beta\""), "{e}");
+    }
+
+    /// A steady ay/vx − γ of 0.01 rad/s sums to 0.01 rad over the 1 s window, and a gap
+    /// starts the sum again.
+    #[test]
+    fn kinematic_increment_sums_over_its_window_and_restarts_after_a_gap() {
+        let mut i = Increment::default();
+        let (vx, yaw_rate) = (20.0, 0.1);
+        let ay = vx * (yaw_rate + 0.01);
+        for k in 0..300 {
+            i.update(k * 10_000_000, vx, ay, yaw_rate);
+        }
+        assert!((i.sum - 0.01).abs() < 1e-9, "{}", i.sum);
+        i.update(300 * 10_000_000 + 2_000_000_000, vx, ay, yaw_rate);
+        assert_eq!(i.sum, 0.0);
     }
 }

@@ -457,8 +457,8 @@ mod tests {
         }
         assert!((out.beta_deg - beta.to_degrees()).abs() < 0.02, "{out:?}");
         assert!(!out.lost_grip);
-        // The ay bias plus vx times the yaw-rate bias carries the whole 0.15 m/s².
-        let seen = f.x[B_AY] - vx * f.x[B_GAMMA];
+        // The ay bias and gain, and vx times the yaw-rate bias, carry the 0.15 m/s².
+        let seen = f.x[B_AY] + f.x[K_AY] * k.ay - vx * f.x[B_GAMMA];
         assert!((seen - 0.15).abs() < 0.01, "{seen}");
     }
 
@@ -495,8 +495,8 @@ mod tests {
             last = Some(o);
         }
         let first = first_lost.expect("the spin is flagged");
-        // 3° at about 40 °/s: within 0.1 s.
-        assert!(first - 300 <= 10, "flagged after {} ticks", first - 300);
+        // 4° (lost_grip_deg) at about 40 °/s: within 0.13 s.
+        assert!(first - 300 <= 13, "flagged after {} ticks", first - 300);
         let o = last.unwrap();
         assert!(o.lost_grip);
         // 1 s at about −40 °/s from about −3°.

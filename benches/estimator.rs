@@ -1,7 +1,8 @@
 //! One estimate: an IMU (reference) frame through the assembler (decode, counter, CRC),
-//! the differentiators, normalisation and the shipped 5-member 11-18-1 ensemble, plus
-//! the SIDESLIP frame encode. Target: at most 2 µs. And the daemon's
-//! pipeline over a whole log, in frames/s.
+//! the differentiators, normalisation, the shipped 5-member 13-18-1 ensemble and the
+//! fused estimate's filter (prediction, loss-of-grip check and the network's
+//! measurement: the other inputs are fresh), plus the SIDESLIP frame encode. Target: at
+//! most 2 µs. And the daemon's pipeline over a whole log, in frames/s.
 
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use sideslip::can::{Database, Frame, Timestamp};
@@ -38,15 +39,28 @@ fn bench(c: &mut Criterion) {
     let mut base = last;
     let mut g = c.benchmark_group("estimator");
     g.bench_function(
-        "one estimate: IMU frame -> beta, sigma, status -> SIDESLIP frame",
+        "one fused estimate: IMU frame -> network, filter -> SIDESLIP frame",
         |b| {
             let imu = period.iter().find(|(_, f)| f.id().raw() == 0x130).unwrap();
-            b.iter(|| {
-                base += 10_000_000;
-                let e = p
-                    .push(Timestamp(base + imu.0), &imu.1)
-                    .expect("reference frame");
-                out.encode(&e)
+            // The period's other frames go in untimed, so every input is fresh and the
+            // filter takes the network's measurement, as on a live bus.
+            b.iter_custom(|iters| {
+                let mut timed = std::time::Duration::ZERO;
+                for _ in 0..iters {
+                    base += 10_000_000;
+                    for (dt, f) in period.iter().filter(|(_, f)| f.id().raw() != 0x130) {
+                        p.push(Timestamp(base + dt), f);
+                    }
+                    let start = std::time::Instant::now();
+                    let e = p
+                        .push(Timestamp(base + imu.0), &imu.1)
+                        .expect("reference frame");
+                    let frame = out.encode(&e);
+                    timed += start.elapsed();
+                    assert!(e.valid, "every input fresh: {e:?}");
+                    std::hint::black_box(frame);
+                }
+                timed
             })
         },
     );

@@ -61,7 +61,7 @@ fn default_reference_rate() -> f64 {
     100.0
 }
 fn default_reference_phase() -> f64 {
-    5.0
+    0.0
 }
 fn default_reference_noise() -> f64 {
     0.1
@@ -323,8 +323,9 @@ pub struct SensorSuite {
     pub wheel_radius: [f64; 4],
     /// Drawn inverter gain errors (left, right).
     pub torque_gain: [f64; 2],
-    /// Readings taken, waiting out their channel's latency: (release ns, reading).
-    in_flight: Vec<(i64, Reading)>,
+    /// Readings taken, waiting out their channel's latency: (release ns, channel order,
+    /// reading).
+    in_flight: Vec<(i64, u8, Reading)>,
     last_steer_deg: Option<f64>,
     next_any: i64,
 }
@@ -403,7 +404,7 @@ impl SensorSuite {
             .min(self.steering.next_ns)
             .min(self.inverter.next_ns)
             .min(self.reference.next_ns);
-        for (release, _) in &self.in_flight {
+        for (release, _, _) in &self.in_flight {
             self.next_any = self.next_any.min(*release);
         }
     }
@@ -422,9 +423,9 @@ impl SensorSuite {
     }
 
     /// Readings due at `t_ns`: each channel samples the truth on its schedule, and the
-    /// reading reaches the bus its latency later. Readings sampled together leave in a
-    /// fixed order (wheel, steering, reference, IMU, inverters: a reference sample due
-    /// with the IMU's is on the bus before it).
+    /// reading reaches the bus its latency later. Readings leaving together leave in a
+    /// fixed order (wheel, steering, reference, IMU, inverters: a reference sample
+    /// leaving with the IMU's is on the bus before it).
     pub fn sample(&mut self, t_ns: i64, truth: &TrueSignals, out: &mut Vec<Reading>) {
         let c = &self.config;
         let latency = [
@@ -442,7 +443,7 @@ impl SensorSuite {
                     .max(0.0);
             }
             self.in_flight
-                .push((t_ns + latency[0], Reading::WheelSpeeds(ws)));
+                .push((t_ns + latency[0], 0, Reading::WheelSpeeds(ws)));
             self.wheel.advance(t_ns);
         }
         if self.steering.due(t_ns) {
@@ -455,6 +456,7 @@ impl SensorSuite {
             self.last_steer_deg = Some(angle_deg);
             self.in_flight.push((
                 t_ns + latency[1],
+                1,
                 Reading::Steering {
                     angle_deg,
                     rate_dps,
@@ -472,6 +474,7 @@ impl SensorSuite {
             };
             self.in_flight.push((
                 t_ns + latency[2],
+                2,
                 Reading::Reference {
                     beta_deg: truth.beta.to_degrees() + n,
                 },
@@ -496,6 +499,7 @@ impl SensorSuite {
                 truth.ay * self.scale.2 + self.bias.2 + self.noise(self.config.accel_noise_mps2);
             self.in_flight.push((
                 t_ns + latency[3],
+                3,
                 Reading::Imu {
                     yaw_rate_dps,
                     ax,
@@ -511,6 +515,7 @@ impl SensorSuite {
                 let speed_rpm = truth.omega[2 + side] * 60.0 / (2.0 * std::f64::consts::PI);
                 self.in_flight.push((
                     t_ns + latency[4],
+                    4,
                     Reading::Inverter {
                         side,
                         torque_nm,
@@ -520,12 +525,14 @@ impl SensorSuite {
             }
             self.inverter.advance(t_ns);
         }
-        // Oldest first; at equal release times in the order sampled (stable sort).
-        self.in_flight.sort_by_key(|(release, _)| *release);
+        // Oldest first; at equal release times in channel order (wheel, steering,
+        // reference, IMU, inverters), readings of one channel in the order sampled.
+        self.in_flight
+            .sort_by_key(|(release, order, _)| (*release, *order));
         let ready = self
             .in_flight
-            .partition_point(|(release, _)| *release <= t_ns);
-        out.extend(self.in_flight.drain(..ready).map(|(_, r)| r));
+            .partition_point(|(release, _, _)| *release <= t_ns);
+        out.extend(self.in_flight.drain(..ready).map(|(_, _, r)| r));
         self.update_next_any();
     }
 }

@@ -120,7 +120,8 @@ fn simulator_frames_decode_as_cantools_does() {
             log.to_str().unwrap(),
         ]);
         eprintln!("{text}");
-        assert!(text.contains("3001 frames agree, 0 mismatches"), "{text}");
+        // 6 s at 500 frames/s from t = 0, less the 4 still in flight (latency) at the end.
+        assert!(text.contains("2997 frames agree, 0 mismatches"), "{text}");
     }
 }
 
@@ -144,7 +145,7 @@ fn simulator_counters_and_crcs_check_out_in_python() {
     ]);
     eprintln!("{text}");
     assert!(
-        text.contains("1501 frames: all CRCs and counters correct"),
+        text.contains("1497 frames: all CRCs and counters correct"),
         "{text}"
     );
 }

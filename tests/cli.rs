@@ -61,11 +61,12 @@ fn simulates_to_log_and_truth_csv() {
     let text = std::fs::read_to_string(&log).unwrap();
     assert_eq!(
         text.lines().count(),
-        1001,
-        "5 messages at 100 Hz for 2 s, plus t = 2 s"
+        997,
+        "5 messages at 100 Hz for 2 s, plus t = 2 s, less the 4 still in flight (latency) at the end"
     );
+    // The first frame: the wheel speeds sampled at t = 0, on the bus 10 ms later.
     assert!(
-        text.starts_with("(1700000000.000000) vcan0 0A0#"),
+        text.starts_with("(1700000000.010000) vcan0 0A0#"),
         "{}",
         &text[..60]
     );
@@ -415,7 +416,8 @@ fn sideslipd_check_config_exits_0_or_78_listing_every_problem() {
         &text
             .replace("models/default.json", "models/nope.json")
             .replace("IMU.YAW_RATE", "IMU.YAW")
-            .replace("timeout_ms = 50.0 }  # km/h", "timeout_ms = -1.0 }  # km/h"),
+            .replace("timeout_ms = 50.0 }  # km/h", "timeout_ms = -1.0 }  # km/h")
+            .replace("lost_grip_deg = 4.0", "lost_grip_deg = -4.0"),
     );
     // --check-config and a start refuse it alike, with every problem and EX_CONFIG.
     for args in [["--check-config", &bad], ["--config", &bad]] {
@@ -426,6 +428,7 @@ fn sideslipd_check_config_exits_0_or_78_listing_every_problem() {
             "/models/nope.json: No such file",
             "signals.yaw_rate: message IMU has no signal YAW",
             "timeout_ms must be positive, got -1",
+            "bad.toml: fusion.lost_grip_deg: expected a finite number above 0",
         ] {
             assert!(err.contains(want), "{args:?}: no `{want}` in\n{err}");
         }

@@ -112,7 +112,7 @@ fn from_json(r: &serde_json::Value) -> Row {
 #[test]
 fn eval_paper_json_matches_the_readme_table() {
     let rows = readme_rows();
-    assert_eq!(rows.len(), 34, "the README table has 34 rows");
+    assert_eq!(rows.len(), 32, "the README table has 32 rows");
     let plots = tempfile::tempdir().unwrap();
     let o = Command::new(env!("CARGO_BIN_EXE_sideslip"))
         .args(["eval", "--paper", "--json", "--plots"])

@@ -78,7 +78,8 @@ fn canplayer_replays_our_log_frame_for_frame() {
     let (out, _, _keep) = run_vm("canplayer_roundtrip");
     let sent = frames(&out.join("sim.log"));
     let got = frames(&out.join("capture.log"));
-    assert_eq!(sent.len(), 1501);
+    // 3 s at 500 frames/s from t = 0, less the 4 still in flight (latency) at the end.
+    assert_eq!(sent.len(), 1497);
     assert_eq!(
         got, sent,
         "candump -L did not capture exactly what canplayer replayed"
@@ -302,15 +303,15 @@ fn daemon_estimates_live_reloads_safely_and_its_output_replays_exactly() {
         }
     }
     // 8 s single lane change + 3 s step steer, and 3 s more after the reload that moved
-    // the IMU: IMU frames at 5 ms + k·10 ms; the other messages also at t = 0 and the
-    // wheel speeds at the end instant too.
+    // the IMU: IMU frames sampled at 5 ms + k·10 ms, on the bus 5 ms later; of the other
+    // messages the last samples are still in flight (latency) when a run ends.
     assert_eq!(moved_imu, 300);
     assert_eq!(
         captured.len(),
         800 + 300 + 300,
         "one SIDESLIP frame per IMU frame, also on the IMU's new ID"
     );
-    assert_eq!(inputs, 4001 + 1501 + 1501);
+    assert_eq!(inputs, 3997 + 1497 + 1497);
     // Up to the reload the bus log replays with the shipped DBC; after it the IMU is at
     // 0x131, which the shipped DBC does not map.
     let captured = &captured[..1100];

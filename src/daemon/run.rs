@@ -253,7 +253,9 @@ impl<C: Connect> State<C> {
         }
         let keep = new.model == self.loaded.model
             && new.db == self.loaded.db
-            && new.config.signals == self.loaded.config.signals;
+            && new.config.signals == self.loaded.config.signals
+            && new.config.fusion == self.loaded.config.fusion
+            && new.config.estimate == self.loaded.config.estimate;
         let (pipeline, encoder) = new.pipeline();
         self.step
             .reconfigure(if keep { None } else { Some(pipeline) }, encoder);

@@ -368,7 +368,9 @@ impl FeatureBuilder {
 
     /// Feeds the differentiators whose channel the frame at `t_ns` updated.
     pub fn on_frame(&mut self, t_ns: i64, accepted: &Accepted, a: &Assembler) {
-        if accepted.updated == 0 {
+        // Only frames an input depends on start the time base: a frame of another
+        // message (a reference sensor's) must not change the features' rounding.
+        if accepted.updated & self.all_sources() == 0 {
             return;
         }
         let epoch = *self.epoch_ns.get_or_insert(t_ns);

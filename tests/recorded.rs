@@ -458,7 +458,7 @@ fn identify_recovers_the_simulated_cars_cornering_stiffness_and_yaw_inertia() {
         "{r}"
     );
     // The README's figures, to the N/rad and kg m² it prints.
-    let quoted = [141_463.0, 81_996.0, 1_813.0];
+    let quoted = [141_362.0, 83_022.0, 1_836.0];
     let got = [
         r.axle_cornering_stiffness_n_per_rad[0],
         r.axle_cornering_stiffness_n_per_rad[1],

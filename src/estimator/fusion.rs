@@ -324,12 +324,13 @@ impl Fusion {
         x[BETA] += dt * beta_dot;
         x[ERR] *= phi;
         let (s2, c2) = (2.0 * (x[BETA] - dt * beta_dot)).sin_cos();
-        let mut f = M::identity();
-        f[(BETA, BETA)] = 1.0 + dt * (-ay * s2 - k.ax * c2) / k.vx;
-        f[(BETA, B_AY)] = -dt * cb * cb / k.vx;
-        f[(BETA, B_GAMMA)] = dt;
-        f[(BETA, K_AY)] = -dt * k.ay * cb * cb / k.vx;
-        f[(ERR, ERR)] = phi;
+        // F is the identity but for β's row and e's decay: F·P·Fᵀ touches only β's and
+        // e's rows and columns (O(n²) instead of two dense products).
+        let mut f_beta = V::zeros();
+        f_beta[BETA] = 1.0 + dt * (-ay * s2 - k.ax * c2) / k.vx;
+        f_beta[B_AY] = -dt * cb * cb / k.vx;
+        f_beta[B_GAMMA] = dt;
+        f_beta[K_AY] = -dt * k.ay * cb * cb / k.vx;
         let q = V::from_column_slice(&[
             c.beta_walk_deg_per_sqrt_s.to_radians().powi(2) * dt,
             // The Gauss–Markov process whose stationary deviation is the spread.
@@ -339,7 +340,18 @@ impl Fusion {
             c.ay_gain_walk_per_sqrt_s.powi(2) * dt,
             0.0,
         ]);
-        self.p = f * self.p * f.transpose() + M::from_diagonal(&q);
+        let p = &mut self.p;
+        // F·P: β's row is f_beta·P, e's row scales by φ.
+        let row = f_beta.transpose() * &*p;
+        p.set_row(BETA, &row);
+        p.row_mut(ERR).scale_mut(phi);
+        // (F·P)·Fᵀ: the same on the columns.
+        let col = &*p * f_beta;
+        p.set_column(BETA, &col);
+        p.column_mut(ERR).scale_mut(phi);
+        for i in 0..q.len() {
+            p[(i, i)] += q[i];
+        }
         beta_dot
     }
 

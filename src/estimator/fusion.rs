@@ -342,11 +342,11 @@ impl Fusion {
         ]);
         let p = &mut self.p;
         // F·P: β's row is f_beta·P, e's row scales by φ.
-        let row = f_beta.transpose() * &*p;
+        let row = f_beta.transpose() * *p;
         p.set_row(BETA, &row);
         p.row_mut(ERR).scale_mut(phi);
         // (F·P)·Fᵀ: the same on the columns.
-        let col = &*p * f_beta;
+        let col = *p * f_beta;
         p.set_column(BETA, &col);
         p.column_mut(ERR).scale_mut(phi);
         for i in 0..q.len() {

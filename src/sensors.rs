@@ -323,6 +323,8 @@ pub struct SensorSuite {
     pub wheel_radius: [f64; 4],
     /// Drawn inverter gain errors (left, right).
     pub torque_gain: [f64; 2],
+    /// Latency per channel, ns (wheel, steering, reference, IMU, inverters).
+    latency_ns: [i64; 5],
     /// Readings taken, waiting out their channel's latency: (release ns, channel order,
     /// reading).
     in_flight: Vec<(i64, u8, Reading)>,
@@ -357,6 +359,13 @@ impl SensorSuite {
             1.0 + sym(config.accel_scale_error_max),
         );
         let wheel_radius = [(); 4].map(|_| 1.0 + sym(config.wheel_radius_error_max));
+        let latency_ns = [
+            SensorConfig::latency_ns(config.wheel_speed_latency_ms),
+            SensorConfig::latency_ns(config.steering_latency_ms),
+            0,
+            SensorConfig::latency_ns(config.imu_latency_ms),
+            SensorConfig::latency_ns(config.inverter_latency_ms),
+        ];
         let mut suite = SensorSuite {
             wheel: SensorConfig::schedule(config.wheel_speed_rate_hz, config.wheel_speed_phase_ms),
             imu: SensorConfig::schedule(config.imu_rate_hz, config.imu_phase_ms),
@@ -377,6 +386,7 @@ impl SensorSuite {
             scale,
             wheel_radius,
             torque_gain,
+            latency_ns,
             in_flight: Vec::with_capacity(8),
             last_steer_deg: None,
             next_any: 0,
@@ -427,14 +437,7 @@ impl SensorSuite {
     /// fixed order (wheel, steering, reference, IMU, inverters: a reference sample
     /// leaving with the IMU's is on the bus before it).
     pub fn sample(&mut self, t_ns: i64, truth: &TrueSignals, out: &mut Vec<Reading>) {
-        let c = &self.config;
-        let latency = [
-            SensorConfig::latency_ns(c.wheel_speed_latency_ms),
-            SensorConfig::latency_ns(c.steering_latency_ms),
-            0,
-            SensorConfig::latency_ns(c.imu_latency_ms),
-            SensorConfig::latency_ns(c.inverter_latency_ms),
-        ];
+        let latency = self.latency_ns;
         if self.wheel.due(t_ns) {
             let mut ws = [0.0; 4];
             for (i, w) in ws.iter_mut().enumerate() {

@@ -197,6 +197,8 @@ pub struct FeatureBuilder {
     epoch_ns: Option<i64>,
     /// The kinematic increment, when an input needs it.
     increment: Option<Increment>,
+    /// The quantities any input depends on (bit mask), fixed at construction.
+    needed: u16,
 }
 
 /// ∫(ay/vx − γ) dt over a sliding window, updated at the IMU's frames.
@@ -266,6 +268,7 @@ impl FeatureBuilder {
             steering_ratio: map.steering_ratio,
             epoch_ns: None,
             increment: None,
+            needed: 0,
         };
         if b.inputs
             .iter()
@@ -273,6 +276,10 @@ impl FeatureBuilder {
         {
             b.increment = Some(Increment::default());
         }
+        b.needed = b
+            .inputs
+            .iter()
+            .fold(0, |m, (n, _)| m | b.sources(n.channel));
         // A derivative re-seeds after a gap longer than its signal's timeout: once the
         // signal was stale, the slope across the gap is not its derivative, and VALID
         // must wait until the differentiator has settled again.
@@ -337,9 +344,7 @@ impl FeatureBuilder {
 
     /// The quantities any input depends on.
     pub fn all_sources(&self) -> u16 {
-        self.inputs
-            .iter()
-            .fold(0, |m, (n, _)| m | self.sources(n.channel))
+        self.needed
     }
 
     /// The current value of `channel`.
@@ -370,7 +375,7 @@ impl FeatureBuilder {
     pub fn on_frame(&mut self, t_ns: i64, accepted: &Accepted, a: &Assembler) {
         // Only frames an input depends on start the time base: a frame of another
         // message (a reference sensor's) must not change the features' rounding.
-        if accepted.updated & self.all_sources() == 0 {
+        if accepted.updated & self.needed == 0 {
             return;
         }
         let epoch = *self.epoch_ns.get_or_insert(t_ns);

@@ -366,3 +366,142 @@ fn values_that_overflow_after_scaling_are_dropped_counted_and_flagged() {
     assert_eq!(c.not_finite as usize, overflowing);
     assert_eq!(flagged, overflowing);
 }
+
+/// A 10 s sine steer of `amplitude_deg` at the steering wheel, 0.5 Hz, 80 km/h, μ 1,
+/// as a maneuver CSV in `dir`.
+fn sine_steer(dir: &Path, amplitude_deg: f64) -> Scenario {
+    let csv = dir.join(format!("sine-{amplitude_deg}.csv"));
+    let mut text = String::from("t_s,steering_wheel_deg,speed_kmh\n");
+    for k in 0..=1000 {
+        let t = k as f64 * 0.01;
+        let sw = if t < 1.0 {
+            0.0
+        } else {
+            amplitude_deg * (std::f64::consts::PI * (t - 1.0)).sin()
+        };
+        text.push_str(&format!("{t},{sw},80\n"));
+    }
+    std::fs::write(&csv, text).unwrap();
+    let mut sc = Scenario::named("step-steer");
+    sc.maneuver = sideslip::sim::ManeuverSource::File(csv);
+    sc.mu = Some(1.0);
+    sc
+}
+
+/// RMSE of the rear-axle prior against the simulated β, and the RMS of β, on
+/// [`sine_steer`].
+fn prior_fit(amplitude_deg: f64) -> (f64, f64) {
+    use sideslip::estimator::prior::{Prior, PriorKind};
+    let dir = tempfile::tempdir().unwrap();
+    let sc = sine_steer(dir.path(), amplitude_deg);
+    let cfg = TrainConfig::shipped();
+    let d = sideslip::train::dataset::from_scenario(&sc, &cfg.specs(), &map(), &db(), 1).unwrap();
+    let p = Prior::for_vehicle(PriorKind::RearAxle, &VehicleParams::default_sedan());
+    let at = Prior::locate(&d.names).unwrap();
+    let n = d.len() as f64;
+    let (mut e2, mut b2) = (0.0, 0.0);
+    for i in 0..d.len() {
+        e2 += (p.of_row(d.row(i), &at) - d.targets[i]).powi(2);
+        b2 += d.targets[i].powi(2);
+    }
+    ((e2 / n).sqrt(), (b2 / n).sqrt())
+}
+
+#[test]
+fn rear_axle_prior_follows_the_simulated_car() {
+    // In the linear range the single-track relation is what the car does, through the
+    // realistic sensors (biases, latency, roll); at 85 % of μg the rear tyre saturates
+    // and the prior misses most of β: that is what the network learns.
+    let (rmse, rms) = prior_fit(20.0);
+    eprintln!("20 deg: prior RMSE {rmse:.4} of beta RMS {rms:.4}");
+    assert!(
+        rmse < 0.06 && rms > 0.45,
+        "20 deg: prior RMSE {rmse:.3} of beta RMS {rms:.3}"
+    );
+    let (rmse, rms) = prior_fit(80.0);
+    assert!(
+        rmse > 0.5 * rms,
+        "80 deg: prior RMSE {rmse:.3} of beta RMS {rms:.3}"
+    );
+}
+
+#[test]
+fn a_residual_model_publishes_the_prior_plus_the_network() {
+    use sideslip::estimator::prior::PriorKind;
+    let mut cfg = small_config();
+    cfg.residual = Some(PriorKind::RearAxle);
+    let d = simulate_dataset(&cfg, &map(), &db()).unwrap();
+    let mut model = ensemble::train(&cfg, &d, "test", |_, _, _, _| {})
+        .unwrap()
+        .model;
+    let prior = model
+        .prior
+        .clone()
+        .expect("a residual model stores its prior");
+    assert_eq!(model.output.name, "beta_residual_deg");
+    let (lo, hi) = d
+        .targets
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &y| {
+            (a.min(y), b.max(y))
+        });
+    assert_eq!((prior.beta_min_deg, prior.beta_max_deg), (lo, hi));
+    assert_eq!(
+        prior.c_rear_axle_n_per_rad,
+        2.0 * VehicleParams::default_sedan().cornering_stiffness_rear_n_per_rad
+    );
+    // Members that output a residual of zero: the pipeline's β is then the prior
+    // alone, which in the linear range is the car's β (rear_axle_prior_follows_...).
+    let zero = {
+        let o = &model.output;
+        -1.0 - 2.0 * o.min / (o.max - o.min)
+    };
+    for net in &mut model.nets {
+        let (n, h) = (net.n_in, net.n_hidden);
+        net.params[h * n + h..].fill(0.0);
+        *net.params.last_mut().unwrap() = zero;
+    }
+    // And a domain no sample leaves (the two short drives do not span the sine): the
+    // prior sees the features as they are.
+    for i in &mut model.inputs {
+        (i.min, i.max) = (-1e4, 1e4);
+    }
+    let text = model.to_json();
+    let model = Model::parse(&text, Path::new("residual.json")).expect("round trip");
+    let dir = tempfile::tempdir().unwrap();
+    let mut sc = sine_steer(dir.path(), 20.0);
+    sc.truth_rate_hz = 1000.0;
+    let mut sink = MemorySink::default();
+    sc.build().unwrap().run(&mut sink).unwrap();
+    let mut p = Pipeline::new(model, &map(), &db()).unwrap();
+    let (mut e2, mut n) = (0.0, 0usize);
+    for (t, f) in &sink.frames {
+        let Some(e) = p.push(*t, f) else { continue };
+        if !e.valid {
+            continue;
+        }
+        let ts = t.0 as f64 * 1e-9;
+        let k = sink.truth.partition_point(|r| r.log_time_s < ts - 5e-4);
+        let truth = &sink.truth[k];
+        assert!((truth.log_time_s - ts).abs() < 5e-4);
+        e2 += (e.nnli_beta_deg - truth.beta_deg).powi(2);
+        n += 1;
+    }
+    let rmse = (e2 / n as f64).sqrt();
+    assert!(n > 800, "{n} valid estimates");
+    eprintln!("prior alone through the pipeline: RMSE {rmse:.4} deg over {n}");
+    assert!(
+        rmse < 0.06,
+        "prior alone through the pipeline: RMSE {rmse:.3} deg"
+    );
+}
+
+#[test]
+fn a_residual_needs_the_inputs_of_its_prior() {
+    let mut cfg = TrainConfig::shipped();
+    cfg.residual = Some(sideslip::estimator::prior::PriorKind::RearAxle);
+    assert_eq!(cfg.check(), Ok(()));
+    cfg.inputs.retain(|n| n.to_string() != "d_yaw_rate");
+    let e = cfg.check().unwrap_err();
+    assert!(e.contains("d_yaw_rate") && e.contains("residual"), "{e}");
+}

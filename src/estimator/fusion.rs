@@ -23,7 +23,11 @@
 //! of a second while the network, outside anything it was trained on, stays near its
 //! training range. When the two changes differ by more than `lost_grip_deg`, the filter
 //! marks the estimate (LOST_GRIP, VALID clear), restarts β on the kinematic path from the
-//! window's start and follows the kinematics alone until the network agrees again.
+//! window's start and follows the kinematics alone until the network agrees again, or
+//! until the car runs straight (|ay| and |γ| small for `regain_s`): a car that neither
+//! turns nor pushes sideways has its tyres at zero slip, so β is near zero and the
+//! network, back in its domain, is the estimate again. Without that, a false alarm on a
+//! long drive left the filter on the drifting kinematics for the rest of the drive.
 
 use std::collections::VecDeque;
 
@@ -78,9 +82,13 @@ pub struct FusionConfig {
     pub lost_grip_window_s: f64,
     /// Difference of the two changes that means the grip is lost, deg.
     pub lost_grip_deg: f64,
-    /// How long the network must agree with the kinematic β before it is trusted
-    /// again, s.
+    /// How long the network must agree with the kinematic β (or the car run straight)
+    /// before it is trusted again, s.
     pub regain_s: f64,
+    /// Running straight, after a loss of grip: |ay| below this, m/s²...
+    pub straight_ay_mps2: f64,
+    /// ...and |γ| below this, deg/s.
+    pub straight_yaw_rate_dps: f64,
     /// Below this speed the kinematic relation (÷ vx) is not integrated: β is the
     /// network's, m/s.
     pub min_speed_mps: f64,
@@ -103,6 +111,8 @@ impl Default for FusionConfig {
             lost_grip_window_s: 0.5,
             lost_grip_deg: 4.0,
             regain_s: 0.5,
+            straight_ay_mps2: 1.0,
+            straight_yaw_rate_dps: 2.0,
             min_speed_mps: 3.0,
         }
     }
@@ -140,6 +150,8 @@ impl FusionConfig {
             ("ay_gain_walk_per_sqrt_s", self.ay_gain_walk_per_sqrt_s),
             ("imu_x_initial_m", self.imu_x_initial_m),
             ("regain_s", self.regain_s),
+            ("straight_ay_mps2", self.straight_ay_mps2),
+            ("straight_yaw_rate_dps", self.straight_yaw_rate_dps),
             ("min_speed_mps", self.min_speed_mps),
         ];
         for (k, v) in non_negative {
@@ -211,6 +223,8 @@ pub struct Fusion {
     kinematic: f64,
     lost: bool,
     agree_since_ns: Option<i64>,
+    /// Since when the car runs straight while the grip is lost.
+    straight_since_ns: Option<i64>,
     /// Largest |β| the network was trained on, rad.
     beta_limit: f64,
     /// γ/vx of the last tick (β_cg = β_imu − x·γ/vx), 1/m.
@@ -235,6 +249,7 @@ impl Fusion {
             kinematic: 0.0,
             lost: false,
             agree_since_ns: None,
+            straight_since_ns: None,
         }
     }
 
@@ -269,6 +284,7 @@ impl Fusion {
         self.kinematic = 0.0;
         self.lost = false;
         self.agree_since_ns = None;
+        self.straight_since_ns = None;
         self.last_t_ns = Some(t_ns);
     }
 
@@ -303,6 +319,11 @@ impl Fusion {
         }
         let beta_dot = self.predict(dt, k, self.nn_sigma(nn.sigma_deg));
         self.check_grip(t_ns, dt, beta_dot, nn);
+        if self.lost && self.runs_straight(t_ns, k) && nn.trusted {
+            // The slide is over (or never was): the network's β again, from the start.
+            self.start(t_ns, nn);
+            return self.output();
+        }
         if nn.trusted && !self.lost {
             self.correct(nn, k);
         }
@@ -355,6 +376,18 @@ impl Fusion {
         beta_dot
     }
 
+    /// True once the car has run straight for `regain_s` (see the module doc).
+    fn runs_straight(&mut self, t_ns: i64, k: &Kinematics) -> bool {
+        let straight = k.ay.abs() < self.cfg.straight_ay_mps2
+            && k.yaw_rate.abs() < self.cfg.straight_yaw_rate_dps.to_radians();
+        if !straight {
+            self.straight_since_ns = None;
+            return false;
+        }
+        let since = *self.straight_since_ns.get_or_insert(t_ns);
+        (t_ns - since) as f64 * 1e-9 >= self.cfg.regain_s
+    }
+
     fn check_grip(&mut self, t_ns: i64, dt: f64, beta_dot: f64, nn: &NetworkBeta) {
         self.kinematic += dt * beta_dot;
         let network = nn.beta_deg.to_radians();
@@ -375,6 +408,7 @@ impl Fusion {
             if (kinematic_change - network_change).abs() > self.cfg.lost_grip_deg.to_radians() {
                 self.lost = true;
                 self.agree_since_ns = None;
+                self.straight_since_ns = None;
                 // The kinematic path from before the slide takes over, with the biases
                 // of then.
                 self.x = first.x;
@@ -513,6 +547,69 @@ mod tests {
         assert!(o.lost_grip);
         // 1 s at about −40 °/s from about −3°.
         assert!(o.beta_deg < -35.0, "{o:?}");
+    }
+
+    /// A false alarm, then the kinematics drift with an ay bias the filter has not
+    /// learnt: back on the network once the car has run straight for `regain_s`, not
+    /// before.
+    #[test]
+    fn a_false_alarm_ends_when_the_car_runs_straight() {
+        let cfg = FusionConfig::default();
+        let mut f = Fusion::new(cfg.clone(), 8.0);
+        let vx = 25.0;
+        let turn = Kinematics {
+            vx,
+            ax: 0.0,
+            ay: vx * 0.2,
+            yaw_rate: 0.2,
+        };
+        for i in 0..300 {
+            assert!(!f.update(i * 10_000_000, &turn, &nn(-1.0)).lost_grip);
+        }
+        // The network jumps by 6° (a glitch it makes at the edge of its domain).
+        let mut i = 300;
+        while !f.update(i * 10_000_000, &turn, &nn(5.0)).lost_grip {
+            i += 1;
+            assert!(i < 400, "never flagged");
+        }
+        // Straight on, with the IMU reading −0.5 m/s² (bias, bank): the kinematics drift
+        // away from the network's 0 at about 1.1 °/s, so they never agree again.
+        let straight = Kinematics {
+            vx,
+            ax: 0.0,
+            ay: -0.5,
+            yaw_rate: 0.0,
+        };
+        let start = i + 1;
+        let mut regained = None;
+        for j in start..start + 300 {
+            let o = f.update(j * 10_000_000, &straight, &nn(0.0));
+            if !o.lost_grip {
+                regained = Some((j - start, o));
+                break;
+            }
+        }
+        let (ticks, o) = regained.expect("the straight run ends the loss of grip");
+        let want = (cfg.regain_s * 100.0) as i64;
+        assert!((want..=want + 1).contains(&ticks), "after {ticks} ticks");
+        assert!(o.beta_deg.abs() < 0.5, "{o:?}");
+        // A slide with ay at the friction limit does not end this way.
+        let mut f = Fusion::new(cfg, 8.0);
+        for i in 0..300 {
+            f.update(i * 10_000_000, &turn, &nn(-1.0));
+        }
+        let slide = Kinematics {
+            vx,
+            ax: 0.0,
+            ay: 3.0,
+            yaw_rate: 3.0 / vx + 30f64.to_radians(),
+        };
+        for i in 300..600 {
+            let o = f.update(i * 10_000_000, &slide, &nn(-2.0));
+            if i > 350 {
+                assert!(o.lost_grip, "tick {i}");
+            }
+        }
     }
 
     #[test]

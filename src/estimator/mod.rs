@@ -15,6 +15,7 @@ pub mod mlp;
 pub mod model_file;
 pub mod output_frame;
 pub mod pipeline;
+pub mod prior;
 pub mod signal_map;
 
 pub use fusion::FusionConfig;

@@ -8,6 +8,8 @@
 //!   out-of-domain flag is raised (and the value is clamped to that edge);
 //! - `sigma_scale`: BETA_SIGMA is this times the members' spread;
 //! - `nets`: the ensemble members (n_in, n_hidden, flat params w1, b1, w2, b2);
+//! - `prior` (optional): the physical model the network corrects; the network's output
+//!   (and `output`'s range) is then β − prior, and β = prior + the network's output;
 //! - `training`: how it was trained (seed, data, settings, per-net report);
 //! - `sha256`: hex SHA-256 of the compact JSON of everything else (keys sorted), checked
 //!   on load, so a truncated or edited file is refused rather than silently run.
@@ -19,6 +21,7 @@ use sha2::{Digest, Sha256};
 
 use super::features::InputSpec;
 use super::mlp::{MAX_HIDDEN, Mlp};
+use super::prior::Prior;
 
 /// Why training stopped.
 #[derive(Copy, Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -58,7 +61,7 @@ pub struct ModelInput {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelOutput {
-    /// Always `beta_deg`.
+    /// `beta_deg`, or `beta_residual_deg` with a prior.
     pub name: String,
     /// Smallest training target.
     pub min: f64,
@@ -125,6 +128,10 @@ pub struct Model {
     pub sigma_scale: f64,
     /// Ensemble members.
     pub nets: Vec<Mlp>,
+    /// The physical model the members correct; absent in a model of β itself (and
+    /// then absent from the file, so the hashes of such files are unchanged).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub prior: Option<Prior>,
     /// Provenance.
     pub training: TrainingRecord,
 }
@@ -307,6 +314,16 @@ impl Model {
         if self.nets.is_empty() {
             return Err("nets: empty".into());
         }
+        if let Some(p) = &self.prior {
+            p.check()?;
+            let names: Vec<_> = self.inputs.iter().map(|i| i.spec.name).collect();
+            Prior::locate(&names).map_err(|missing| {
+                format!(
+                    "prior: {:?} reads the input {missing}, which the input list lacks",
+                    p.kind
+                )
+            })?;
+        }
         for (k, net) in self.nets.iter().enumerate() {
             if net.n_in != n {
                 return Err(format!(
@@ -386,6 +403,7 @@ mod tests {
             domain_margin: 0.05,
             sigma_scale: 1.0,
             nets: vec![Mlp::random(2, 3, &mut rng), Mlp::random(2, 3, &mut rng)],
+            prior: None,
             training: TrainingRecord {
                 seed: 1,
                 data: "test".into(),
@@ -420,5 +438,16 @@ mod tests {
         bad.nets[0].n_in = 3;
         let e = Model::parse(&bad.to_json(), p).unwrap_err();
         assert!(e.to_string().contains("nets[0]: 3 inputs"), "{e}");
+        // A prior whose inputs the model lacks, or with a mass of zero.
+        let mut bad = m.clone();
+        let params = crate::vehicle::VehicleParams::default_sedan();
+        bad.prior = Some(Prior::for_vehicle(
+            super::super::prior::PriorKind::RearAxle,
+            &params,
+        ));
+        let e = Model::parse(&bad.to_json(), p).unwrap_err();
+        assert!(e.to_string().contains("reads the input vx"), "{e}");
+        bad.prior.as_mut().unwrap().mass_kg = 0.0;
+        assert!(bad.check().unwrap_err().contains("prior.mass_kg"));
     }
 }

@@ -10,6 +10,7 @@ use super::features::{Channel, FeatureBuilder, InputSpec};
 use super::fusion::{Fusion, FusionConfig, Kinematics, NetworkBeta};
 use super::mlp::MinMax;
 use super::model_file::Model;
+use super::prior::Prior;
 use super::signal_map::{MapError, QUANTITIES, SignalMap};
 
 /// STATUS bits of the SIDESLIP frame (see dbc/sideslip.dbc).
@@ -190,6 +191,10 @@ pub struct Pipeline {
     /// Per input: the values accepted as inside the training domain.
     accept: Vec<Domain>,
     normalised: Vec<f64>,
+    /// The physical model the network corrects, with the feature index of each of its
+    /// inputs, and the features as the network sees them (clamped to the domain).
+    prior: Option<(Prior, [usize; 4])>,
+    seen: Vec<f64>,
     /// The kinematic observer; None when the map lacks vx, ay or the yaw rate.
     fusion: Option<Fusion>,
     publish: Publish,
@@ -210,8 +215,19 @@ impl Pipeline {
                 hi: i.max + m * (i.max - i.min),
             })
             .collect();
+        let prior = match &model.prior {
+            None => None,
+            Some(p) => {
+                let names: Vec<_> = specs.iter().map(|s| s.name).collect();
+                let at = Prior::locate(&names)
+                    .map_err(|n| PipelineError::Inputs(format!("the prior needs {n}")))?;
+                Some((p.clone(), at))
+            }
+        };
         Ok(Pipeline {
             normalised: vec![0.0; specs.len()],
+            seen: vec![0.0; specs.len()],
+            prior,
             input_norm: MinMax {
                 min: model.inputs.iter().map(|i| i.min).collect(),
                 max: model.inputs.iter().map(|i| i.max).collect(),
@@ -235,8 +251,10 @@ impl Pipeline {
         let kinematics = self.stage.is_mapped(Quantity::Ay)
             && self.stage.is_mapped(Quantity::YawRate)
             && self.stage.builder.has_vx();
-        let out = &self.model.output;
-        let limit = out.min.abs().max(out.max.abs());
+        let limit = match &self.model.prior {
+            Some(p) => p.beta_min_deg.abs().max(p.beta_max_deg.abs()),
+            None => self.model.output.min.abs().max(self.model.output.max.abs()),
+        };
         self.fusion = kinematics.then(|| Fusion::new(cfg, limit));
         self.publish = publish;
         self
@@ -276,17 +294,19 @@ impl Pipeline {
         }
         for (k, (x, &Domain { lo, hi })) in self.stage.features.iter().zip(&self.accept).enumerate()
         {
-            self.normalised[k] = if x.is_nan() {
+            if x.is_nan() {
                 // Flagged, and the network sees the middle of the domain.
                 st |= status::OUT_OF_DOMAIN;
-                0.0
+                self.seen[k] = 0.5 * (self.input_norm.min[k] + self.input_norm.max[k]);
+                self.normalised[k] = 0.0;
             } else {
                 if !(*x >= lo && *x <= hi) {
                     // Outside the domain: flagged, and the network sees the edge.
                     st |= status::OUT_OF_DOMAIN;
                 }
-                self.input_norm.apply(k, x.clamp(lo, hi))
-            };
+                self.seen[k] = x.clamp(lo, hi);
+                self.normalised[k] = self.input_norm.apply(k, self.seen[k]);
+            }
         }
         let out = &self.model.output;
         let n = self.model.nets.len() as f64;
@@ -296,16 +316,33 @@ impl Pipeline {
             sum += y;
             sum2 += y * y;
         }
-        let mean = sum / n;
+        let residual = sum / n;
         let sigma = if n > 1.0 {
-            self.model.sigma_scale * ((sum2 - n * mean * mean) / (n - 1.0)).max(0.0).sqrt()
+            self.model.sigma_scale
+                * ((sum2 - n * residual * residual) / (n - 1.0))
+                    .max(0.0)
+                    .sqrt()
         } else {
             0.0
         };
-        let m = self.model.domain_margin * (out.max - out.min);
-        if !(mean >= out.min - m && mean <= out.max + m) {
+        let saturated = |y: f64, lo: f64, hi: f64| {
+            let m = self.model.domain_margin * (hi - lo);
+            !(y >= lo - m && y <= hi + m)
+        };
+        if saturated(residual, out.min, out.max) {
             st |= status::SATURATED;
         }
+        // The network's output is β itself, or its correction of the prior.
+        let mean = match &self.prior {
+            None => residual,
+            Some((p, at)) => {
+                let beta = residual + p.of_row(&self.seen, at);
+                if saturated(beta, p.beta_min_deg, p.beta_max_deg) {
+                    st |= status::SATURATED;
+                }
+                beta
+            }
+        };
         let (fused_beta_deg, fused_sigma_deg) = match &mut self.fusion {
             None => (mean, sigma),
             Some(f) => {

@@ -274,17 +274,27 @@ pub fn ablation(
         cfg.lm.max_epochs = e;
     }
     // The measured inputs are the config's value inputs; the candidates their derivatives.
-    let start: Vec<InputName> = cfg
+    let mut start: Vec<InputName> = cfg
         .inputs
         .iter()
         .copied()
         .filter(|n| !n.derivative)
         .collect();
-    cfg.inputs = start
-        .iter()
-        .copied()
-        .chain(start.iter().map(|n| InputName::rate(n.channel)))
-        .collect();
+    // A residual's prior reads its inputs in every trial, derivatives too.
+    if cfg.residual.is_some() {
+        for n in crate::estimator::prior::PRIOR_INPUTS {
+            if !start.contains(&n) {
+                start.push(n);
+            }
+        }
+    }
+    cfg.inputs = start.clone();
+    for n in &start {
+        let d = InputName::rate(n.channel);
+        if !cfg.inputs.contains(&d) {
+            cfg.inputs.push(d);
+        }
+    }
     let (all, _) = training_data(&cfg)?;
     ablation::forward_selection(&cfg, &start, &all, rounds, on_round)?;
     Ok(all.len())

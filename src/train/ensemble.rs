@@ -21,8 +21,9 @@ use crate::estimator::mlp::{MAX_HIDDEN, MinMax, Mlp};
 use crate::estimator::model_file::{
     self, Model, ModelInput, ModelOutput, NetReport, TrainingRecord,
 };
+use crate::estimator::prior::{Prior, PriorKind};
 use crate::sim::Scenario;
-use crate::vehicle::TireModel;
+use crate::vehicle::{TireModel, VehicleParams};
 
 /// Consecutive samples per fold block (2 s at 100 Hz).
 pub const FOLD_BLOCK: usize = 200;
@@ -98,6 +99,10 @@ pub struct TrainConfig {
     pub differentiator_overrides: std::collections::BTreeMap<String, DifferentiatorSpec>,
     /// Out-of-domain margin (fraction of each input's span).
     pub domain_margin: f64,
+    /// Train the members on the residual of this physical model (its parameters from
+    /// the `vehicle` file); absent: on β itself.
+    #[serde(default)]
+    pub residual: Option<PriorKind>,
     /// Levenberg–Marquardt settings.
     pub lm: LmConfig,
     /// Training data.
@@ -171,6 +176,13 @@ impl TrainConfig {
                 }
             }
         }
+        if let Some(kind) = self.residual {
+            Prior::locate(&self.inputs).map_err(|missing| {
+                format!(
+                    "residual = {kind:?}: the prior reads the input {missing}; add it to inputs"
+                )
+            })?;
+        }
         if !(self.domain_margin >= 0.0 && self.domain_margin.is_finite()) {
             return Err(format!(
                 "domain_margin = {}: expected >= 0",
@@ -215,6 +227,20 @@ impl TrainConfig {
                 }),
             })
             .collect()
+    }
+}
+
+impl TrainConfig {
+    /// The physical model of `residual`, with the parameters of the `vehicle` file.
+    pub fn prior(&self) -> anyhow::Result<Option<Prior>> {
+        let Some(kind) = self.residual else {
+            return Ok(None);
+        };
+        let params = match &self.vehicle {
+            Some(v) => VehicleParams::load(v)?,
+            None => VehicleParams::default_sedan(),
+        };
+        Ok(Some(Prior::for_vehicle(kind, &params)))
     }
 }
 
@@ -287,8 +313,26 @@ pub fn train(
         );
     }
     let norm = MinMax::fit((0..data.len()).map(|i| data.row(i)));
-    let (ymin, ymax) = data
-        .targets
+    // The members' target: β, or what the prior misses of it.
+    let mut prior = cfg.prior()?;
+    let targets: Vec<f64> = match &mut prior {
+        None => data.targets.clone(),
+        Some(p) => {
+            let at =
+                Prior::locate(&data.names).map_err(|n| anyhow::anyhow!("the prior needs {n}"))?;
+            let (lo, hi) = data
+                .targets
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &y| {
+                    (a.min(y), b.max(y))
+                });
+            (p.beta_min_deg, p.beta_max_deg) = (lo, hi);
+            (0..data.len())
+                .map(|i| data.targets[i] - p.of_row(data.row(i), &at))
+                .collect()
+        }
+    };
+    let (ymin, ymax) = targets
         .iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &y| {
             (a.min(y), b.max(y))
@@ -307,7 +351,7 @@ pub fn train(
                 .map(|(c, v)| norm.apply(c, *v)),
         );
     }
-    let y: Vec<f64> = data.targets.iter().map(|v| out.apply(0, *v)).collect();
+    let y: Vec<f64> = targets.iter().map(|v| out.apply(0, *v)).collect();
     // Fold of each block.
     let blocks = data.len().div_ceil(FOLD_BLOCK);
     let mut order: Vec<usize> = (0..blocks).collect();
@@ -354,7 +398,7 @@ pub fn train(
         nets.push(net);
         reports.push(report);
     }
-    let sigma_scale = calibrate_sigma(&nets, &x, n_in, &data.targets, &fold, &out);
+    let sigma_scale = calibrate_sigma(&nets, &x, n_in, &targets, &fold, &out);
     let inputs = cfg
         .specs()
         .into_iter()
@@ -369,18 +413,30 @@ pub fn train(
         format: model_file::FORMAT.into(),
         version: model_file::VERSION,
         description: format!(
-            "NNLI sideslip estimator: {} x {}-{}-1 tanh/linear ensemble trained by Levenberg-Marquardt",
-            cfg.nets, n_in, cfg.hidden
+            "NNLI sideslip estimator: {} x {}-{}-1 tanh/linear ensemble trained by Levenberg-Marquardt{}",
+            cfg.nets,
+            n_in,
+            cfg.hidden,
+            match cfg.residual {
+                Some(k) => format!(" on the residual of the {k:?} prior"),
+                None => String::new(),
+            }
         ),
         inputs,
         output: ModelOutput {
-            name: "beta_deg".into(),
+            name: if cfg.residual.is_some() {
+                "beta_residual_deg"
+            } else {
+                "beta_deg"
+            }
+            .into(),
             min: ymin,
             max: ymax,
         },
         domain_margin: cfg.domain_margin,
         sigma_scale,
         nets,
+        prior,
         training: TrainingRecord {
             seed: cfg.seed,
             data: data_description.to_owned(),

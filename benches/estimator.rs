@@ -1,5 +1,6 @@
 //! One estimate: an IMU (reference) frame through the assembler (decode, counter, CRC),
-//! the differentiators, normalisation, the shipped 5-member 13-18-1 ensemble and the
+//! the differentiators, normalisation, the shipped 5-member 13-18-1 ensemble with its
+//! rear-axle prior and the
 //! fused estimate's filter (prediction, loss-of-grip check and the network's
 //! measurement: the other inputs are fresh), plus the SIDESLIP frame encode. Target: at
 //! most 2 µs. And the daemon's pipeline over a whole log, in frames/s.

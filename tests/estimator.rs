@@ -95,6 +95,11 @@ fn shipped_model_matches_the_shipped_config() {
     assert_eq!(m.inputs.len(), 13);
     assert_eq!(m.nets.len(), cfg.nets);
     assert!(m.nets.iter().all(|n| n.n_hidden == 18));
+    assert_eq!(m.prior.as_ref().map(|p| p.kind), cfg.residual);
+    assert!(
+        cfg.residual.is_some(),
+        "README: the shipped model is trained on the residual"
+    );
 }
 
 fn frames(maneuver: &str, seconds: f64) -> Vec<(i64, Frame)> {

@@ -124,6 +124,7 @@ fn replayed(s: &Setup, input: &[(i64, Frame)]) -> Vec<Frame> {
         &db,
         "SIDESLIP",
         Vec::new(),
+        sideslip::can::log_file::LogFormat::Candump,
     )
     .unwrap();
     let frames: Vec<Frame> = LogReader::new(&out[..], "out.log")

@@ -1,7 +1,7 @@
 //! `sideslip`: offline tools of the sideslip soft sensor. Arguments in, the library's
 //! tools run, their reports printed, errors mapped to an exit code.
 
-use std::io::{BufReader, BufWriter, Write};
+use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -10,6 +10,7 @@ use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use sideslip::can::bus::SocketCanBus;
 use sideslip::can::candump::LogReader;
+use sideslip::can::log_file::{LogFileReader, LogFormat};
 use sideslip::can::{CanId, Database};
 use sideslip::car::Car;
 use sideslip::estimator::Model;
@@ -32,9 +33,12 @@ struct Args {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// Capture frames from a SocketCAN interface to a candump log (stdout), surviving the
-    /// interface going down or being re-created.
+    /// Capture frames from a SocketCAN interface to a candump or ASC log (stdout),
+    /// surviving the interface going down or being re-created.
     Capture {
+        /// Output format: candump or asc.
+        #[arg(long, default_value = "candump", value_parser = parse_log_format)]
+        format: LogFormat,
         /// Interface, e.g. vcan0.
         #[arg(long)]
         interface: String,
@@ -48,7 +52,15 @@ enum Command {
         #[arg(long)]
         count: Option<u64>,
     },
-    /// Decode a candump log with a DBC: one JSON object per frame on stdout.
+    /// Convert a bus log (candump or Vector ASC, recognised by content) to candump, or to
+    /// ASC when OUT ends in .asc.
+    Convert {
+        /// Input log.
+        input: PathBuf,
+        /// Output log (written whole or not at all).
+        output: PathBuf,
+    },
+    /// Decode a bus log (candump or Vector ASC) with a DBC: one JSON object per frame on stdout.
     Decode {
         /// DBC file.
         #[arg(long)]
@@ -224,6 +236,14 @@ impl DriveArgs {
     }
 }
 
+fn parse_log_format(s: &str) -> Result<LogFormat, String> {
+    match s {
+        "candump" => Ok(LogFormat::Candump),
+        "asc" => Ok(LogFormat::Asc),
+        _ => Err(format!("`{s}`: expected candump or asc")),
+    }
+}
+
 fn parse_id(s: &str) -> Result<CanId, String> {
     let v = u32::from_str_radix(s, 16).map_err(|_| format!("`{s}` is not a hex CAN identifier"))?;
     match s.len() {
@@ -332,16 +352,17 @@ fn run(args: Args) -> anyhow::Result<()> {
             let m = Model::load(model.as_deref().unwrap_or(&car.profile.model))?;
             let (db, output) = (&car.db, &car.profile.output_message);
             let pipeline = car.profile.pipeline(m, db)?;
-            let reader = LogReader::open(&log)?;
+            let reader = LogFileReader::open(&log)?;
             let stats = if out.as_os_str() == "-" {
                 let stdout = std::io::stdout();
                 let w = BufWriter::with_capacity(1 << 16, stdout.lock());
-                let (stats, mut w) = replay(reader, pipeline, db, output, w)?;
+                let (stats, mut w) = replay(reader, pipeline, db, output, w, LogFormat::Candump)?;
                 w.flush().context("cannot write standard output")?;
                 stats
             } else {
                 let file = AtomicFile::create(&out)?;
-                let (stats, _) = replay(reader, pipeline, db, output, file.writer()?)?;
+                let format = LogFormat::for_output(&out);
+                let (stats, _) = replay(reader, pipeline, db, output, file.writer()?, format)?;
                 file.commit()?;
                 stats
             };
@@ -398,7 +419,16 @@ wrote {}",
             })?;
             eprintln!("{samples} samples; one member per candidate, fold 0 validation");
         }
+        Command::Convert { input, output } => {
+            let n = sideslip::tools::convert::convert(&input, &output)?;
+            eprintln!(
+                "{n} frames from {} to {}",
+                input.display(),
+                output.display()
+            );
+        }
         Command::Capture {
+            format,
             interface,
             ids,
             duration,
@@ -416,6 +446,7 @@ wrote {}",
                     duration.map(std::time::Duration::from_secs_f64),
                     count,
                     out,
+                    format,
                 )
                 .await
             })?;
@@ -426,20 +457,11 @@ wrote {}",
             let stdout = std::io::stdout();
             let mut out = BufWriter::with_capacity(1 << 16, stdout.lock());
             let stats = match log.as_deref() {
-                None => decode_log(&db, std::io::stdin().lock(), "-", &mut out)?,
+                None => decode_log(&db, LogReader::new(std::io::stdin().lock(), "-"), &mut out)?,
                 Some(p) if p.as_os_str() == "-" => {
-                    decode_log(&db, std::io::stdin().lock(), "-", &mut out)?
+                    decode_log(&db, LogReader::new(std::io::stdin().lock(), "-"), &mut out)?
                 }
-                Some(p) => {
-                    let f = std::fs::File::open(p)
-                        .with_context(|| format!("{}: cannot open log", p.display()))?;
-                    decode_log(
-                        &db,
-                        BufReader::with_capacity(1 << 16, f),
-                        &p.display().to_string(),
-                        &mut out,
-                    )?
-                }
+                Some(p) => decode_log(&db, LogFileReader::open(p)?, &mut out)?,
             };
             out.flush().context("cannot write output")?;
             eprintln!("{}", stats.summary(&dbc));

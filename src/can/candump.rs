@@ -254,6 +254,16 @@ pub enum LogError {
         /// What is wrong.
         source: LineError,
     },
+    /// A malformed record of another log format (ASC, BLF).
+    #[error("{path}: {at}: {what}")]
+    Record {
+        /// File.
+        path: PathBuf,
+        /// Where: `line N`, `byte N`.
+        at: String,
+        /// What is wrong.
+        what: String,
+    },
 }
 
 /// Streams frames from a candump log.

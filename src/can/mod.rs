@@ -5,12 +5,14 @@
 //! message (identifier) holds signals, each a bit field with a byte order, signedness,
 //! scale and offset. Everything above this layer speaks in decoded physical values.
 
+pub mod asc;
 pub mod bits;
 pub mod bus;
 pub mod candump;
 pub mod dbc;
 pub mod e2e;
 pub mod frame;
+pub mod log_file;
 pub mod stamp_clock;
 
 pub use dbc::{Database, DbcError, Message, Signal};

@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use anyhow::bail;
 use serde::Deserialize;
 
-use crate::can::candump::LogReader;
+use crate::can::log_file::LogFileReader;
 use crate::can::{Frame, Timestamp};
 use crate::estimator::features::Channel;
 use crate::estimator::pipeline::{Estimate, Tick};
@@ -237,7 +237,7 @@ pub fn walk<F: Feed>(
     };
     match file {
         DriveFile::Log(p) => {
-            let mut r = LogReader::open(p)?;
+            let mut r = LogFileReader::open(p)?;
             while let Some(tf) = r.next_frame()? {
                 if t0.get().is_none() {
                     t0.set(Some(tf.timestamp.0));

@@ -1,4 +1,4 @@
-//! A [`SimSink`] that writes a candump log and a truth CSV.
+//! A [`SimSink`] that writes a bus log (candump, or ASC for `.asc`) and a truth CSV.
 
 use std::fs::File;
 use std::io::BufWriter;
@@ -6,14 +6,14 @@ use std::io::BufWriter;
 use anyhow::Context;
 
 use super::{SimSink, TruthRow};
-use crate::can::candump::LogWriter;
 use crate::can::frame::{Frame, Timestamp};
+use crate::can::log_file::{LogFileWriter, LogFormat};
 use crate::output::{AtomicFile, flush};
 
 /// Writes frames to a candump log and truth rows to CSV; either may be absent.
 pub struct FileSink {
     interface: String,
-    log: Option<(AtomicFile, LogWriter<BufWriter<File>>)>,
+    log: Option<(AtomicFile, LogFileWriter<BufWriter<File>>)>,
     truth: Option<(AtomicFile, csv::Writer<BufWriter<File>>)>,
     /// Frames written.
     pub frames: u64,
@@ -31,7 +31,7 @@ impl FileSink {
         let log = match log {
             Some(p) => {
                 let f = AtomicFile::create(p)?;
-                let w = LogWriter::new(f.writer()?);
+                let w = LogFileWriter::new(LogFormat::for_output(p), f.writer()?)?;
                 Some((f, w))
             }
             None => None,

@@ -6,7 +6,7 @@ use std::io::Write;
 use std::time::Duration;
 
 use crate::can::bus::{Bus, BusEvent};
-use crate::can::candump::LogWriter;
+use crate::can::log_file::{LogFileWriter, LogFormat};
 
 /// What a capture saw.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -22,16 +22,17 @@ pub struct CaptureStats {
 }
 
 /// Captures from `bus` for `duration`, until the count `max_frames` is reached, until
-/// the bus ends, or until SIGINT/SIGTERM, writing candump lines to `out`.
+/// the bus ends, or until SIGINT/SIGTERM, writing a log of `format` to `out`.
 pub async fn capture(
     mut bus: impl Bus,
     duration: Option<Duration>,
     max_frames: Option<u64>,
     out: impl Write,
+    format: LogFormat,
 ) -> anyhow::Result<CaptureStats> {
     let name = bus.name().to_owned();
     let interface = name.as_str();
-    let mut log = LogWriter::new(out);
+    let mut log = LogFileWriter::new(format, out)?;
     let mut stats = CaptureStats {
         interface: name.clone(),
         ..CaptureStats::default()

@@ -1,10 +1,11 @@
 //! `sideslip decode`: a candump log decoded with a DBC, one JSON object per frame.
 
-use std::io::{BufRead, Write};
+use std::io::Write;
 
-use crate::can::candump::{LogError, LogReader};
+use crate::can::candump::LogError;
 use crate::can::dbc::{Database, Raw};
 use crate::can::frame::{FrameKind, Timestamp};
+use crate::can::log_file::FrameSource;
 
 /// What a decode run saw.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -58,17 +59,15 @@ fn write_value(
     }
 }
 
-/// Decodes every frame of `input` (a candump log named `name` in errors) and writes
+/// Decodes every frame of `reader` (a bus log) and writes
 /// `{"t":…,"id":…,"name":…,"signals":{…}}` lines to `out`; value-table texts of the
 /// frame's signals, where defined, go in `"labels"`.
 pub fn decode_log(
     db: &Database,
-    input: impl BufRead,
-    name: &str,
+    mut reader: impl FrameSource,
     out: &mut impl Write,
 ) -> Result<DecodeStats, DecodeError> {
     let mut stats = DecodeStats::default();
-    let mut reader = LogReader::new(input, name);
     let mut labels: Vec<(usize, String)> = Vec::new();
     while let Some(tf) = reader.next_frame()? {
         let frame = &tf.frame;

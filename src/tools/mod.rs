@@ -2,6 +2,7 @@
 //! report (printable), so the binary only parses arguments and maps errors.
 
 pub mod capture;
+pub mod convert;
 pub mod decode;
 pub mod eval;
 pub mod identify;

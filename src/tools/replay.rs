@@ -1,15 +1,15 @@
-//! `sideslip replay`: the daemon's frame step over a candump log (a [`LogBus`]): every
+//! `sideslip replay`: the daemon's frame step over a bus log (a [`LogBus`]): every
 //! output frame it would have sent, stamped with its reference frame's timestamp and
-//! interface, as a candump log. The same step as the daemon, so the output is what the
+//! interface, as a candump or ASC log. The same step as the daemon, so the output is what the
 //! daemon publishes for the same input frames, byte for byte.
 
-use std::io::{BufRead, Write};
+use std::io::Write;
 use std::time::Instant;
 
 use crate::can::Database;
 use crate::can::bus::log::LogBus;
 use crate::can::bus::{Bus, BusEvent};
-use crate::can::candump::LogReader;
+use crate::can::log_file::{FrameSource, LogFormat};
 use crate::estimator::Pipeline;
 use crate::estimator::frame_step::FrameStep;
 use crate::estimator::output_frame::OutputEncoder;
@@ -27,18 +27,19 @@ pub struct ReplayStats {
     pub inputs: crate::estimator::assembler::InputCounts,
 }
 
-/// Replays the log `reader` through `pipeline` into `out` (candump format), encoding
-/// message `output` of `db`.
-pub fn replay<R: BufRead, W: Write>(
-    reader: LogReader<R>,
+/// Replays the log `reader` through `pipeline` into `out` (a log of `format`),
+/// encoding message `output` of `db`.
+pub fn replay<R: FrameSource, W: Write>(
+    reader: R,
     pipeline: Pipeline,
     db: &Database,
     output: &str,
     out: W,
+    format: LogFormat,
 ) -> anyhow::Result<(ReplayStats, W)> {
     let encoder = OutputEncoder::new(db, output)?;
     let mut step = FrameStep::new(pipeline, encoder);
-    let mut bus = LogBus::new(reader, out);
+    let mut bus = LogBus::with_format(reader, out, format)?;
     let mut stats = ReplayStats::default();
     let now = Instant::now(); // unused for recorded stamps
     loop {

@@ -1,20 +1,21 @@
-//! A candump log as a bus: frames come from the log, as fast as they are taken, with
+//! A bus log (candump or ASC, [`crate::can::log_file`]) as a bus: frames come from the log, as fast as they are taken, with
 //! their recorded stamps; frames sent go to an output log, stamped with the time and
 //! interface of the last frame read (the instant they were computed for). So the daemon's
 //! loop runs over a recorded drive exactly as it would have run live.
 //!
 //! Reading is synchronous: fine for replays and tests, which have nothing else to do.
 
-use std::io::{BufRead, Write};
+use std::io::Write;
 
 use super::{Bus, BusEvent, SendError, Stamps};
-use crate::can::candump::{LogError, LogReader, LogWriter};
+use crate::can::candump::LogError;
 use crate::can::frame::{Frame, Timestamp};
+use crate::can::log_file::{FrameSource, LogFileWriter, LogFormat};
 
 /// A log in, a log out.
 pub struct LogBus<R, W: Write> {
-    reader: LogReader<R>,
-    writer: LogWriter<W>,
+    reader: R,
+    writer: LogFileWriter<W>,
     name: String,
     last: Option<(Timestamp, String)>,
     error: Option<LogError>,
@@ -23,18 +24,23 @@ pub struct LogBus<R, W: Write> {
     pub frames_read: u64,
 }
 
-impl<R: BufRead, W: Write> LogBus<R, W> {
-    /// Reads `reader`, writes to `out`.
-    pub fn new(reader: LogReader<R>, out: W) -> Self {
-        LogBus {
+impl<R: FrameSource, W: Write> LogBus<R, W> {
+    /// Reads `reader`, writes a candump log to `out`.
+    pub fn new(reader: R, out: W) -> Self {
+        Self::with_format(reader, out, LogFormat::Candump).expect("candump is written")
+    }
+
+    /// Reads `reader`, writes a log of `format` to `out`.
+    pub fn with_format(reader: R, out: W, format: LogFormat) -> std::io::Result<Self> {
+        Ok(LogBus {
             reader,
-            writer: LogWriter::new(out),
+            writer: LogFileWriter::new(format, out)?,
             name: "log".into(),
             last: None,
             error: None,
             write_error: None,
             frames_read: 0,
-        }
+        })
     }
 
     /// Flushes the output; the first read or write error, if any, ended the log early.
@@ -49,7 +55,7 @@ impl<R: BufRead, W: Write> LogBus<R, W> {
     }
 }
 
-impl<R: BufRead, W: Write> Bus for LogBus<R, W> {
+impl<R: FrameSource, W: Write> Bus for LogBus<R, W> {
     fn name(&self) -> &str {
         self.last.as_ref().map_or(&self.name, |(_, i)| i)
     }
@@ -67,7 +73,7 @@ impl<R: BufRead, W: Write> Bus for LogBus<R, W> {
     }
 }
 
-impl<R: BufRead, W: Write> LogBus<R, W> {
+impl<R: FrameSource, W: Write> LogBus<R, W> {
     /// The next frame of the log ([`Bus::recv`] without the future: a log never waits).
     pub fn next_event(&mut self) -> BusEvent {
         if self.error.is_some() || self.write_error.is_some() {

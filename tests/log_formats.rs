@@ -1,0 +1,282 @@
+//! Bus log formats checked against python-can (installed by tests/setup.sh): Vector ASC
+//! written by python-can from our candump logs is read by us frame for frame, ours is
+//! read by python-can frame for frame, and candump → ASC → candump is lossless. Without
+//! python-can these tests fail; they do not skip.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use sideslip::can::candump::{LogReader, LogWriter};
+use sideslip::can::log_file::LogFileReader;
+use sideslip::can::{CanId, Frame, FrameKind, TimedFrame, Timestamp};
+use sideslip::sim::{MemorySink, Scenario};
+
+fn python(args: &[&std::ffi::OsStr]) -> String {
+    let o = Command::new("python3")
+        .arg("tests/log_formats/pycan.py")
+        .args(args)
+        .env("TZ", "UTC")
+        .output()
+        .expect("python3 runs");
+    assert!(
+        o.status.success(),
+        "pycan.py {args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8(o.stdout).unwrap()
+}
+
+fn sideslip(args: &[&std::ffi::OsStr]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_sideslip"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+/// 2 s of the simulator's frames on vcan0 and, on can1, every kind of frame a log holds
+/// (extended IDs, remote frames, CAN FD with and without BRS/ESI, empty payloads, a raw
+/// DLC), the first on a whole millisecond (an ASC date has milliseconds), all on whole
+/// microseconds (candump's resolution).
+fn frames(with_error_frames: bool) -> Vec<TimedFrame> {
+    let mut sc = Scenario::named("step-steer");
+    sc.duration_s = Some(2.0);
+    let mut sink = MemorySink::default();
+    sc.build().unwrap().run(&mut sink).unwrap();
+    // python-can writes the date's milliseconds without leading zeros (`.10` for 10 ms,
+    // which it and we read as 100 ms): the first frame is at .123 s.
+    let shift = sink.frames[0].0.0.rem_euclid(1_000_000_000) - 123_000_000;
+    let mut out: Vec<TimedFrame> = sink
+        .frames
+        .iter()
+        .map(|(t, f)| TimedFrame {
+            timestamp: Timestamp(t.0 - shift),
+            interface: "vcan0".into(),
+            frame: *f,
+        })
+        .collect();
+    let t0 = out[0].timestamp.0;
+    let std = |i| CanId::standard(i).unwrap();
+    let ext = |i| CanId::extended(i).unwrap();
+    let mut extra = vec![
+        Frame::new(ext(0x18FE_F100), &[1, 2, 3, 4, 5, 6, 7, 8]).unwrap(),
+        Frame::new(std(0x7FF), &[]).unwrap(),
+        Frame::new_remote(std(0x7DF), 8).unwrap(),
+        Frame::new_remote(ext(0x1234), 0).unwrap(),
+        Frame::new_fd(std(0x1A0), 0, &[0xAA; 64]).unwrap(),
+        Frame::new_fd(ext(0x1_0000), 1, &[7; 12]).unwrap(),
+        Frame::new_fd(std(0x100), 3, &[1, 2, 3]).unwrap(),
+        Frame::new_fd(std(0x101), 1, &[]).unwrap(),
+    ];
+    if with_error_frames {
+        // A bus error (python-can's candump reader takes only those as error frames).
+        extra.push(Frame::new_error(0x80, &[0, 0x10, 0, 0, 0, 0, 0, 0]).unwrap());
+    }
+    for (k, f) in extra.into_iter().enumerate() {
+        out.push(TimedFrame {
+            timestamp: Timestamp(t0 + 123_457_000 + k as i64 * 1_001_000),
+            interface: "can1".into(),
+            frame: f,
+        });
+    }
+    out.sort_by_key(|f| f.timestamp.0);
+    out
+}
+
+fn write_candump(path: &Path, frames: &[TimedFrame]) {
+    let mut w = LogWriter::new(std::fs::File::create(path).unwrap());
+    for f in frames {
+        w.write(f.timestamp, &f.interface, &f.frame).unwrap();
+    }
+    w.finish().unwrap();
+}
+
+fn read_any(path: &Path) -> Vec<TimedFrame> {
+    LogFileReader::open(path)
+        .unwrap()
+        .collect::<Result<Vec<_>, _>>()
+        .unwrap()
+}
+
+/// python-can numbers `vcanN`/`canN` as channel N (ASC channel N + 1).
+fn python_channel(interface: &str) -> u64 {
+    interface
+        .trim_start_matches(|c: char| !c.is_ascii_digit())
+        .parse()
+        .unwrap()
+}
+
+#[test]
+fn asc_written_by_python_can_reads_frame_for_frame() {
+    let d = tempfile::tempdir().unwrap();
+    let (log, asc) = (d.path().join("in.log"), d.path().join("py.asc"));
+    let want = frames(true);
+    write_candump(&log, &want);
+    python(&["to-asc".as_ref(), log.as_os_str(), asc.as_os_str()]);
+    let got = read_any(&asc);
+    assert_eq!(got.len(), want.len());
+    for (g, w) in got.iter().zip(&want) {
+        assert_eq!(g.timestamp, w.timestamp, "{w:?}");
+        if w.frame.kind() == FrameKind::Error {
+            // ASC has no SocketCAN error class, and python-can's candump reader keeps no
+            // channel for an error frame (it writes it on channel 1).
+            assert_eq!(g.frame.kind(), FrameKind::Error);
+            assert_eq!(g.interface, "can0");
+        } else {
+            assert_eq!(
+                g.interface,
+                format!("can{}", python_channel(&w.interface)),
+                "{w:?}"
+            );
+            assert_eq!(g.frame, w.frame, "at {:?}", w.timestamp);
+        }
+    }
+}
+
+#[test]
+fn asc_we_write_reads_frame_for_frame_in_python_can() {
+    let d = tempfile::tempdir().unwrap();
+    let (log, asc) = (d.path().join("in.log"), d.path().join("ours.asc"));
+    let want = frames(true);
+    write_candump(&log, &want);
+    let o = sideslip(&["convert".as_ref(), log.as_os_str(), asc.as_os_str()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let lines: Vec<serde_json::Value> = python(&["dump".as_ref(), asc.as_os_str()])
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), want.len());
+    // Our channel numbers follow first appearance: vcan0 is 1 (python-can's 0).
+    for (p, w) in lines.iter().zip(&want) {
+        let f = &w.frame;
+        let at = format!("{w:?}");
+        assert_eq!(p["t_us"].as_i64().unwrap() * 1000, w.timestamp.0, "{at}");
+        assert_eq!(p["channel"], u64::from(w.interface != "vcan0"), "{at}");
+        assert_eq!(p["error"], f.kind() == FrameKind::Error, "{at}");
+        if f.kind() == FrameKind::Error {
+            continue;
+        }
+        assert_eq!(p["id"], u64::from(f.id().raw()), "{at}");
+        assert_eq!(p["ext"], f.id().is_extended(), "{at}");
+        // python-can's ASC reader takes a CAN FD frame of length 0 for a remote frame.
+        let fd_empty = f.fd_flags().is_some() && f.is_empty();
+        assert_eq!(
+            p["remote"],
+            f.kind() == FrameKind::Remote || fd_empty,
+            "{at}"
+        );
+        assert_eq!(p["fd"], f.fd_flags().is_some(), "{at}");
+        let flags = f.fd_flags().unwrap_or(0);
+        assert_eq!(p["brs"], flags & 1 != 0, "{at}");
+        assert_eq!(p["esi"], flags & 2 != 0, "{at}");
+        assert_eq!(p["dlc"], f.len() as u64, "{at}");
+        let hex: String = f.data().iter().map(|b| format!("{b:02x}")).collect();
+        assert_eq!(p["data"], hex, "{at}");
+    }
+}
+
+#[test]
+fn candump_to_asc_and_back_is_lossless() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| -> PathBuf { d.path().join(n) };
+    write_candump(&p("a.log"), &frames(false));
+    for (from, to) in [("a.log", "b.asc"), ("b.asc", "c.log")] {
+        let o = sideslip(&["convert".as_ref(), p(from).as_os_str(), p(to).as_os_str()]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let a = std::fs::read_to_string(p("a.log")).unwrap();
+    assert_eq!(std::fs::read_to_string(p("c.log")).unwrap(), a);
+    assert!(a.lines().count() > 1000);
+}
+
+#[test]
+fn replay_and_decode_read_asc_as_they_read_candump() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| -> PathBuf { d.path().join(n) };
+    let sim: Vec<TimedFrame> = frames(false)
+        .into_iter()
+        .filter(|f| f.interface == "vcan0")
+        .collect();
+    write_candump(&p("in.log"), &sim);
+    let o = sideslip(&[
+        "convert".as_ref(),
+        p("in.log").as_os_str(),
+        p("in.asc").as_os_str(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for input in ["in.log", "in.asc"] {
+        let out = p(&format!("{input}.out.log"));
+        let o = sideslip(&[
+            "replay".as_ref(),
+            "--log".as_ref(),
+            p(input).as_os_str(),
+            "--out".as_ref(),
+            out.as_os_str(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let a = std::fs::read_to_string(p("in.log.out.log")).unwrap();
+    assert_eq!(std::fs::read_to_string(p("in.asc.out.log")).unwrap(), a);
+    assert!(a.lines().count() > 150, "{} estimates", a.lines().count());
+    // replay --out x.asc writes ASC; read back, the same frames.
+    let o = sideslip(&[
+        "replay".as_ref(),
+        "--log".as_ref(),
+        p("in.asc").as_os_str(),
+        "--out".as_ref(),
+        p("out.asc").as_os_str(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let back = read_any(&p("out.asc"));
+    let want: Vec<TimedFrame> = LogReader::new(a.as_bytes(), "x")
+        .map(Result::unwrap)
+        .collect();
+    assert_eq!(back, want);
+    let decode = |input: &str| {
+        let o = sideslip(&[
+            "decode".as_ref(),
+            "--dbc".as_ref(),
+            "dbc/sideslip.dbc".as_ref(),
+            "--log".as_ref(),
+            p(input).as_os_str(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        o.stdout
+    };
+    assert_eq!(decode("in.asc"), decode("in.log"));
+}
+
+#[test]
+fn a_corrupt_asc_line_is_named_and_nothing_is_written() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| -> PathBuf { d.path().join(n) };
+    write_candump(&p("a.log"), &frames(false)[..50]);
+    let o = sideslip(&[
+        "convert".as_ref(),
+        p("a.log").as_os_str(),
+        p("b.asc").as_os_str(),
+    ]);
+    assert!(o.status.success());
+    let text = std::fs::read_to_string(p("b.asc")).unwrap();
+    // Line 30 loses its last data byte.
+    let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
+    let k = 29;
+    let cut = lines[k].rfind(' ').unwrap();
+    lines[k].truncate(cut);
+    std::fs::write(p("bad.asc"), lines.join("\n")).unwrap();
+    let before = read_any(&p("b.asc"))
+        .len()
+        .min(lines[..k].iter().filter(|l| l.contains(" Rx ")).count());
+    let o = sideslip(&[
+        "convert".as_ref(),
+        p("bad.asc").as_os_str(),
+        p("c.log").as_os_str(),
+    ]);
+    assert!(!o.status.success());
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("bad.asc: line 30: data byte"), "{e}");
+    assert!(
+        e.contains(&format!("{before} frames read before the error")),
+        "{e}"
+    );
+    assert!(!p("c.log").exists(), "a failed convert leaves no output");
+}

@@ -56,6 +56,39 @@ pub fn candump_log(data: &[u8]) {
     }
 }
 
+/// A Vector ASC log: every line either reads or is an error naming its line; a frame
+/// read is written back by our ASC writer and reads back as the same frame at the same
+/// time (to the µs, the format's resolution).
+pub fn asc_log(data: &[u8]) {
+    use crate::can::asc::{AscReader, AscWriter};
+    let reader = AscReader::new(BufReader::new(data), "fuzz.asc");
+    for r in reader {
+        let Ok(f) = r else { continue };
+        let mut w = AscWriter::new(Vec::new());
+        if w.write(f.timestamp, "can0", &f.frame).is_err() {
+            continue;
+        }
+        let text = w.finish().expect("a Vec takes the log");
+        let back: Vec<_> = AscReader::new(&text[..], "again.asc").collect();
+        assert_eq!(back.len(), 1, "{}", String::from_utf8_lossy(&text));
+        let g = back[0]
+            .as_ref()
+            .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&text)));
+        let us = |t: i64| (t + 500).div_euclid(1000);
+        assert_eq!(
+            us(g.timestamp.0),
+            us(f.timestamp.0),
+            "{}",
+            String::from_utf8_lossy(&text)
+        );
+        if f.frame.kind() == crate::can::FrameKind::Error {
+            assert_eq!(g.frame.kind(), f.frame.kind());
+        } else {
+            assert_eq!(g.frame, f.frame, "{}", String::from_utf8_lossy(&text));
+        }
+    }
+}
+
 /// DBC text: compiles or is refused; a compiled database decodes any payload of any
 /// length. A decoded value is NaN only where it may be: a float signal whose bits are
 /// NaN (0xFF bytes are), or a factor or offset that is not finite; an integer signal or

@@ -30,6 +30,11 @@ fn candump_log() {
 }
 
 #[test]
+fn asc_log() {
+    replay("asc_log", sideslip::fuzzing::asc_log);
+}
+
+#[test]
 fn dbc_decode() {
     replay("dbc_decode", sideslip::fuzzing::dbc_decode);
 }
@@ -86,4 +91,29 @@ fn daemon_config() {
 #[test]
 fn model_file() {
     replay("model_file", sideslip::fuzzing::model_file);
+}
+
+/// Every single-byte change of the ASC seeds (to a digit, a space, a newline, a letter,
+/// or removed) goes through the asc_log body without a panic: a cheap stand-in for the
+/// fuzzer on this new reader, until fuzz/run.sh has grown its corpus.
+#[test]
+fn asc_log_survives_every_one_byte_change_of_its_seeds() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/seeds/asc_log");
+    let mut n = 0;
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let seed = std::fs::read(entry.unwrap().path()).unwrap();
+        for i in 0..seed.len() {
+            for b in [b'9', b' ', b'\n', b'x', b'.', 0xFF] {
+                let mut d = seed.clone();
+                d[i] = b;
+                sideslip::fuzzing::asc_log(&d);
+                n += 1;
+            }
+            let mut d = seed.clone();
+            d.remove(i);
+            sideslip::fuzzing::asc_log(&d);
+            n += 1;
+        }
+    }
+    assert!(n >= 12_900, "{n} inputs (README: 12,915)");
 }

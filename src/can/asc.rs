@@ -48,7 +48,8 @@ const NS_PER_MS: i64 = 1_000_000;
 /// Seconds with up to 9 decimals as nanoseconds, without going through f64.
 fn parse_seconds(s: &str) -> Option<i64> {
     let (int, frac) = s.split_once('.').unwrap_or((s, ""));
-    if int.is_empty() || int.len() > 11 || frac.len() > 9 {
+    // At most 9 digits of seconds (31 years): the sum with a date stays in i64.
+    if int.is_empty() || int.len() > 9 || frac.len() > 9 {
         return None;
     }
     if !int.bytes().all(|c| c.is_ascii_digit()) || !frac.bytes().all(|c| c.is_ascii_digit()) {
@@ -71,7 +72,8 @@ fn parse_date(s: &str) -> Option<i64> {
         Some(match m {
             "Jan" => "01",
             "Feb" => "02",
-            "Mar" | "Mär" => "03",
+            // Latin-1 "Mär" (CANoe on a German Windows) reads as "M\u{FFFD}r".
+            "Mar" | "Mär" | "M\u{FFFD}r" => "03",
             "Apr" => "04",
             "May" | "Mai" => "05",
             "Jun" => "06",
@@ -134,7 +136,7 @@ pub struct AscReader<R> {
     input: R,
     path: PathBuf,
     line_no: usize,
-    buf: String,
+    buf: Vec<u8>,
     base: Base,
     relative: bool,
     /// The trigger block's start, ns since 1970.
@@ -166,7 +168,7 @@ impl<R: BufRead> AscReader<R> {
             input,
             path: path.as_ref().to_owned(),
             line_no: 0,
-            buf: String::new(),
+            buf: Vec::new(),
             base: Base::Hex,
             relative: false,
             start_ns: 0,
@@ -186,7 +188,7 @@ impl<R: BufRead> AscReader<R> {
             self.buf.clear();
             let n = self
                 .input
-                .read_line(&mut self.buf)
+                .read_until(b'\n', &mut self.buf)
                 .map_err(|source| LogError::Io {
                     path: self.path.clone(),
                     source,
@@ -195,9 +197,11 @@ impl<R: BufRead> AscReader<R> {
                 return Ok(None);
             }
             self.line_no += 1;
-            let line = std::mem::take(&mut self.buf);
-            let got = self.parse(line.trim());
-            self.buf = line;
+            // Windows tools write Latin-1 names and dates: not UTF-8, but the frames are
+            // ASCII, so a lossy line reads the same.
+            let buf = std::mem::take(&mut self.buf);
+            let got = self.parse(String::from_utf8_lossy(&buf).trim());
+            self.buf = buf;
             match got {
                 Ok(Some(f)) => return Ok(Some(f)),
                 Ok(None) => continue,
@@ -286,7 +290,7 @@ impl<R: BufRead> AscReader<R> {
         let (frame, channel) = if second.eq_ignore_ascii_case("CANFD") {
             let mut w = words;
             let channel = channel_number(w.next())?;
-            let _direction = direction(w.next())?;
+            direction(w.next())?;
             let id_word = w
                 .next()
                 .ok_or_else(|| bad("CANFD line ends before the ID"))?;
@@ -317,18 +321,25 @@ impl<R: BufRead> AscReader<R> {
             return Ok(None);
         };
         let at = if self.relative {
-            self.last_ns += t_ns;
+            self.last_ns = self
+                .last_ns
+                .checked_add(t_ns)
+                .ok_or_else(|| bad("relative times add up beyond year 2262"))?;
             self.last_ns
         } else {
             t_ns
         };
+        let timestamp = self
+            .start_ns
+            .checked_add(at)
+            .ok_or_else(|| bad("time is beyond year 2262"))?;
         let interface = self
             .names
             .get(&channel)
             .cloned()
             .unwrap_or_else(|| format!("can{}", channel - 1));
         Ok(Some(TimedFrame {
-            timestamp: Timestamp(self.start_ns + at),
+            timestamp: Timestamp(timestamp),
             interface,
             frame,
         }))
@@ -663,6 +674,18 @@ mod tests {
                 "{line}: {e}"
             );
         }
+    }
+
+    #[test]
+    fn a_latin1_german_date_reads() {
+        let mut text =
+            b"date Di M\xe4r 03 10:00:00.000 2026\nbase hex  timestamps absolute\n".to_vec();
+        text.extend_from_slice(b"1.0 1  10 Rx d 1 FF\n");
+        let f: Vec<_> = AscReader::new(&text[..], "de.asc")
+            .collect::<Result<_, _>>()
+            .unwrap();
+        let start = parse_date("Tue Mar 03 10:00:00.000 2026").unwrap();
+        assert_eq!(f[0].timestamp.0, start + 1_000_000_000);
     }
 
     #[test]

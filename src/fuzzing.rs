@@ -89,6 +89,19 @@ pub fn asc_log(data: &[u8]) {
     }
 }
 
+/// A Vector BLF file: read to its end or to an error, never a panic, a hang or an
+/// allocation beyond the reader's limits; every frame read is a frame (its length fits
+/// its kind).
+pub fn blf_log(data: &[u8]) {
+    let Ok(reader) = crate::can::blf::BlfReader::new(data, "fuzz.blf") else {
+        return;
+    };
+    for r in reader {
+        let Ok(f) = r else { break };
+        assert!(f.frame.len() <= crate::can::frame::MAX_DATA_LEN);
+    }
+}
+
 /// DBC text: compiles or is refused; a compiled database decodes any payload of any
 /// length. A decoded value is NaN only where it may be: a float signal whose bits are
 /// NaN (0xFF bytes are), or a factor or offset that is not finite; an integer signal or

@@ -35,6 +35,11 @@ fn asc_log() {
 }
 
 #[test]
+fn blf_log() {
+    replay("blf_log", sideslip::fuzzing::blf_log);
+}
+
+#[test]
 fn dbc_decode() {
     replay("dbc_decode", sideslip::fuzzing::dbc_decode);
 }
@@ -116,4 +121,26 @@ fn asc_log_survives_every_one_byte_change_of_its_seeds() {
         }
     }
     assert!(n >= 12_900, "{n} inputs (README: 12,915)");
+}
+
+/// The same for the BLF seeds: every byte set to 0x00, 0xFF or flipped, and the file
+/// cut after every byte.
+#[test]
+fn blf_log_survives_every_one_byte_change_and_cut_of_its_seeds() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/seeds/blf_log");
+    let mut n = 0;
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let seed = std::fs::read(entry.unwrap().path()).unwrap();
+        for i in 0..seed.len() {
+            for b in [0x00, 0xFF, !seed[i]] {
+                let mut d = seed.clone();
+                d[i] = b;
+                sideslip::fuzzing::blf_log(&d);
+                n += 1;
+            }
+            sideslip::fuzzing::blf_log(&seed[..i]);
+            n += 1;
+        }
+    }
+    assert!(n > 1000, "{n} inputs");
 }

@@ -133,6 +133,99 @@ fn asc_written_by_python_can_reads_frame_for_frame() {
 }
 
 #[test]
+fn blf_written_by_python_can_reads_frame_for_frame() {
+    let d = tempfile::tempdir().unwrap();
+    let (log, blf) = (d.path().join("in.log"), d.path().join("py.blf"));
+    let want = frames(true);
+    write_candump(&log, &want);
+    python(&["to-blf".as_ref(), log.as_os_str(), blf.as_os_str()]);
+    let got = read_any(&blf);
+    assert_eq!(got.len(), want.len());
+    for (g, w) in got.iter().zip(&want) {
+        // python-can stores ns computed in floating point (off by up to ~0.1 µs): equal
+        // to the µs.
+        let us = |t: i64| (t + 500).div_euclid(1000);
+        assert_eq!(us(g.timestamp.0), us(w.timestamp.0), "{w:?}");
+        if w.frame.kind() == FrameKind::Error {
+            // python-can writes an error frame without its SocketCAN class or channel.
+            assert_eq!(g.frame.kind(), FrameKind::Error);
+            assert_eq!(g.interface, "can0");
+        } else {
+            assert_eq!(
+                g.interface,
+                format!("can{}", python_channel(&w.interface)),
+                "{w:?}"
+            );
+            assert_eq!(g.frame, w.frame, "at {:?}", w.timestamp);
+        }
+    }
+}
+
+/// A BLF cut short, or with a damaged compressed block: an error naming the byte, the
+/// frames of the containers before it kept and counted, nothing written.
+#[test]
+fn a_damaged_blf_is_named_and_the_frames_before_it_are_counted() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| -> PathBuf { d.path().join(n) };
+    let frames = frames(false);
+    write_candump(&p("in.log"), &frames);
+    python(&[
+        "to-blf".as_ref(),
+        p("in.log").as_os_str(),
+        p("py.blf").as_os_str(),
+    ]);
+    let bytes = std::fs::read(p("py.blf")).unwrap();
+    // Cut in the middle: the frames of the whole containers before the cut are read.
+    std::fs::write(p("cut.blf"), &bytes[..bytes.len() / 2]).unwrap();
+    let mut r = LogFileReader::open(p("cut.blf")).unwrap();
+    let mut n = 0;
+    let e = loop {
+        match r.next_frame() {
+            Ok(Some(f)) => {
+                assert_eq!(f.frame, frames[n].frame);
+                n += 1;
+            }
+            Ok(None) => panic!("a cut file ends without an error"),
+            Err(e) => break e.to_string(),
+        }
+    };
+    assert!(
+        n > 100 && n < frames.len(),
+        "{n} of {} frames before the cut",
+        frames.len()
+    );
+    assert!(
+        e.contains("cut.blf: byte ") && e.contains("ends inside"),
+        "{e}"
+    );
+    let o = sideslip(&[
+        "convert".as_ref(),
+        p("cut.blf").as_os_str(),
+        p("out.log").as_os_str(),
+    ]);
+    assert!(!o.status.success());
+    let msg = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        msg.contains(&format!("{n} frames read before the error")),
+        "{msg}"
+    );
+    assert!(!p("out.log").exists());
+    // A damaged compressed block: the first container's zlib stream, bytes flipped.
+    let mut bad = bytes.clone();
+    let first = 144 + 32; // file header, container object and container header
+    for b in &mut bad[first + 2..first + 40] {
+        *b ^= 0x5A;
+    }
+    std::fs::write(p("bad.blf"), &bad).unwrap();
+    let e = LogFileReader::open(p("bad.blf"))
+        .unwrap()
+        .find_map(Result::err)
+        .expect("an error")
+        .to_string();
+    assert!(e.contains("bad.blf: byte 144: bad compressed block"), "{e}");
+}
+
+#[test]
 fn asc_we_write_reads_frame_for_frame_in_python_can() {
     let d = tempfile::tempdir().unwrap();
     let (log, asc) = (d.path().join("in.log"), d.path().join("ours.asc"));

@@ -1,15 +1,16 @@
 //! Bus logs of any supported format: chosen by content, the extension only a hint.
 //!
-//! Readers: candump (`(1700000000.123456) vcan0 123#…`) and Vector ASC. A Vector BLF
-//! (`LOGG`) or ASAM MDF 4 (`MDF     `) file is recognised by its magic bytes and refused
-//! with that name: reading them is not built yet. Writers: candump, or ASC for an output
-//! path ending in `.asc`.
+//! Readers: candump (`(1700000000.123456) vcan0 123#…`), Vector ASC and Vector BLF
+//! (`LOGG`). An ASAM MDF 4 (`MDF     `) file is recognised by its magic bytes and
+//! refused with that name: reading it is not built yet. Writers: candump, or ASC for an
+//! output path ending in `.asc`.
 
 use std::fs::File;
 use std::io::{self, BufRead, BufReader, Read, Write};
 use std::path::Path;
 
 use super::asc::{AscReader, AscWriter};
+use super::blf::BlfReader;
 use super::candump::{LogError, LogReader, LogWriter};
 use super::frame::{Frame, TimedFrame, Timestamp};
 
@@ -20,7 +21,7 @@ pub enum LogFormat {
     Candump,
     /// Vector ASC (text).
     Asc,
-    /// Vector BLF (binary): recognised, not read.
+    /// Vector BLF (binary): read, not written.
     Blf,
     /// ASAM MDF 4: recognised, not read.
     Mf4,
@@ -95,6 +96,8 @@ pub enum LogFileReader {
     Candump(LogReader<BufReader<File>>),
     /// ASC.
     Asc(AscReader<BufReader<File>>),
+    /// BLF.
+    Blf(BlfReader<BufReader<File>>),
 }
 
 impl LogFileReader {
@@ -112,16 +115,17 @@ impl LogFileReader {
         let format = detect(&head, path).ok_or_else(|| LogError::Record {
             path: path.to_owned(),
             at: "start".into(),
-            what: "not a bus log this build reads (expected candump or Vector ASC)".into(),
+            what: "not a bus log this build reads (expected candump, Vector ASC or BLF)".into(),
         })?;
         match format {
             LogFormat::Candump => Ok(LogFileReader::Candump(LogReader::open(path)?)),
             LogFormat::Asc => Ok(LogFileReader::Asc(AscReader::open(path)?)),
-            LogFormat::Blf | LogFormat::Mf4 => Err(LogError::Record {
+            LogFormat::Blf => Ok(LogFileReader::Blf(BlfReader::open(path)?)),
+            LogFormat::Mf4 => Err(LogError::Record {
                 path: path.to_owned(),
                 at: "start".into(),
                 what: format!(
-                    "a {} file: this build reads candump and Vector ASC logs only (convert it, e.g. with python-can's can.logconvert)",
+                    "a {} file: this build reads candump, Vector ASC and BLF logs only (convert it, e.g. with python-can's can.logconvert)",
                     format.name()
                 ),
             }),
@@ -133,6 +137,7 @@ impl LogFileReader {
         match self {
             LogFileReader::Candump(_) => LogFormat::Candump,
             LogFileReader::Asc(_) => LogFormat::Asc,
+            LogFileReader::Blf(_) => LogFormat::Blf,
         }
     }
 
@@ -141,6 +146,7 @@ impl LogFileReader {
         match self {
             LogFileReader::Candump(r) => r.next_frame(),
             LogFileReader::Asc(r) => r.next_frame(),
+            LogFileReader::Blf(r) => r.next_frame(),
         }
     }
 }
@@ -250,13 +256,13 @@ mod tests {
     }
 
     #[test]
-    fn refuses_blf_by_name_and_unknown_files() {
+    fn refuses_mf4_by_name_and_unknown_files() {
         let d = tempfile::tempdir().unwrap();
-        let blf = d.path().join("drive.log");
-        std::fs::write(&blf, b"LOGG\x90\0\0\0rest").unwrap();
-        let e = LogFileReader::open(&blf).err().unwrap().to_string();
+        let mf4 = d.path().join("drive.log");
+        std::fs::write(&mf4, b"MDF     4.10    rest").unwrap();
+        let e = LogFileReader::open(&mf4).err().unwrap().to_string();
         assert!(
-            e.contains("drive.log") && e.contains("Vector BLF file"),
+            e.contains("drive.log") && e.contains("ASAM MDF 4 file"),
             "{e}"
         );
         let txt = d.path().join("notes.txt");

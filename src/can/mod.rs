@@ -7,6 +7,7 @@
 
 pub mod asc;
 pub mod bits;
+pub mod blf;
 pub mod bus;
 pub mod candump;
 pub mod dbc;

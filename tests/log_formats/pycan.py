@@ -1,6 +1,8 @@
 """python-can as the independent reader and writer of Vector ASC for tests/log_formats.rs.
 
   pycan.py to-asc IN.log OUT.asc   candump log -> ASC, written by python-can
+  pycan.py to-blf IN.log OUT.blf   candump log -> BLF (4 KiB containers, so a log of a
+                                   few seconds spans many), written by python-can
   pycan.py dump IN.asc             ASC read by python-can -> one JSON object per frame
 
 Times are UTC (TZ=UTC is set by the caller: python-can reads and writes ASC dates in
@@ -13,6 +15,12 @@ import can
 
 def to_asc(src, dst):
     with can.ASCWriter(dst) as w:
+        for msg in can.CanutilsLogReader(src):
+            w.on_message_received(msg)
+
+
+def to_blf(src, dst):
+    with can.BLFWriter(dst, max_container_size=4096) as w:
         for msg in can.CanutilsLogReader(src):
             w.on_message_received(msg)
 
@@ -38,6 +46,8 @@ if __name__ == "__main__":
     cmd = sys.argv[1]
     if cmd == "to-asc":
         to_asc(sys.argv[2], sys.argv[3])
+    elif cmd == "to-blf":
+        to_blf(sys.argv[2], sys.argv[3])
     elif cmd == "dump":
         dump(sys.argv[2])
     else:

@@ -105,60 +105,40 @@ fn python_channel(interface: &str) -> u64 {
         .unwrap()
 }
 
-#[test]
-fn asc_written_by_python_can_reads_frame_for_frame() {
+/// What python-can wrote from `want` (as `cmd`: to-asc or to-blf) reads back as `want`,
+/// frame for frame and to the µs. python-can stores a BLF's ns computed in floating
+/// point (up to ~0.1 µs off), hence the µs; and it writes an error frame without its
+/// SocketCAN class or channel (on channel 1): ASC has no place for the class either.
+fn python_written_reads_back(cmd: &str, name: &str) {
     let d = tempfile::tempdir().unwrap();
-    let (log, asc) = (d.path().join("in.log"), d.path().join("py.asc"));
+    let (log, out) = (d.path().join("in.log"), d.path().join(name));
     let want = frames(true);
     write_candump(&log, &want);
-    python(&["to-asc".as_ref(), log.as_os_str(), asc.as_os_str()]);
-    let got = read_any(&asc);
+    python(&[cmd.as_ref(), log.as_os_str(), out.as_os_str()]);
+    let got = read_any(&out);
     assert_eq!(got.len(), want.len());
+    let us = |t: i64| (t + 500).div_euclid(1000);
     for (g, w) in got.iter().zip(&want) {
-        assert_eq!(g.timestamp, w.timestamp, "{w:?}");
+        assert_eq!(us(g.timestamp.0), us(w.timestamp.0), "{w:?}");
         if w.frame.kind() == FrameKind::Error {
-            // ASC has no SocketCAN error class, and python-can's candump reader keeps no
-            // channel for an error frame (it writes it on channel 1).
             assert_eq!(g.frame.kind(), FrameKind::Error);
             assert_eq!(g.interface, "can0");
         } else {
-            assert_eq!(
-                g.interface,
-                format!("can{}", python_channel(&w.interface)),
-                "{w:?}"
-            );
+            let iface = format!("can{}", python_channel(&w.interface));
+            assert_eq!(g.interface, iface, "{w:?}");
             assert_eq!(g.frame, w.frame, "at {:?}", w.timestamp);
         }
     }
 }
 
 #[test]
+fn asc_written_by_python_can_reads_frame_for_frame() {
+    python_written_reads_back("to-asc", "py.asc");
+}
+
+#[test]
 fn blf_written_by_python_can_reads_frame_for_frame() {
-    let d = tempfile::tempdir().unwrap();
-    let (log, blf) = (d.path().join("in.log"), d.path().join("py.blf"));
-    let want = frames(true);
-    write_candump(&log, &want);
-    python(&["to-blf".as_ref(), log.as_os_str(), blf.as_os_str()]);
-    let got = read_any(&blf);
-    assert_eq!(got.len(), want.len());
-    for (g, w) in got.iter().zip(&want) {
-        // python-can stores ns computed in floating point (off by up to ~0.1 µs): equal
-        // to the µs.
-        let us = |t: i64| (t + 500).div_euclid(1000);
-        assert_eq!(us(g.timestamp.0), us(w.timestamp.0), "{w:?}");
-        if w.frame.kind() == FrameKind::Error {
-            // python-can writes an error frame without its SocketCAN class or channel.
-            assert_eq!(g.frame.kind(), FrameKind::Error);
-            assert_eq!(g.interface, "can0");
-        } else {
-            assert_eq!(
-                g.interface,
-                format!("can{}", python_channel(&w.interface)),
-                "{w:?}"
-            );
-            assert_eq!(g.frame, w.frame, "at {:?}", w.timestamp);
-        }
-    }
+    python_written_reads_back("to-blf", "py.blf");
 }
 
 /// A BLF cut short, or with a damaged compressed block: an error naming the byte, the

@@ -150,14 +150,7 @@ impl AscReader<io::BufReader<std::fs::File>> {
     /// Opens an ASC file.
     pub fn open(path: impl AsRef<Path>) -> Result<Self, LogError> {
         let path = path.as_ref();
-        let f = std::fs::File::open(path).map_err(|source| LogError::Io {
-            path: path.to_owned(),
-            source,
-        })?;
-        Ok(AscReader::new(
-            io::BufReader::with_capacity(1 << 16, f),
-            path,
-        ))
+        Ok(AscReader::new(super::candump::open_buffered(path)?, path))
     }
 }
 

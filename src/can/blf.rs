@@ -79,11 +79,7 @@ impl BlfReader<io::BufReader<std::fs::File>> {
     /// Opens a BLF file and reads its header.
     pub fn open(path: impl AsRef<Path>) -> Result<Self, LogError> {
         let path = path.as_ref();
-        let f = std::fs::File::open(path).map_err(|source| LogError::Io {
-            path: path.to_owned(),
-            source,
-        })?;
-        BlfReader::new(io::BufReader::with_capacity(1 << 16, f), path)
+        BlfReader::new(super::candump::open_buffered(path)?, path)
     }
 }
 

@@ -274,18 +274,20 @@ pub struct LogReader<R> {
     buf: String,
 }
 
+/// A log file opened for buffered reading (64 KiB), an error naming it otherwise.
+pub fn open_buffered(path: &Path) -> Result<io::BufReader<std::fs::File>, LogError> {
+    let f = std::fs::File::open(path).map_err(|source| LogError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    Ok(io::BufReader::with_capacity(1 << 16, f))
+}
+
 impl LogReader<io::BufReader<std::fs::File>> {
     /// Opens a log file.
     pub fn open(path: impl AsRef<Path>) -> Result<Self, LogError> {
         let path = path.as_ref();
-        let f = std::fs::File::open(path).map_err(|source| LogError::Io {
-            path: path.to_owned(),
-            source,
-        })?;
-        Ok(LogReader::new(
-            io::BufReader::with_capacity(1 << 16, f),
-            path,
-        ))
+        Ok(LogReader::new(open_buffered(path)?, path))
     }
 }
 

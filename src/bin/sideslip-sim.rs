@@ -67,7 +67,7 @@ struct Args {
     /// Interface name written in the log lines (default: --interface, else vcan0).
     #[arg(long, value_name = "NAME")]
     log_interface: Option<String>,
-    /// Write the frames as a candump log here.
+    /// Write the frames as a log here: Vector ASC when it ends in .asc, else candump.
     #[arg(long, value_name = "OUT.log")]
     log: Option<PathBuf>,
     /// Write the truth as CSV here.

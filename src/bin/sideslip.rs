@@ -52,20 +52,20 @@ enum Command {
         #[arg(long)]
         count: Option<u64>,
     },
-    /// Convert a bus log (candump or Vector ASC, recognised by content) to candump, or to
-    /// ASC when OUT ends in .asc.
+    /// Convert a bus log (candump, Vector ASC or BLF, recognised by content) to candump,
+    /// or to ASC when OUT ends in .asc.
     Convert {
         /// Input log.
         input: PathBuf,
         /// Output log (written whole or not at all).
         output: PathBuf,
     },
-    /// Decode a bus log (candump or Vector ASC) with a DBC: one JSON object per frame on stdout.
+    /// Decode a bus log (candump, Vector ASC or BLF) with a DBC: one JSON object per frame on stdout.
     Decode {
         /// DBC file.
         #[arg(long)]
         dbc: PathBuf,
-        /// candump log (`-` or absent: standard input).
+        /// Bus log: candump, Vector ASC or BLF (`-` or absent: a candump log on standard input).
         #[arg(long)]
         log: Option<PathBuf>,
     },
@@ -149,10 +149,10 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         first_seed: u64,
     },
-    /// Run the estimator over a candump log as sideslipd would; write its output frames
-    /// as a candump log.
+    /// Run the estimator over a bus log as sideslipd would; write its output frames as a
+    /// candump log, or ASC when OUT ends in .asc.
     Replay {
-        /// Input candump log.
+        /// Input bus log: candump, Vector ASC or BLF.
         #[arg(long)]
         log: PathBuf,
         /// Car profile (sideslipd config): DBC, signal map, output message, model.
@@ -207,7 +207,7 @@ enum Command {
 /// Recorded drives on the command line: logs and CSVs, and the window of each.
 #[derive(clap::Args, Debug)]
 struct DriveArgs {
-    /// Recorded drive, a candump log (repeatable).
+    /// Recorded drive, a bus log: candump, Vector ASC or BLF (repeatable).
     #[arg(long)]
     log: Vec<PathBuf>,
     /// Recorded drive, a measurement CSV, gzip allowed (repeatable).

@@ -123,10 +123,11 @@ fn replayed(s: &Setup, input: &[(i64, Frame)]) -> Vec<Frame> {
         Pipeline::new(model, &map, &db).unwrap(),
         &db,
         "SIDESLIP",
-        Vec::new(),
+        std::io::Cursor::new(Vec::new()),
         sideslip::can::log_file::LogFormat::Candump,
     )
     .unwrap();
+    let out = out.into_inner();
     let frames: Vec<Frame> = LogReader::new(&out[..], "out.log")
         .map(|r| r.unwrap().frame)
         .collect();

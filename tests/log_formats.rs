@@ -207,8 +207,20 @@ fn a_damaged_blf_is_named_and_the_frames_before_it_are_counted() {
 
 #[test]
 fn asc_we_write_reads_frame_for_frame_in_python_can() {
+    ours_reads_in_python_can("ours.asc");
+}
+
+#[test]
+fn blf_we_write_reads_frame_for_frame_in_python_can() {
+    ours_reads_in_python_can("ours.blf");
+}
+
+/// A log we write (`name`'s extension picks the format) read by python-can: the same
+/// frames, times to the µs, channels numbered by first appearance.
+fn ours_reads_in_python_can(name: &str) {
+    let blf = name.ends_with(".blf");
     let d = tempfile::tempdir().unwrap();
-    let (log, asc) = (d.path().join("in.log"), d.path().join("ours.asc"));
+    let (log, asc) = (d.path().join("in.log"), d.path().join(name));
     let want = frames(true);
     write_candump(&log, &want);
     let o = sideslip(&["convert".as_ref(), log.as_os_str(), asc.as_os_str()]);
@@ -226,12 +238,17 @@ fn asc_we_write_reads_frame_for_frame_in_python_can() {
         assert_eq!(p["channel"], u64::from(w.interface != "vcan0"), "{at}");
         assert_eq!(p["error"], f.kind() == FrameKind::Error, "{at}");
         if f.kind() == FrameKind::Error {
+            if blf {
+                // BLF keeps an error frame's data bytes (not its SocketCAN class).
+                let hex: String = f.data().iter().map(|b| format!("{b:02x}")).collect();
+                assert_eq!(p["data"], hex, "{at}");
+            }
             continue;
         }
         assert_eq!(p["id"], u64::from(f.id().raw()), "{at}");
         assert_eq!(p["ext"], f.id().is_extended(), "{at}");
         // python-can's ASC reader takes a CAN FD frame of length 0 for a remote frame.
-        let fd_empty = f.fd_flags().is_some() && f.is_empty();
+        let fd_empty = !blf && f.fd_flags().is_some() && f.is_empty();
         assert_eq!(
             p["remote"],
             f.kind() == FrameKind::Remote || fd_empty,
@@ -247,17 +264,27 @@ fn asc_we_write_reads_frame_for_frame_in_python_can() {
     }
 }
 
+/// candump → BLF → ASC → candump gives the same bytes: IDs, flags, data, the µs and
+/// the interface names. An error frame is in, with class 0 and no data: what all
+/// three formats can hold (neither ASC nor BLF has a place for SocketCAN's class).
 #[test]
-fn candump_to_asc_and_back_is_lossless() {
+fn candump_to_blf_to_asc_and_back_is_lossless() {
     let d = tempfile::tempdir().unwrap();
     let p = |n: &str| -> PathBuf { d.path().join(n) };
-    write_candump(&p("a.log"), &frames(false));
-    for (from, to) in [("a.log", "b.asc"), ("b.asc", "c.log")] {
+    let mut all = frames(false);
+    let last = all.last().unwrap().timestamp;
+    all.push(TimedFrame {
+        timestamp: last.add_nanos(1000),
+        interface: "can1".into(),
+        frame: Frame::new_error(0, &[]).unwrap(),
+    });
+    write_candump(&p("a.log"), &all);
+    for (from, to) in [("a.log", "b.blf"), ("b.blf", "c.asc"), ("c.asc", "d.log")] {
         let o = sideslip(&["convert".as_ref(), p(from).as_os_str(), p(to).as_os_str()]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     }
     let a = std::fs::read_to_string(p("a.log")).unwrap();
-    assert_eq!(std::fs::read_to_string(p("c.log")).unwrap(), a);
+    assert_eq!(std::fs::read_to_string(p("d.log")).unwrap(), a);
     assert!(a.lines().count() > 1000);
 }
 

@@ -10,7 +10,7 @@ use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use sideslip::can::bus::SocketCanBus;
 use sideslip::can::candump::LogReader;
-use sideslip::can::log_file::{LogFileReader, LogFormat};
+use sideslip::can::log_file::{LogFileReader, LogFormat, Stream};
 use sideslip::can::{CanId, Database};
 use sideslip::car::Car;
 use sideslip::estimator::Model;
@@ -33,12 +33,16 @@ struct Args {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// Capture frames from a SocketCAN interface to a candump or ASC log (stdout),
-    /// surviving the interface going down or being re-created.
+    /// Capture frames from a SocketCAN interface to a candump, ASC or BLF log (stdout, or
+    /// --out), surviving the interface going down or being re-created.
     Capture {
-        /// Output format: candump or asc.
-        #[arg(long, default_value = "candump", value_parser = parse_log_format)]
-        format: LogFormat,
+        /// Output format: candump, asc or blf (default: from --out's extension, else
+        /// candump). BLF needs --out: its header is completed at the end.
+        #[arg(long, value_parser = parse_log_format)]
+        format: Option<LogFormat>,
+        /// Write the log to this file as frames arrive (default: standard output).
+        #[arg(long)]
+        out: Option<PathBuf>,
         /// Interface, e.g. vcan0.
         #[arg(long)]
         interface: String,
@@ -240,7 +244,8 @@ fn parse_log_format(s: &str) -> Result<LogFormat, String> {
     match s {
         "candump" => Ok(LogFormat::Candump),
         "asc" => Ok(LogFormat::Asc),
-        _ => Err(format!("`{s}`: expected candump or asc")),
+        "blf" => Ok(LogFormat::Blf),
+        _ => Err(format!("`{s}`: expected candump, asc or blf")),
     }
 }
 
@@ -356,8 +361,11 @@ fn run(args: Args) -> anyhow::Result<()> {
             let stats = if out.as_os_str() == "-" {
                 let stdout = std::io::stdout();
                 let w = BufWriter::with_capacity(1 << 16, stdout.lock());
-                let (stats, mut w) = replay(reader, pipeline, db, output, w, LogFormat::Candump)?;
-                w.flush().context("cannot write standard output")?;
+                let (stats, w) =
+                    replay(reader, pipeline, db, output, Stream(w), LogFormat::Candump)?;
+                w.into_inner()
+                    .flush()
+                    .context("cannot write standard output")?;
                 stats
             } else {
                 let file = AtomicFile::create(&out)?;
@@ -429,6 +437,7 @@ wrote {}",
         }
         Command::Capture {
             format,
+            out,
             interface,
             ids,
             duration,
@@ -437,19 +446,24 @@ wrote {}",
             let rt = tokio::runtime::Builder::new_current_thread()
                 .enable_all()
                 .build()?;
-            let stdout = std::io::stdout();
-            let out = BufWriter::new(stdout.lock());
-            let stats = rt.block_on(async {
-                let bus = SocketCanBus::open_filtered(&interface, &ids)?;
-                capture(
-                    bus,
-                    duration.map(std::time::Duration::from_secs_f64),
-                    count,
-                    out,
-                    format,
-                )
-                .await
-            })?;
+            let format = format.unwrap_or_else(|| {
+                out.as_deref()
+                    .map_or(LogFormat::Candump, LogFormat::for_output)
+            });
+            let d = duration.map(std::time::Duration::from_secs_f64);
+            let bus = || SocketCanBus::open_filtered(&interface, &ids);
+            let stats = match out.as_deref() {
+                Some(p) => {
+                    let f = std::fs::File::create(p)
+                        .with_context(|| format!("{}: cannot create", p.display()))?;
+                    let w = BufWriter::with_capacity(1 << 16, f);
+                    rt.block_on(async { capture(bus()?, d, count, w, format).await })?
+                }
+                None => {
+                    let w = Stream(BufWriter::new(std::io::stdout().lock()));
+                    rt.block_on(async { capture(bus()?, d, count, w, format).await })?
+                }
+            };
             eprintln!("{stats}");
         }
         Command::Decode { dbc, log } => {

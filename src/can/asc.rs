@@ -37,6 +37,7 @@ use std::io::{self, BufRead, Write};
 use std::path::{Path, PathBuf};
 
 use super::candump::{LineError, LogError};
+use super::channels::{self, ChannelNumbers};
 use super::frame::{CanId, Frame, FrameKind, TimedFrame, Timestamp};
 
 fn bad(what: impl Into<String>) -> LineError {
@@ -261,15 +262,9 @@ impl<R: BufRead> AscReader<R> {
         }
         if let Some(comment) = line.strip_prefix("//") {
             // `// sideslip channel N = NAME`
-            if let Some(map) = comment.trim().strip_prefix("sideslip channel ") {
-                let (n, name) = map
-                    .split_once('=')
-                    .ok_or_else(|| bad("sideslip channel comment without `=`"))?;
-                let n: u32 = n
-                    .trim()
-                    .parse()
-                    .map_err(|_| bad(format!("sideslip channel `{}` is not a number", n.trim())))?;
-                self.names.insert(n, name.trim().to_owned());
+            if let Some(named) = channels::parse_comment(comment) {
+                let (n, name) = named.map_err(bad)?;
+                self.names.insert(n, name);
             }
             return Ok(None);
         }
@@ -330,7 +325,7 @@ impl<R: BufRead> AscReader<R> {
             .names
             .get(&channel)
             .cloned()
-            .unwrap_or_else(|| format!("can{}", channel - 1));
+            .unwrap_or_else(|| channels::default_name(channel));
         Ok(Some(TimedFrame {
             timestamp: Timestamp(timestamp),
             interface,
@@ -483,7 +478,7 @@ impl<R: BufRead> Iterator for AscReader<R> {
 pub struct AscWriter<W: Write> {
     out: W,
     start_ns: Option<i64>,
-    channels: HashMap<String, u32>,
+    channels: ChannelNumbers,
     line: String,
 }
 
@@ -493,7 +488,7 @@ impl<W: Write> AscWriter<W> {
         AscWriter {
             out,
             start_ns: None,
-            channels: HashMap::new(),
+            channels: ChannelNumbers::default(),
             line: String::with_capacity(160),
         }
     }
@@ -523,15 +518,10 @@ impl<W: Write> AscWriter<W> {
                 s
             }
         };
-        let next = self.channels.len() as u32 + 1;
-        let channel = match self.channels.get(interface) {
-            Some(c) => *c,
-            None => {
-                self.channels.insert(interface.to_owned(), next);
-                writeln!(self.out, "// sideslip channel {next} = {interface}")?;
-                next
-            }
-        };
+        let (channel, named) = self.channels.number(interface);
+        if let Some(comment) = named {
+            writeln!(self.out, "// {comment}")?;
+        }
         let dt = timestamp.0 - start;
         if dt < 0 {
             return Err(io::Error::new(

@@ -18,22 +18,27 @@
 //! inner object whose size is 0 and allocates whatever size a damaged header claims, and
 //! keeps times as f64 seconds since 1970.
 
+use std::collections::HashMap;
 use std::io::{self, Read};
 use std::path::{Path, PathBuf};
 
 use super::candump::LogError;
+use super::channels;
 use super::frame::{CanId, FD_LENGTHS, Frame, TimedFrame, Timestamp};
 
 const FILE_HEADER: usize = 72;
+/// The header as written: its fields and padding.
+pub(super) const FILE_HEADER_SIZE: usize = 144;
 const OBJ_BASE: usize = 16;
-const LOG_CONTAINER: u32 = 10;
-const CAN_MESSAGE: u32 = 1;
-const CAN_ERROR_EXT: u32 = 73;
+pub(super) const LOG_CONTAINER: u32 = 10;
+pub(super) const CAN_MESSAGE: u32 = 1;
+pub(super) const APP_TEXT: u32 = 65;
+pub(super) const CAN_ERROR_EXT: u32 = 73;
 const CAN_MESSAGE2: u32 = 86;
-const CAN_FD_MESSAGE: u32 = 100;
+pub(super) const CAN_FD_MESSAGE: u32 = 100;
 const CAN_FD_MESSAGE_64: u32 = 101;
-const CAN_MSG_EXT: u32 = 0x8000_0000;
-const REMOTE_FLAG: u8 = 0x80;
+pub(super) const CAN_MSG_EXT: u32 = 0x8000_0000;
+pub(super) const REMOTE_FLAG: u8 = 0x80;
 /// No container or object of a real logger comes near this; a damaged size would.
 const MAX_OBJECT: usize = 64 << 20;
 
@@ -73,6 +78,8 @@ pub struct BlfReader<R> {
     /// File offset of the current container.
     container_at: u64,
     done: bool,
+    /// Channel names from the log's comments.
+    names: HashMap<u32, String>,
 }
 
 impl BlfReader<io::BufReader<std::fs::File>> {
@@ -95,6 +102,7 @@ impl<R: Read> BlfReader<R> {
             pos: 0,
             container_at: 0,
             done: false,
+            names: HashMap::new(),
         };
         let mut head = [0u8; FILE_HEADER];
         if !r.fill(&mut head)? {
@@ -393,11 +401,28 @@ impl<R: Read> BlfReader<R> {
                 };
                 (channel, frame)
             }
+            APP_TEXT => {
+                // A comment may name a channel (ours: `sideslip channel N = NAME`).
+                let len = u32_at(body, 8).unwrap_or(0) as usize;
+                if u32_at(body, 0) == Some(0)
+                    && let Some(text) = body.get(16..16 + len)
+                    && let Some(Ok((n, name))) =
+                        channels::parse_comment(&String::from_utf8_lossy(text))
+                {
+                    self.names.insert(n, name);
+                }
+                return Ok(Some(None));
+            }
             _ => return Ok(Some(None)),
         };
+        let channel = u32::from(channel);
         Ok(Some(Some(TimedFrame {
             timestamp: Timestamp(t),
-            interface: format!("can{}", channel.saturating_sub(1)),
+            interface: self
+                .names
+                .get(&channel)
+                .cloned()
+                .unwrap_or_else(|| channels::default_name(channel)),
             frame,
         })))
     }

@@ -2,15 +2,16 @@
 //!
 //! Readers: candump (`(1700000000.123456) vcan0 123#…`), Vector ASC and Vector BLF
 //! (`LOGG`). An ASAM MDF 4 (`MDF     `) file is recognised by its magic bytes and
-//! refused with that name: reading it is not built yet. Writers: candump, or ASC for an
-//! output path ending in `.asc`.
+//! refused with that name: reading it is not built yet. Writers: candump, ASC for an
+//! output path ending in `.asc`, BLF for `.blf`.
 
 use std::fs::File;
-use std::io::{self, BufRead, BufReader, Read, Write};
+use std::io::{self, BufRead, BufReader, Read, Seek, Write};
 use std::path::Path;
 
 use super::asc::{AscReader, AscWriter};
 use super::blf::BlfReader;
+use super::blf_writer::BlfWriter;
 use super::candump::{LogError, LogReader, LogWriter};
 use super::frame::{Frame, TimedFrame, Timestamp};
 
@@ -21,7 +22,7 @@ pub enum LogFormat {
     Candump,
     /// Vector ASC (text).
     Asc,
-    /// Vector BLF (binary): read, not written.
+    /// Vector BLF (binary).
     Blf,
     /// ASAM MDF 4: recognised, not read.
     Mf4,
@@ -38,10 +39,11 @@ impl LogFormat {
         }
     }
 
-    /// The format an output path asks for: ASC for `.asc`, else candump.
+    /// The format an output path asks for: ASC for `.asc`, BLF for `.blf`, else candump.
     pub fn for_output(path: &Path) -> LogFormat {
         match extension(path).as_deref() {
             Some("asc") => LogFormat::Asc,
+            Some("blf") => LogFormat::Blf,
             _ => LogFormat::Candump,
         }
     }
@@ -182,20 +184,24 @@ impl<R: BufRead> FrameSource for AscReader<R> {
     }
 }
 
-/// Writes frames in a chosen format.
-pub enum LogFileWriter<W: Write> {
+/// Writes frames in a chosen format. The output must be able to seek (BLF completes
+/// its header at the end); a pipe or terminal goes in a [`Stream`].
+pub enum LogFileWriter<W: Write + Seek> {
     /// candump.
     Candump(LogWriter<W>),
     /// ASC.
     Asc(AscWriter<W>),
+    /// BLF.
+    Blf(BlfWriter<W>),
 }
 
-impl<W: Write> LogFileWriter<W> {
-    /// A writer of `format` (candump or ASC) on `out`.
+impl<W: Write + Seek> LogFileWriter<W> {
+    /// A writer of `format` on `out`.
     pub fn new(format: LogFormat, out: W) -> io::Result<LogFileWriter<W>> {
         match format {
             LogFormat::Candump => Ok(LogFileWriter::Candump(LogWriter::new(out))),
             LogFormat::Asc => Ok(LogFileWriter::Asc(AscWriter::new(out))),
+            LogFormat::Blf => Ok(LogFileWriter::Blf(BlfWriter::new(out)?)),
             other => Err(io::Error::new(
                 io::ErrorKind::Unsupported,
                 format!("writing {} is not built", other.name()),
@@ -213,6 +219,7 @@ impl<W: Write> LogFileWriter<W> {
         match self {
             LogFileWriter::Candump(w) => w.write(timestamp, interface, frame),
             LogFileWriter::Asc(w) => w.write(timestamp, interface, frame),
+            LogFileWriter::Blf(w) => w.write(timestamp, interface, frame),
         }
     }
 
@@ -221,7 +228,40 @@ impl<W: Write> LogFileWriter<W> {
         match self {
             LogFileWriter::Candump(w) => w.finish(),
             LogFileWriter::Asc(w) => w.finish(),
+            LogFileWriter::Blf(w) => w.finish(),
         }
+    }
+}
+
+/// An output that cannot seek (standard output, a `Vec`): the text formats are written
+/// to it as they are; a format that must seek fails to start with a clear error.
+pub struct Stream<W>(pub W);
+
+impl<W> Stream<W> {
+    /// The wrapped output.
+    pub fn into_inner(self) -> W {
+        self.0
+    }
+}
+
+impl<W: Write> Write for Stream<W> {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        self.0.write(buf)
+    }
+    fn write_all(&mut self, buf: &[u8]) -> io::Result<()> {
+        self.0.write_all(buf)
+    }
+    fn flush(&mut self) -> io::Result<()> {
+        self.0.flush()
+    }
+}
+
+impl<W> Seek for Stream<W> {
+    fn seek(&mut self, _: io::SeekFrom) -> io::Result<u64> {
+        Err(io::Error::new(
+            io::ErrorKind::Unsupported,
+            "the output is a stream, which cannot seek",
+        ))
     }
 }
 

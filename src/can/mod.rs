@@ -8,8 +8,10 @@
 pub mod asc;
 pub mod bits;
 pub mod blf;
+pub mod blf_writer;
 pub mod bus;
 pub mod candump;
+pub mod channels;
 pub mod dbc;
 pub mod e2e;
 pub mod frame;

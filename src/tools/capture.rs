@@ -2,7 +2,7 @@
 //! same bus type the daemon uses (kernel receive timestamps, kernel-side ID filters,
 //! error frames reported, and the interface survived going down or being re-created).
 
-use std::io::Write;
+use std::io::{Seek, Write};
 use std::time::Duration;
 
 use crate::can::bus::{Bus, BusEvent};
@@ -27,7 +27,7 @@ pub async fn capture(
     mut bus: impl Bus,
     duration: Option<Duration>,
     max_frames: Option<u64>,
-    out: impl Write,
+    out: impl Write + Seek,
     format: LogFormat,
 ) -> anyhow::Result<CaptureStats> {
     let name = bus.name().to_owned();

@@ -3,7 +3,7 @@
 //! interface, as a candump or ASC log. The same step as the daemon, so the output is what the
 //! daemon publishes for the same input frames, byte for byte.
 
-use std::io::Write;
+use std::io::{Seek, Write};
 use std::time::Instant;
 
 use crate::can::Database;
@@ -29,7 +29,7 @@ pub struct ReplayStats {
 
 /// Replays the log `reader` through `pipeline` into `out` (a log of `format`),
 /// encoding message `output` of `db`.
-pub fn replay<R: FrameSource, W: Write>(
+pub fn replay<R: FrameSource, W: Write + Seek>(
     reader: R,
     pipeline: Pipeline,
     db: &Database,

@@ -1,9 +1,11 @@
-"""python-can as the independent reader and writer of Vector ASC for tests/log_formats.rs.
+"""python-can as the independent reader and writer of Vector ASC and BLF for
+tests/log_formats.rs.
 
   pycan.py to-asc IN.log OUT.asc   candump log -> ASC, written by python-can
   pycan.py to-blf IN.log OUT.blf   candump log -> BLF (4 KiB containers, so a log of a
                                    few seconds spans many), written by python-can
-  pycan.py dump IN.asc             ASC read by python-can -> one JSON object per frame
+  pycan.py dump IN.asc|IN.blf      ASC or BLF read by python-can -> one JSON object per
+                                   frame
 
 Times are UTC (TZ=UTC is set by the caller: python-can reads and writes ASC dates in
 local time)."""
@@ -26,7 +28,11 @@ def to_blf(src, dst):
 
 
 def dump(src):
-    for m in can.ASCReader(src, relative_timestamp=False):
+    if src.endswith(".blf"):
+        reader = can.BLFReader(src)
+    else:
+        reader = can.ASCReader(src, relative_timestamp=False)
+    for m in reader:
         print(json.dumps({
             "t_us": round(m.timestamp * 1e6),
             "id": m.arbitration_id,

@@ -5,7 +5,7 @@
 //!
 //! Reading is synchronous: fine for replays and tests, which have nothing else to do.
 
-use std::io::Write;
+use std::io::{Seek, Write};
 
 use super::{Bus, BusEvent, SendError, Stamps};
 use crate::can::candump::LogError;
@@ -13,7 +13,7 @@ use crate::can::frame::{Frame, Timestamp};
 use crate::can::log_file::{FrameSource, LogFileWriter, LogFormat};
 
 /// A log in, a log out.
-pub struct LogBus<R, W: Write> {
+pub struct LogBus<R, W: Write + Seek> {
     reader: R,
     writer: LogFileWriter<W>,
     name: String,
@@ -24,7 +24,7 @@ pub struct LogBus<R, W: Write> {
     pub frames_read: u64,
 }
 
-impl<R: FrameSource, W: Write> LogBus<R, W> {
+impl<R: FrameSource, W: Write + Seek> LogBus<R, W> {
     /// Reads `reader`, writes a candump log to `out`.
     pub fn new(reader: R, out: W) -> Self {
         Self::with_format(reader, out, LogFormat::Candump).expect("candump is written")
@@ -55,7 +55,7 @@ impl<R: FrameSource, W: Write> LogBus<R, W> {
     }
 }
 
-impl<R: FrameSource, W: Write> Bus for LogBus<R, W> {
+impl<R: FrameSource, W: Write + Seek> Bus for LogBus<R, W> {
     fn name(&self) -> &str {
         self.last.as_ref().map_or(&self.name, |(_, i)| i)
     }
@@ -73,7 +73,7 @@ impl<R: FrameSource, W: Write> Bus for LogBus<R, W> {
     }
 }
 
-impl<R: FrameSource, W: Write> LogBus<R, W> {
+impl<R: FrameSource, W: Write + Seek> LogBus<R, W> {
     /// The next frame of the log ([`Bus::recv`] without the future: a log never waits).
     pub fn next_event(&mut self) -> BusEvent {
         if self.error.is_some() || self.write_error.is_some() {

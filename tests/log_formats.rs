@@ -1,7 +1,8 @@
-//! Bus log formats checked against python-can (installed by tests/setup.sh): Vector ASC
-//! written by python-can from our candump logs is read by us frame for frame, ours is
-//! read by python-can frame for frame, and candump → ASC → candump is lossless. Without
-//! python-can these tests fail; they do not skip.
+//! Bus log formats checked against python-can (Vector ASC and BLF) and asammdf (ASAM MDF
+//! 4 bus logging), both installed by tests/setup.sh: logs they write from our candump
+//! logs are read by us frame for frame, ours are read by them frame for frame, and
+//! candump → BLF → ASC → MF4 → candump is lossless. Without python-can or asammdf these
+//! tests fail; they do not skip.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -12,15 +13,23 @@ use sideslip::can::{CanId, Frame, FrameKind, TimedFrame, Timestamp};
 use sideslip::sim::{MemorySink, Scenario};
 
 fn python(args: &[&std::ffi::OsStr]) -> String {
+    script("tests/log_formats/pycan.py", args)
+}
+
+fn asammdf(args: &[&std::ffi::OsStr]) -> String {
+    script("tests/log_formats/asam.py", args)
+}
+
+fn script(path: &str, args: &[&std::ffi::OsStr]) -> String {
     let o = Command::new("python3")
-        .arg("tests/log_formats/pycan.py")
+        .arg(path)
         .args(args)
         .env("TZ", "UTC")
         .output()
         .expect("python3 runs");
     assert!(
         o.status.success(),
-        "pycan.py {args:?}: {}",
+        "{path} {args:?}: {}",
         String::from_utf8_lossy(&o.stderr)
     );
     String::from_utf8(o.stdout).unwrap()
@@ -264,11 +273,11 @@ fn ours_reads_in_python_can(name: &str) {
     }
 }
 
-/// candump → BLF → ASC → candump gives the same bytes: IDs, flags, data, the µs and
-/// the interface names. An error frame is in, with class 0 and no data: what all
-/// three formats can hold (neither ASC nor BLF has a place for SocketCAN's class).
+/// candump → BLF → ASC → MF4 → candump gives the same bytes: IDs, flags, data, the µs
+/// and the interface names. An error frame is in, with class 0 and no data: what all
+/// four formats can hold (neither ASC nor BLF has a place for SocketCAN's class).
 #[test]
-fn candump_to_blf_to_asc_and_back_is_lossless() {
+fn candump_to_blf_to_asc_to_mf4_and_back_is_lossless() {
     let d = tempfile::tempdir().unwrap();
     let p = |n: &str| -> PathBuf { d.path().join(n) };
     let mut all = frames(false);
@@ -279,12 +288,18 @@ fn candump_to_blf_to_asc_and_back_is_lossless() {
         frame: Frame::new_error(0, &[]).unwrap(),
     });
     write_candump(&p("a.log"), &all);
-    for (from, to) in [("a.log", "b.blf"), ("b.blf", "c.asc"), ("c.asc", "d.log")] {
+    let steps = [
+        ("a.log", "b.blf"),
+        ("b.blf", "c.asc"),
+        ("c.asc", "d.mf4"),
+        ("d.mf4", "e.log"),
+    ];
+    for (from, to) in steps {
         let o = sideslip(&["convert".as_ref(), p(from).as_os_str(), p(to).as_os_str()]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     }
     let a = std::fs::read_to_string(p("a.log")).unwrap();
-    assert_eq!(std::fs::read_to_string(p("d.log")).unwrap(), a);
+    assert_eq!(std::fs::read_to_string(p("e.log")).unwrap(), a);
     assert!(a.lines().count() > 1000);
 }
 
@@ -379,4 +394,177 @@ fn a_corrupt_asc_line_is_named_and_nothing_is_written() {
         "{e}"
     );
     assert!(!p("c.log").exists(), "a failed convert leaves no output");
+}
+
+/// What asammdf wrote from our candump log (sorted: one data group per frame kind,
+/// merged by time when we read it; stored, deflated or transposed and deflated) reads
+/// back frame for frame. asammdf stores the header's start in ns through a float (a few
+/// hundred ns off) and python-can's candump reader keeps no channel for an error frame,
+/// hence the µs and `can0`; an error frame from another tool has no SocketCAN class.
+#[test]
+fn mf4_written_by_asammdf_reads_frame_for_frame() {
+    let d = tempfile::tempdir().unwrap();
+    let log = d.path().join("in.log");
+    let want = frames(true);
+    write_candump(&log, &want);
+    let us = |t: i64| (t + 500).div_euclid(1000);
+    for compression in ["none", "deflate", "transpose"] {
+        let out = d.path().join(format!("py-{compression}.mf4"));
+        asammdf(&[
+            "to-mf4".as_ref(),
+            log.as_os_str(),
+            out.as_os_str(),
+            compression.as_ref(),
+        ]);
+        let got = read_any(&out);
+        assert_eq!(got.len(), want.len(), "{compression}");
+        for (g, w) in got.iter().zip(&want) {
+            let at = format!("{compression}: {w:?}");
+            assert_eq!(us(g.timestamp.0), us(w.timestamp.0), "{at}");
+            if w.frame.kind() == FrameKind::Error {
+                assert_eq!(g.frame, Frame::new_error(0, &[]).unwrap(), "{at}");
+                assert_eq!(g.interface, "can0");
+            } else {
+                assert_eq!(g.interface, format!("can{}", python_channel(&w.interface)));
+                assert_eq!(g.frame, w.frame, "{at}");
+            }
+        }
+    }
+}
+
+/// An MF4 we write, read by asammdf: every frame with its time to the ns after the
+/// header's start, channel (first appearance: vcan0 is 1), ID, DLC, length, flags, data.
+#[test]
+fn mf4_we_write_reads_frame_for_frame_in_asammdf() {
+    let d = tempfile::tempdir().unwrap();
+    let (log, mf4) = (d.path().join("in.log"), d.path().join("ours.mf4"));
+    let want = frames(true);
+    write_candump(&log, &want);
+    let o = sideslip(&["convert".as_ref(), log.as_os_str(), mf4.as_os_str()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let lines: Vec<serde_json::Value> = asammdf(&["dump".as_ref(), mf4.as_os_str()])
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), want.len());
+    let t0 = want[0].timestamp.0;
+    for (p, w) in lines.iter().zip(&want) {
+        let f = &w.frame;
+        let at = format!("{w:?}");
+        assert_eq!(p["start_us"].as_i64().unwrap() * 1000, t0);
+        assert_eq!(
+            p["t_ns_after_start"].as_i64().unwrap(),
+            w.timestamp.0 - t0,
+            "{at}"
+        );
+        assert_eq!(p["channel"], 1 + u64::from(w.interface != "vcan0"), "{at}");
+        let kind = match f.kind() {
+            FrameKind::Data => "CAN_DataFrame",
+            FrameKind::Remote => "CAN_RemoteFrame",
+            FrameKind::Error => "CAN_ErrorFrame",
+        };
+        assert_eq!(p["kind"], kind, "{at}");
+        let hex: String = f.data().iter().map(|b| format!("{b:02x}")).collect();
+        assert_eq!(p["data"], hex, "{at}");
+        assert_eq!(p["len"], f.len() as u64, "{at}");
+        if f.kind() == FrameKind::Error {
+            continue;
+        }
+        assert_eq!(p["id"], u64::from(f.id().raw()), "{at}");
+        assert_eq!(p["ext"], u64::from(f.id().is_extended()), "{at}");
+        if f.kind() == FrameKind::Data {
+            let flags = f.fd_flags();
+            assert_eq!(p["edl"], u64::from(flags.is_some()), "{at}");
+            assert_eq!(p["brs"], u64::from(flags.unwrap_or(0) & 1), "{at}");
+            assert_eq!(p["esi"], u64::from(flags.unwrap_or(0) >> 1), "{at}");
+            let dlc = match flags {
+                Some(_) => sideslip::can::frame::FD_LENGTHS
+                    .iter()
+                    .position(|n| *n == f.len())
+                    .unwrap() as u64,
+                None => f.len() as u64,
+            };
+            assert_eq!(p["dlc"], dlc, "{at}");
+        }
+    }
+}
+
+/// An MF4 cut short keeps the frames before the cut (counted by `convert`); a damaged
+/// compressed block is named by its byte; a file of measured signals is not a bus log.
+#[test]
+fn a_damaged_mf4_is_named_and_the_frames_before_it_are_counted() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| -> PathBuf { d.path().join(n) };
+    let frames = frames(false);
+    write_candump(&p("in.log"), &frames);
+    let o = sideslip(&[
+        "convert".as_ref(),
+        p("in.log").as_os_str(),
+        p("ours.mf4").as_os_str(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let bytes = std::fs::read(p("ours.mf4")).unwrap();
+    std::fs::write(p("cut.mf4"), &bytes[..bytes.len() / 2]).unwrap();
+    let mut r = LogFileReader::open(p("cut.mf4")).unwrap();
+    let mut n = 0;
+    let e = loop {
+        match r.next_frame() {
+            Ok(Some(f)) => {
+                // The interface names are written at the end: cut off with it.
+                assert_eq!(f.frame, frames[n].frame);
+                let numbered = if frames[n].interface == "vcan0" {
+                    "can0"
+                } else {
+                    "can1"
+                };
+                assert_eq!(f.interface, numbered);
+                n += 1;
+            }
+            Ok(None) => panic!("a cut file ends without an error"),
+            Err(e) => break e.to_string(),
+        }
+    };
+    assert!(
+        n > 400 && n < frames.len(),
+        "{n} of {} frames",
+        frames.len()
+    );
+    assert!(
+        e.contains("cut.mf4: byte ") && e.contains("ends inside"),
+        "{e}"
+    );
+    let o = sideslip(&[
+        "convert".as_ref(),
+        p("cut.mf4").as_os_str(),
+        p("out.log").as_os_str(),
+    ]);
+    assert!(!o.status.success());
+    let msg = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        msg.contains(&format!("{n} frames read before the error")),
+        "{msg}"
+    );
+    assert!(!p("out.log").exists());
+    // asammdf's deflated file, the first DZ block's stream damaged.
+    asammdf(&[
+        "to-mf4".as_ref(),
+        p("in.log").as_os_str(),
+        p("z.mf4").as_os_str(),
+        "deflate".as_ref(),
+    ]);
+    let mut z = std::fs::read(p("z.mf4")).unwrap();
+    let dz = z.windows(4).position(|w| w == b"##DZ").expect("a DZ block");
+    for b in &mut z[dz + 24 + 24 + 4..dz + 24 + 24 + 40] {
+        *b ^= 0x5A;
+    }
+    std::fs::write(p("bad.mf4"), &z).unwrap();
+    let e = LogFileReader::open(p("bad.mf4"))
+        .unwrap()
+        .find_map(Result::err)
+        .expect("an error")
+        .to_string();
+    assert!(
+        e.contains(&format!("bad.mf4: byte {dz}: bad compressed DZ block")),
+        "{e}"
+    );
 }

@@ -1,9 +1,8 @@
 //! Bus logs of any supported format: chosen by content, the extension only a hint.
 //!
-//! Readers: candump (`(1700000000.123456) vcan0 123#…`), Vector ASC and Vector BLF
-//! (`LOGG`). An ASAM MDF 4 (`MDF     `) file is recognised by its magic bytes and
-//! refused with that name: reading it is not built yet. Writers: candump, ASC for an
-//! output path ending in `.asc`, BLF for `.blf`.
+//! Readers and writers: candump (`(1700000000.123456) vcan0 123#…`), Vector ASC, Vector
+//! BLF (`LOGG`) and ASAM MDF 4 bus logging (`MDF     `, `UnFinMF `). A writer's format
+//! comes from the output's extension: `.asc`, `.blf`, `.mf4`, else candump.
 
 use std::fs::File;
 use std::io::{self, BufRead, BufReader, Read, Seek, Write};
@@ -14,6 +13,7 @@ use super::blf::BlfReader;
 use super::blf_writer::BlfWriter;
 use super::candump::{LogError, LogReader, LogWriter};
 use super::frame::{Frame, TimedFrame, Timestamp};
+use super::mf4::{Mf4Reader, Mf4Writer};
 
 /// A log format.
 #[derive(Copy, Clone, Debug, PartialEq, Eq)]
@@ -24,7 +24,7 @@ pub enum LogFormat {
     Asc,
     /// Vector BLF (binary).
     Blf,
-    /// ASAM MDF 4: recognised, not read.
+    /// ASAM MDF 4 bus logging.
     Mf4,
 }
 
@@ -39,11 +39,13 @@ impl LogFormat {
         }
     }
 
-    /// The format an output path asks for: ASC for `.asc`, BLF for `.blf`, else candump.
+    /// The format an output path asks for: ASC for `.asc`, BLF for `.blf`, MDF 4 for
+    /// `.mf4`, else candump.
     pub fn for_output(path: &Path) -> LogFormat {
         match extension(path).as_deref() {
             Some("asc") => LogFormat::Asc,
             Some("blf") => LogFormat::Blf,
+            Some("mf4") | Some("mdf") => LogFormat::Mf4,
             _ => LogFormat::Candump,
         }
     }
@@ -100,6 +102,8 @@ pub enum LogFileReader {
     Asc(AscReader<BufReader<File>>),
     /// BLF.
     Blf(BlfReader<BufReader<File>>),
+    /// MDF 4.
+    Mf4(Mf4Reader),
 }
 
 impl LogFileReader {
@@ -117,20 +121,13 @@ impl LogFileReader {
         let format = detect(&head, path).ok_or_else(|| LogError::Record {
             path: path.to_owned(),
             at: "start".into(),
-            what: "not a bus log this build reads (expected candump, Vector ASC or BLF)".into(),
+            what: "not a bus log this build reads (expected candump, Vector ASC or BLF, or ASAM MDF 4)".into(),
         })?;
         match format {
             LogFormat::Candump => Ok(LogFileReader::Candump(LogReader::open(path)?)),
             LogFormat::Asc => Ok(LogFileReader::Asc(AscReader::open(path)?)),
             LogFormat::Blf => Ok(LogFileReader::Blf(BlfReader::open(path)?)),
-            LogFormat::Mf4 => Err(LogError::Record {
-                path: path.to_owned(),
-                at: "start".into(),
-                what: format!(
-                    "a {} file: this build reads candump, Vector ASC and BLF logs only (convert it, e.g. with python-can's can.logconvert)",
-                    format.name()
-                ),
-            }),
+            LogFormat::Mf4 => Ok(LogFileReader::Mf4(Mf4Reader::open(path)?)),
         }
     }
 
@@ -140,6 +137,7 @@ impl LogFileReader {
             LogFileReader::Candump(_) => LogFormat::Candump,
             LogFileReader::Asc(_) => LogFormat::Asc,
             LogFileReader::Blf(_) => LogFormat::Blf,
+            LogFileReader::Mf4(_) => LogFormat::Mf4,
         }
     }
 
@@ -149,6 +147,7 @@ impl LogFileReader {
             LogFileReader::Candump(r) => r.next_frame(),
             LogFileReader::Asc(r) => r.next_frame(),
             LogFileReader::Blf(r) => r.next_frame(),
+            LogFileReader::Mf4(r) => r.next_frame(),
         }
     }
 }
@@ -193,6 +192,8 @@ pub enum LogFileWriter<W: Write + Seek> {
     Asc(AscWriter<W>),
     /// BLF.
     Blf(BlfWriter<W>),
+    /// MDF 4.
+    Mf4(Mf4Writer<W>),
 }
 
 impl<W: Write + Seek> LogFileWriter<W> {
@@ -202,10 +203,7 @@ impl<W: Write + Seek> LogFileWriter<W> {
             LogFormat::Candump => Ok(LogFileWriter::Candump(LogWriter::new(out))),
             LogFormat::Asc => Ok(LogFileWriter::Asc(AscWriter::new(out))),
             LogFormat::Blf => Ok(LogFileWriter::Blf(BlfWriter::new(out)?)),
-            other => Err(io::Error::new(
-                io::ErrorKind::Unsupported,
-                format!("writing {} is not built", other.name()),
-            )),
+            LogFormat::Mf4 => Ok(LogFileWriter::Mf4(Mf4Writer::new(out)?)),
         }
     }
 
@@ -220,6 +218,7 @@ impl<W: Write + Seek> LogFileWriter<W> {
             LogFileWriter::Candump(w) => w.write(timestamp, interface, frame),
             LogFileWriter::Asc(w) => w.write(timestamp, interface, frame),
             LogFileWriter::Blf(w) => w.write(timestamp, interface, frame),
+            LogFileWriter::Mf4(w) => w.write(timestamp, interface, frame),
         }
     }
 
@@ -229,6 +228,7 @@ impl<W: Write + Seek> LogFileWriter<W> {
             LogFileWriter::Candump(w) => w.finish(),
             LogFileWriter::Asc(w) => w.finish(),
             LogFileWriter::Blf(w) => w.finish(),
+            LogFileWriter::Mf4(w) => w.finish(),
         }
     }
 }
@@ -296,13 +296,13 @@ mod tests {
     }
 
     #[test]
-    fn refuses_mf4_by_name_and_unknown_files() {
+    fn a_short_mf4_and_unknown_files_are_refused_by_name() {
         let d = tempfile::tempdir().unwrap();
         let mf4 = d.path().join("drive.log");
         std::fs::write(&mf4, b"MDF     4.10    rest").unwrap();
         let e = LogFileReader::open(&mf4).err().unwrap().to_string();
         assert!(
-            e.contains("drive.log") && e.contains("ASAM MDF 4 file"),
+            e.contains("drive.log: byte 0: shorter than an MDF identification block"),
             "{e}"
         );
         let txt = d.path().join("notes.txt");

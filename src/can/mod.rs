@@ -16,6 +16,7 @@ pub mod dbc;
 pub mod e2e;
 pub mod frame;
 pub mod log_file;
+pub mod mf4;
 pub mod stamp_clock;
 
 pub use dbc::{Database, DbcError, Message, Signal};

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Installs what the test suite needs beyond cargo: Python cantools (the independent DBC
-# decoder we compare against), python-can (the independent ASC reader and writer) and the opendbc 0.3.1 wheel (115 production DBC files),
+# decoder we compare against), python-can (the independent ASC and BLF reader and writer), asammdf (the same for MDF 4) and the opendbc 0.3.1 wheel (115 production DBC files),
 # cached under ~/.cache/sideslip so reruns skip the download. Idempotent.
 set -euo pipefail
 cache="${SIDESLIP_CACHE:-$HOME/.cache/sideslip}"
@@ -15,6 +15,12 @@ fi
 if ! python3 -c 'import can' 2>/dev/null; then
   echo "setup: installing python-can from PyPI" >&2
   python3 -m pip install --quiet --disable-pip-version-check python-can
+fi
+
+# asammdf: the independent reader and writer of ASAM MDF 4 bus logging (tests/log_formats.rs).
+if ! python3 -c 'import asammdf' 2>/dev/null; then
+  echo "setup: installing asammdf from PyPI" >&2
+  python3 -m pip install --quiet --disable-pip-version-check asammdf
 fi
 
 odbc="$cache/opendbc-0.3.1"

@@ -20,6 +20,7 @@
 //! without the component channels other tools look for, and has no remote or error
 //! frames or per-frame channel.
 
+pub(crate) mod blocks;
 pub mod read;
 pub mod write;
 

@@ -588,3 +588,38 @@ fn a_logged_drive_trains_and_evaluates_from_the_command_line_with_paths_beside_t
         assert!(rmse.is_finite() && rmse > 0.0, "{r}");
     }
 }
+
+/// An MDF 4 file of decoded signals (written by asammdf: two channel groups, one
+/// channel stored as integers with a linear conversion) evaluates exactly as the CSV
+/// it was made from; a channel the profile names but the file lacks is named, and a
+/// bus log is not a measurement.
+#[test]
+fn an_mf4_measurement_file_reads_as_its_csv() {
+    let d = tempfile::tempdir().unwrap();
+    let car = csv_car(d.path());
+    let csv = d.path().join("ok.csv");
+    std::fs::write(&csv, csv_rows(300, None)).unwrap();
+    let mf4 = d.path().join("ok.mf4");
+    let o = Command::new("python3")
+        .arg(root().join("tests/log_formats/asam.py"))
+        .args(["signals".as_ref(), csv.as_os_str(), mf4.as_os_str()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let a = eval_csv(&car, &csv, None, None).unwrap();
+    let b = eval_csv(&car, &mf4, None, None).unwrap();
+    let (a, b) = (&a.results[0].runs[0], &b.results[0].runs[0]);
+    assert_eq!(a.samples, 300);
+    assert_eq!(b.samples, a.samples);
+    assert_eq!(a.rmse_deg[0], b.rmse_deg[0]);
+    assert_eq!(a.rmse_deg[1], b.rmse_deg[1]);
+    let renamed = std::fs::read_to_string(&car)
+        .unwrap()
+        .replace("\"yaw\"", "\"yaw_rate\"");
+    std::fs::write(&car, renamed).unwrap();
+    let e = format!("{:#}", eval_csv(&car, &mf4, None, None).unwrap_err());
+    assert!(
+        e.contains("ok.mf4: no channel \"yaw_rate\" (signals.yaw_rate); the file has ax, ay, beta, delta, speed_kmh, time, yaw"),
+        "{e}"
+    );
+}

@@ -1,5 +1,6 @@
 //! Measurement files: a CSV time series of physical signals, one column per quantity, as
-//! measurement tools export them (gzip-compressed or not, told by the content). The car
+//! measurement tools export them (gzip-compressed or not, told by the content), or an
+//! MDF 4 file of decoded signals ([`super::mf4_measurement`], told by its magic bytes). The car
 //! profile's signal map says which column feeds which quantity (`column = "..."`, with
 //! the same factor and offset as a bus signal) and which column is the time in seconds
 //! (`time_column`).
@@ -13,6 +14,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 
+use super::mf4_measurement::Mf4Measurement;
 use crate::can::Timestamp;
 use crate::estimator::SignalMap;
 use crate::estimator::signal_map::QUANTITIES;
@@ -20,8 +22,39 @@ use crate::estimator::signal_map::QUANTITIES;
 /// One row: its time and the SI value of each mapped quantity (None: no sample).
 pub type Values = [Option<f64>; QUANTITIES.len()];
 
+/// Reads the rows of a measurement file (CSV, or MDF 4: told by the content) through a
+/// signal map.
+pub enum MeasurementReader {
+    /// CSV.
+    Csv(CsvReader),
+    /// MDF 4 ([`super::mf4_measurement`]).
+    Mf4(Mf4Measurement),
+}
+
+impl MeasurementReader {
+    /// Opens `path` and finds the columns (CSV) or channels (MDF 4) `map` names.
+    pub fn open(path: &Path, map: &SignalMap) -> anyhow::Result<MeasurementReader> {
+        let mut head = [0u8; 8];
+        let n = std::fs::File::open(path)
+            .and_then(|mut f| f.read(&mut head))
+            .with_context(|| format!("{}: cannot open", path.display()))?;
+        if n == 8 && (&head == b"MDF     " || &head == b"UnFinMF ") {
+            return Ok(MeasurementReader::Mf4(Mf4Measurement::open(path, map)?));
+        }
+        Ok(MeasurementReader::Csv(CsvReader::open(path, map)?))
+    }
+
+    /// The next row, None at the end.
+    pub fn next_row(&mut self) -> anyhow::Result<Option<(Timestamp, Values)>> {
+        match self {
+            MeasurementReader::Csv(r) => r.next_row(),
+            MeasurementReader::Mf4(r) => r.next_row(),
+        }
+    }
+}
+
 /// Reads the rows of a measurement CSV through a signal map.
-pub struct MeasurementReader {
+pub struct CsvReader {
     records: csv::StringRecordsIntoIter<Box<dyn Read>>,
     path: PathBuf,
     header: Vec<String>,
@@ -48,9 +81,9 @@ fn open(path: &Path) -> anyhow::Result<Box<dyn Read>> {
     })
 }
 
-impl MeasurementReader {
+impl CsvReader {
     /// Opens `path` and matches its header against the columns `map` names.
-    pub fn open(path: &Path, map: &SignalMap) -> anyhow::Result<MeasurementReader> {
+    pub fn open(path: &Path, map: &SignalMap) -> anyhow::Result<CsvReader> {
         let at = path.display();
         let mut r = csv::ReaderBuilder::new()
             .trim(csv::Trim::All)
@@ -88,7 +121,7 @@ impl MeasurementReader {
                 "{at}: the car profile maps no quantity to a column (column = \"...\" under [signals])"
             );
         }
-        Ok(MeasurementReader {
+        Ok(CsvReader {
             records: r.into_records(),
             path: path.to_owned(),
             header,

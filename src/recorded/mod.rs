@@ -1,4 +1,4 @@
-//! Recorded drives: a car's candump logs or measurement files (CSV) with a reference
+//! Recorded drives: a car's bus logs or measurement files (CSV, MDF 4) with a reference
 //! sensor's β, walked through the one feature stage (or the whole pipeline) exactly as
 //! the daemon would see them, for training (`[[data.recorded]]`), `sideslip eval` and
 //! `sideslip identify`.
@@ -9,6 +9,7 @@
 //! speed (β is undefined near standstill), are scored or kept as rows.
 
 pub mod measurement;
+pub mod mf4_measurement;
 
 use std::path::{Path, PathBuf};
 
@@ -38,8 +39,9 @@ pub struct RecordedDrive {
     /// candump log.
     #[serde(default)]
     pub log: Option<PathBuf>,
-    /// Measurement file (CSV, gzip allowed) with the car profile's columns.
-    #[serde(default)]
+    /// Measurement file with the car profile's columns: CSV (gzip allowed) or MDF 4
+    /// (`measurement = "..."` is the same key).
+    #[serde(default, alias = "measurement")]
     pub csv: Option<PathBuf>,
     /// Window start, s after the first sample.
     #[serde(default)]

@@ -8,6 +8,10 @@ tests/log_formats.rs.
         lists; `transpose` is asammdf's transposed deflate)
   asam.py dump IN.mf4
         MF4 read by asammdf -> one JSON object per frame, in time order
+  asam.py signals IN.csv OUT.mf4
+        a measurement CSV -> an MF4 of decoded signals in two channel groups (its
+        first three columns after the time, the rest), the second column stored as
+        integers with a linear conversion (raw × 0.5)
 """
 import json
 import sys
@@ -104,11 +108,32 @@ def dump(src):
         print(json.dumps(d))
 
 
+def signals(src, dst):
+    import csv
+    with open(src) as f:
+        rows = list(csv.reader(f))
+    head, body = rows[0], np.array(rows[1:], dtype=float)
+    t = body[:, 0]
+    mdf = MDF(version="4.10")
+    for cols in (range(1, 4), range(4, len(head))):
+        sigs = []
+        for c in cols:
+            if c == 1:
+                sigs.append(Signal((body[:, c] * 2).astype("<i4"), t, name=head[c],
+                                   conversion={"a": 0.5, "b": 0.0}))
+            else:
+                sigs.append(Signal(body[:, c], t, name=head[c]))
+        mdf.append(sigs)
+    mdf.save(dst, overwrite=True)
+
+
 if __name__ == "__main__":
     cmd = sys.argv[1]
     if cmd == "to-mf4":
         to_mf4(sys.argv[2], sys.argv[3], sys.argv[4] if len(sys.argv) > 4 else "none")
     elif cmd == "dump":
         dump(sys.argv[2])
+    elif cmd == "signals":
+        signals(sys.argv[2], sys.argv[3])
     else:
         sys.exit(f"unknown command {cmd}")

@@ -102,6 +102,18 @@ pub fn blf_log(data: &[u8]) {
     }
 }
 
+/// An ASAM MDF 4 bus log: read to its end or to an error, never a panic, a hang (a
+/// chain that loops is an error) or an allocation beyond the reader's limits; every
+/// frame read is a frame.
+pub fn mf4_log(data: &[u8]) {
+    let Ok(mut reader) = crate::can::mf4::Mf4Reader::from_bytes(data, "fuzz.mf4") else {
+        return;
+    };
+    while let Ok(Some(f)) = reader.next_frame() {
+        assert!(f.frame.len() <= crate::can::frame::MAX_DATA_LEN);
+    }
+}
+
 /// DBC text: compiles or is refused; a compiled database decodes any payload of any
 /// length. A decoded value is NaN only where it may be: a float signal whose bits are
 /// NaN (0xFF bytes are), or a factor or offset that is not finite; an integer signal or

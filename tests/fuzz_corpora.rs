@@ -40,6 +40,11 @@ fn blf_log() {
 }
 
 #[test]
+fn mf4_log() {
+    replay("mf4_log", sideslip::fuzzing::mf4_log);
+}
+
+#[test]
 fn dbc_decode() {
     replay("dbc_decode", sideslip::fuzzing::dbc_decode);
 }
@@ -143,4 +148,28 @@ fn blf_log_survives_every_one_byte_change_and_cut_of_its_seeds() {
         }
     }
     assert!(n > 1000, "{n} inputs");
+}
+
+/// The same for the MF4 seeds: every byte set to 0x00, 0xFF or flipped, and the file
+/// cut after every 7th byte.
+#[test]
+fn mf4_log_survives_every_one_byte_change_and_cut_of_its_seeds() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/seeds/mf4_log");
+    let mut n = 0;
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let seed = std::fs::read(entry.unwrap().path()).unwrap();
+        for i in 0..seed.len() {
+            for b in [0x00, 0xFF, !seed[i]] {
+                let mut d = seed.clone();
+                d[i] = b;
+                sideslip::fuzzing::mf4_log(&d);
+                n += 1;
+            }
+            if i % 7 == 0 {
+                sideslip::fuzzing::mf4_log(&seed[..i]);
+                n += 1;
+            }
+        }
+    }
+    assert!(n > 90_000, "{n} inputs");
 }

@@ -21,10 +21,28 @@ use super::{
 };
 use crate::can::candump::LogError;
 
+/// Remembers the blocks of a chain: a block met twice is a loop in a damaged file.
+#[derive(Default)]
+pub(crate) struct Seen(std::collections::HashSet<u64>);
+
+impl Seen {
+    pub(crate) fn visit(&mut self, ctx: &Ctx, at: u64, chain: &str) -> Result<(), LogError> {
+        if !self.0.insert(at) {
+            return Err(ctx.bad(
+                at,
+                format!("the {chain} chain links back to this block (a loop)"),
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// No metadata block of a real file comes near this; a damaged length would.
 const MAX_META: u64 = 16 << 20;
 /// Largest inflated DZ block (asammdf writes 4 MiB, loggers less).
 const MAX_DZ: u64 = 256 << 20;
+/// No record of a real channel group comes near this; a damaged size would.
+const MAX_RECORD: usize = 1 << 20;
 /// Limits on chains, against loops in a damaged file.
 const MAX_CHAIN: usize = 1 << 20;
 
@@ -244,6 +262,7 @@ pub(crate) struct DataStream {
     unfinished_dt: bool,
     /// The current block runs past the file's end: (block, its length).
     cut: Option<(u64, u64)>,
+    lists: Seen,
 }
 
 enum Chunk {
@@ -269,6 +288,7 @@ impl DataStream {
             pos: 0,
             unfinished_dt,
             cut: None,
+            lists: Seen::default(),
         };
         if data != 0 {
             let (id, _, _) = ctx.header(s.r.get_mut(), data)?;
@@ -292,6 +312,7 @@ impl DataStream {
             if self.next_list == 0 {
                 return Ok(false);
             }
+            self.lists.visit(&ctx, self.next_list, "data list")?;
             let dl = ctx.block(self.r.get_mut(), self.next_list)?;
             ctx.expect(&dl, b"##DL", 1, 0)?;
             self.next_list = dl.links[0];
@@ -339,7 +360,8 @@ impl DataStream {
                 let packed = d
                     .get(24..24 + stored as usize)
                     .ok_or_else(|| ctx.bad(at, "DZ block shorter than its data length"))?;
-                let mut buf = Vec::with_capacity(org as usize);
+                // Deflate packs at most ~1032:1: a larger claim is not trusted up front.
+                let mut buf = Vec::with_capacity(org.min(stored.saturating_mul(1032)) as usize);
                 flate2::read::ZlibDecoder::new(packed)
                     .take(org + 1)
                     .read_to_end(&mut buf)
@@ -686,12 +708,9 @@ impl<T: Layout> Merged<T> {
         }
         let mut cursors = Vec::new();
         let mut dg_at = hd.links[0];
-        let mut seen = 0;
+        let mut seen = Seen::default();
         while dg_at != 0 {
-            seen += 1;
-            if seen > MAX_CHAIN {
-                return Err(ctx.bad(dg_at, "data group chain too long (a loop?)"));
-            }
+            seen.visit(&ctx, dg_at, "data group")?;
             let dg = ctx.block(r, dg_at)?;
             ctx.expect(&dg, b"##DG", 3, 1)?;
             let rec_id_size = usize::from(dg.data[0]);
@@ -779,10 +798,9 @@ fn read_groups<T>(
 ) -> Result<Vec<Group<T>>, LogError> {
     let mut out = Vec::new();
     let mut at = first;
+    let mut seen = Seen::default();
     while at != 0 {
-        if out.len() > MAX_CHAIN {
-            return Err(ctx.bad(at, "channel group chain too long (a loop?)"));
-        }
+        seen.visit(ctx, at, "channel group")?;
         let cg = ctx.block(r, at)?;
         ctx.expect(&cg, b"##CG", 6, 32)?;
         let d = &cg.data;
@@ -790,6 +808,9 @@ fn read_groups<T>(
         let flags = u16_at(d, 16).unwrap_or(0);
         let len = u32_at(d, 24).unwrap_or(0) as usize + u32_at(d, 28).unwrap_or(0) as usize;
         let vlsd = flags & 1 != 0;
+        if len > MAX_RECORD {
+            return Err(ctx.bad(at, format!("records of {len} bytes: too large to be real")));
+        }
         let layout = if vlsd {
             None
         } else {
@@ -840,10 +861,9 @@ pub(crate) fn channel(ctx: &Ctx, r: &mut dyn ReadSeek, at: u64) -> Result<Channe
 pub(crate) fn chain(ctx: &Ctx, r: &mut dyn ReadSeek, first: u64) -> Result<Vec<Channel>, LogError> {
     let mut out: Vec<Channel> = Vec::new();
     let mut at = first;
+    let mut seen = Seen::default();
     while at != 0 {
-        if out.len() > MAX_CHAIN {
-            return Err(ctx.bad(at, "channel chain too long (a loop?)"));
-        }
+        seen.visit(ctx, at, "channel")?;
         let c = channel(ctx, r, at)?;
         at = c.links[0];
         out.push(c);

@@ -136,16 +136,15 @@ impl Layout for Frames {
                             return Err(bad("the signal data ends".into()));
                         }
                         let size = u32::from_le_bytes(l) as usize;
-                        let mut v = vec![0u8; size];
-                        if s.read(&mut v)? < size {
-                            return Err(bad("the signal data ends inside a value".into()));
-                        }
                         if n > size {
                             return Err(bad(format!(
                                 "{n} data bytes, the signal data holds {size}"
                             )));
                         }
-                        buf[..n].copy_from_slice(&v[..n]);
+                        // The frame's bytes; the rest of the value (none, normally) skipped.
+                        if s.read(&mut buf[..n])? < n || !s.skip((size - n) as u64)? {
+                            return Err(bad("the signal data ends inside a value".into()));
+                        }
                     }
                     None if n > 0 => {
                         return Err(bad("data bytes without a DataBytes component".into()));

@@ -8,7 +8,7 @@ cd "$(dirname "$0")"
 secs=${1:-600}
 shift || true
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(candump_log dbc_decode pipeline_frames daemon_config model_file)
+[ ${#targets[@]} -gt 0 ] || targets=(candump_log dbc_decode pipeline_frames daemon_config model_file asc_log blf_log mf4_log)
 export RUSTC_BOOTSTRAP=1
 cargo fuzz build
 for t in "${targets[@]}"; do

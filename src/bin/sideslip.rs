@@ -33,11 +33,11 @@ struct Args {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// Capture frames from a SocketCAN interface to a candump, ASC or BLF log (stdout, or
+    /// Capture frames from a SocketCAN interface to a candump, ASC, BLF or MF4 log (stdout, or
     /// --out), surviving the interface going down or being re-created.
     Capture {
-        /// Output format: candump, asc or blf (default: from --out's extension, else
-        /// candump). BLF needs --out: its header is completed at the end.
+        /// Output format: candump, asc, blf or mf4 (default: from --out's extension, else
+        /// candump). BLF and MF4 need --out: their headers are completed at the end.
         #[arg(long, value_parser = parse_log_format)]
         format: Option<LogFormat>,
         /// Write the log to this file as frames arrive (default: standard output).
@@ -56,20 +56,20 @@ enum Command {
         #[arg(long)]
         count: Option<u64>,
     },
-    /// Convert a bus log (candump, Vector ASC or BLF, recognised by content) to candump,
-    /// or to ASC when OUT ends in .asc.
+    /// Convert a bus log (candump, Vector ASC or BLF, or ASAM MDF 4, recognised by
+    /// content) to the format OUT's extension names: .asc, .blf, .mf4, else candump.
     Convert {
         /// Input log.
         input: PathBuf,
         /// Output log (written whole or not at all).
         output: PathBuf,
     },
-    /// Decode a bus log (candump, Vector ASC or BLF) with a DBC: one JSON object per frame on stdout.
+    /// Decode a bus log (candump, Vector ASC or BLF, or ASAM MDF 4) with a DBC: one JSON object per frame on stdout.
     Decode {
         /// DBC file.
         #[arg(long)]
         dbc: PathBuf,
-        /// Bus log: candump, Vector ASC or BLF (`-` or absent: a candump log on standard input).
+        /// Bus log: candump, Vector ASC or BLF, or ASAM MDF 4 (`-` or absent: a candump log on standard input).
         #[arg(long)]
         log: Option<PathBuf>,
     },
@@ -156,7 +156,7 @@ enum Command {
     /// Run the estimator over a bus log as sideslipd would; write its output frames as a
     /// candump log, or ASC when OUT ends in .asc.
     Replay {
-        /// Input bus log: candump, Vector ASC or BLF.
+        /// Input bus log: candump, Vector ASC or BLF, or ASAM MDF 4.
         #[arg(long)]
         log: PathBuf,
         /// Car profile (sideslipd config): DBC, signal map, output message, model.
@@ -211,7 +211,7 @@ enum Command {
 /// Recorded drives on the command line: logs and CSVs, and the window of each.
 #[derive(clap::Args, Debug)]
 struct DriveArgs {
-    /// Recorded drive, a bus log: candump, Vector ASC or BLF (repeatable).
+    /// Recorded drive, a bus log: candump, Vector ASC or BLF, or ASAM MDF 4 (repeatable).
     #[arg(long)]
     log: Vec<PathBuf>,
     /// Recorded drive, a measurement CSV, gzip allowed (repeatable).
@@ -245,7 +245,8 @@ fn parse_log_format(s: &str) -> Result<LogFormat, String> {
         "candump" => Ok(LogFormat::Candump),
         "asc" => Ok(LogFormat::Asc),
         "blf" => Ok(LogFormat::Blf),
-        _ => Err(format!("`{s}`: expected candump, asc or blf")),
+        "mf4" => Ok(LogFormat::Mf4),
+        _ => Err(format!("`{s}`: expected candump, asc, blf or mf4")),
     }
 }
 

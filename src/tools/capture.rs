@@ -1,4 +1,4 @@
-//! `sideslip capture`: frames from a SocketCAN interface to a candump or ASC log, through the
+//! `sideslip capture`: frames from a SocketCAN interface to a bus log (candump, ASC, BLF, MF4), through the
 //! same bus type the daemon uses (kernel receive timestamps, kernel-side ID filters,
 //! error frames reported, and the interface survived going down or being re-created).
 

@@ -1,6 +1,6 @@
 //! `sideslip convert IN OUT`: a bus log from one format to another, streamed frame by
 //! frame (a log of any size in constant memory). The input's format is recognised by
-//! its content; the output's by its extension (`.asc`: Vector ASC, else candump).
+//! its content; the output's by its extension (`.asc`, `.blf`, `.mf4`, else candump).
 
 use std::path::Path;
 

@@ -1,4 +1,4 @@
-//! `sideslip decode`: a bus log (candump, ASC, BLF) decoded with a DBC, one JSON object per frame.
+//! `sideslip decode`: a bus log (candump, ASC, BLF, MDF 4) decoded with a DBC, one JSON object per frame.
 
 use std::io::Write;
 

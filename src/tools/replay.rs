@@ -1,6 +1,6 @@
 //! `sideslip replay`: the daemon's frame step over a bus log (a [`LogBus`]): every
 //! output frame it would have sent, stamped with its reference frame's timestamp and
-//! interface, as a candump or ASC log. The same step as the daemon, so the output is what the
+//! interface, as a bus log of any format. The same step as the daemon, so the output is what the
 //! daemon publishes for the same input frames, byte for byte.
 
 use std::io::{Seek, Write};

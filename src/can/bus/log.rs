@@ -1,4 +1,4 @@
-//! A bus log (candump or ASC, [`crate::can::log_file`]) as a bus: frames come from the log, as fast as they are taken, with
+//! A bus log (any format of [`crate::can::log_file`]) as a bus: frames come from the log, as fast as they are taken, with
 //! their recorded stamps; frames sent go to an output log, stamped with the time and
 //! interface of the last frame read (the instant they were computed for). So the daemon's
 //! loop runs over a recorded drive exactly as it would have run live.

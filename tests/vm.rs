@@ -178,6 +178,24 @@ fn capture_filters_in_the_kernel_stamps_frames_and_survives_the_interface() {
     for (a, b) in ours.iter().zip(&theirs) {
         assert!((a - b).abs() < 1e-3, "capture stamp {a} vs candump {b}");
     }
+    // The ASC, BLF and MF4 captures ran beside it: converted back to candump, their
+    // frames are the same, and their stamps the same kernel instants (each socket has
+    // its own stamp of a frame: within 1 ms).
+    for f in ["capture.asc", "capture.blf", "capture.mf4"] {
+        let back = out.join(format!("{f}.log"));
+        let o = Command::new(env!("CARGO_BIN_EXE_sideslip"))
+            .arg("convert")
+            .arg(out.join(f))
+            .arg(&back)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{f}: {}", String::from_utf8_lossy(&o.stderr));
+        assert_eq!(frames(&back), got, "{f}");
+        for (a, b) in timestamps(&back).iter().zip(&ours) {
+            assert!((a - b).abs() < 1e-3, "{f}: stamp {a} vs {b}");
+        }
+    }
+    assert_eq!(text.matches("interface restored 2 times").count(), 4, "{text}");
 }
 
 /// Live β against the truth CSV of the same run: SIDESLIP frame k answers IMU frame k,

@@ -97,7 +97,7 @@ impl Ctx {
         if at < ID_BLOCK as u64 {
             return Err(self.bad(at, "a link into the identification block"));
         }
-        if at + HEADER as u64 > self.len {
+        if at.saturating_add(HEADER as u64) > self.len {
             return Err(self.bad(
                 at,
                 format!("a link beyond the file's end ({} bytes)", self.len),
@@ -130,7 +130,7 @@ impl Ctx {
                 format!("block {} of {len} bytes: too large for its kind", name(&id)),
             ));
         }
-        if at + len > self.len {
+        if at.saturating_add(len) > self.len {
             return Err(self.bad(
                 at,
                 format!("the file ends inside block {} ({len} bytes)", name(&id)),
@@ -209,11 +209,11 @@ pub(crate) struct Field {
 
 impl Field {
     pub(crate) fn end(&self) -> usize {
-        self.byte + ((self.bit + self.bits) as usize).div_ceil(8)
+        self.byte + (self.bit as usize + self.bits as usize).div_ceil(8)
     }
 
     pub(crate) fn uint(&self, rec: &[u8]) -> u64 {
-        let n = ((self.bit + self.bits) as usize).div_ceil(8).min(8);
+        let n = (self.bit as usize + self.bits as usize).div_ceil(8).min(8);
         let b = &rec[self.byte..self.byte + n];
         let mut v = 0u64;
         if self.dtype == DT_UINT_BE || self.dtype == DT_INT_BE {
@@ -324,10 +324,10 @@ impl DataStream {
         }
         let at = self.pending.pop_front().expect("not empty");
         let (id, len, links) = ctx.header(self.r.get_mut(), at)?;
-        let body = at + HEADER as u64 + 8 * links;
+        let body = at.saturating_add(HEADER as u64 + 8 * links);
         match &id {
             b"##DT" | b"##SD" | b"##RD" | b"##DV" => {
-                let mut end = at + len;
+                let mut end = at.saturating_add(len);
                 let last = self.pending.is_empty() && self.next_list == 0;
                 if self.unfinished_dt && last && len == HEADER as u64 {
                     end = ctx.len;

@@ -150,6 +150,44 @@ fn blf_written_by_python_can_reads_frame_for_frame() {
     python_written_reads_back("to-blf", "py.blf");
 }
 
+/// Reads `cut` (a log cut short) to its error: the frames before it are `want`'s first
+/// (as `same` checks), the error names the file's byte and says it ends inside
+/// something, and `convert` counts the frames and writes nothing. Returns the count.
+fn cut_file_keeps_its_first_frames(
+    cut: &Path,
+    want: &[TimedFrame],
+    same: impl Fn(&TimedFrame, &TimedFrame),
+) -> usize {
+    let mut r = LogFileReader::open(cut).unwrap();
+    let mut n = 0;
+    let e = loop {
+        match r.next_frame() {
+            Ok(Some(f)) => {
+                same(&f, &want[n]);
+                n += 1;
+            }
+            Ok(None) => panic!("a cut file ends without an error"),
+            Err(e) => break e.to_string(),
+        }
+    };
+    assert!(n < want.len());
+    let name = cut.file_name().unwrap().to_string_lossy();
+    assert!(
+        e.contains(&format!("{name}: byte ")) && e.contains("ends inside"),
+        "{e}"
+    );
+    let out = cut.with_extension("out.log");
+    let o = sideslip(&["convert".as_ref(), cut.as_os_str(), out.as_os_str()]);
+    assert!(!o.status.success());
+    let msg = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        msg.contains(&format!("{n} frames read before the error")),
+        "{msg}"
+    );
+    assert!(!out.exists());
+    n
+}
+
 /// A BLF cut short, or with a damaged compressed block: an error naming the byte, the
 /// frames of the containers before it kept and counted, nothing written.
 #[test]
@@ -166,39 +204,10 @@ fn a_damaged_blf_is_named_and_the_frames_before_it_are_counted() {
     let bytes = std::fs::read(p("py.blf")).unwrap();
     // Cut in the middle: the frames of the whole containers before the cut are read.
     std::fs::write(p("cut.blf"), &bytes[..bytes.len() / 2]).unwrap();
-    let mut r = LogFileReader::open(p("cut.blf")).unwrap();
-    let mut n = 0;
-    let e = loop {
-        match r.next_frame() {
-            Ok(Some(f)) => {
-                assert_eq!(f.frame, frames[n].frame);
-                n += 1;
-            }
-            Ok(None) => panic!("a cut file ends without an error"),
-            Err(e) => break e.to_string(),
-        }
-    };
-    assert!(
-        n > 100 && n < frames.len(),
-        "{n} of {} frames before the cut",
-        frames.len()
-    );
-    assert!(
-        e.contains("cut.blf: byte ") && e.contains("ends inside"),
-        "{e}"
-    );
-    let o = sideslip(&[
-        "convert".as_ref(),
-        p("cut.blf").as_os_str(),
-        p("out.log").as_os_str(),
-    ]);
-    assert!(!o.status.success());
-    let msg = String::from_utf8_lossy(&o.stderr);
-    assert!(
-        msg.contains(&format!("{n} frames read before the error")),
-        "{msg}"
-    );
-    assert!(!p("out.log").exists());
+    let n = cut_file_keeps_its_first_frames(&p("cut.blf"), &frames, |f, w| {
+        assert_eq!(f.frame, w.frame)
+    });
+    assert!(n > 100, "{n} of {} frames before the cut", frames.len());
     // A damaged compressed block: the first container's zlib stream, bytes flipped.
     let mut bad = bytes.clone();
     let first = 144 + 32; // file header, container object and container header
@@ -505,46 +514,17 @@ fn a_damaged_mf4_is_named_and_the_frames_before_it_are_counted() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let bytes = std::fs::read(p("ours.mf4")).unwrap();
     std::fs::write(p("cut.mf4"), &bytes[..bytes.len() / 2]).unwrap();
-    let mut r = LogFileReader::open(p("cut.mf4")).unwrap();
-    let mut n = 0;
-    let e = loop {
-        match r.next_frame() {
-            Ok(Some(f)) => {
-                // The interface names are written at the end: cut off with it.
-                assert_eq!(f.frame, frames[n].frame);
-                let numbered = if frames[n].interface == "vcan0" {
-                    "can0"
-                } else {
-                    "can1"
-                };
-                assert_eq!(f.interface, numbered);
-                n += 1;
-            }
-            Ok(None) => panic!("a cut file ends without an error"),
-            Err(e) => break e.to_string(),
-        }
-    };
-    assert!(
-        n > 400 && n < frames.len(),
-        "{n} of {} frames",
-        frames.len()
-    );
-    assert!(
-        e.contains("cut.mf4: byte ") && e.contains("ends inside"),
-        "{e}"
-    );
-    let o = sideslip(&[
-        "convert".as_ref(),
-        p("cut.mf4").as_os_str(),
-        p("out.log").as_os_str(),
-    ]);
-    assert!(!o.status.success());
-    let msg = String::from_utf8_lossy(&o.stderr);
-    assert!(
-        msg.contains(&format!("{n} frames read before the error")),
-        "{msg}"
-    );
-    assert!(!p("out.log").exists());
+    let n = cut_file_keeps_its_first_frames(&p("cut.mf4"), &frames, |f, w| {
+        // The interface names are written at the end: cut off with it.
+        assert_eq!(f.frame, w.frame);
+        let numbered = if w.interface == "vcan0" {
+            "can0"
+        } else {
+            "can1"
+        };
+        assert_eq!(f.interface, numbered);
+    });
+    assert!(n > 400, "{n} of {} frames before the cut", frames.len());
     // asammdf's deflated file, the first DZ block's stream damaged.
     asammdf(&[
         "to-mf4".as_ref(),

@@ -189,13 +189,21 @@ fn capture_filters_in_the_kernel_stamps_frames_and_survives_the_interface() {
             .arg(&back)
             .output()
             .unwrap();
-        assert!(o.status.success(), "{f}: {}", String::from_utf8_lossy(&o.stderr));
+        assert!(
+            o.status.success(),
+            "{f}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
         assert_eq!(frames(&back), got, "{f}");
         for (a, b) in timestamps(&back).iter().zip(&ours) {
             assert!((a - b).abs() < 1e-3, "{f}: stamp {a} vs {b}");
         }
     }
-    assert_eq!(text.matches("interface restored 2 times").count(), 4, "{text}");
+    assert_eq!(
+        text.matches("interface restored 2 times").count(),
+        4,
+        "{text}"
+    );
 }
 
 /// Live β against the truth CSV of the same run: SIDESLIP frame k answers IMU frame k,

@@ -45,19 +45,12 @@ pub struct BlfWriter<W: Write + Seek> {
     channels: ChannelNumbers,
 }
 
-fn unseekable(e: io::Error) -> io::Error {
-    io::Error::new(
-        e.kind(),
-        format!(
-            "a Vector BLF log is completed at its start when it ends, so it must be written to a file that can seek, not a pipe ({e})"
-        ),
-    )
-}
-
 impl<W: Write + Seek> BlfWriter<W> {
     /// Starts a log on `out` (at its current position), which must be able to seek.
     pub fn new(mut out: W) -> io::Result<Self> {
-        let origin = out.stream_position().map_err(unseekable)?;
+        let origin = out
+            .stream_position()
+            .map_err(|e| crate::can::log_file::unseekable("Vector BLF", e))?;
         out.write_all(&[0u8; FILE_HEADER_SIZE])?;
         Ok(BlfWriter {
             out,

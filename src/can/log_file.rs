@@ -233,6 +233,17 @@ impl<W: Write + Seek> LogFileWriter<W> {
     }
 }
 
+/// The error of a writer whose format (`name`) completes its header at the end, given
+/// an output that cannot seek.
+pub(crate) fn unseekable(name: &str, e: io::Error) -> io::Error {
+    io::Error::new(
+        e.kind(),
+        format!(
+            "a {name} log is completed at its start when it ends, so it must be written to a file that can seek, not a pipe ({e})"
+        ),
+    )
+}
+
 /// An output that cannot seek (standard output, a `Vec`): the text formats are written
 /// to it as they are; a format that must seek fails to start with a clear error.
 pub struct Stream<W>(pub W);

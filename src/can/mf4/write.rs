@@ -135,19 +135,12 @@ pub struct Mf4Writer<W: Write + Seek> {
     record: Vec<u8>,
 }
 
-fn unseekable(e: io::Error) -> io::Error {
-    io::Error::new(
-        e.kind(),
-        format!(
-            "an MDF 4 log is completed at its start when it ends, so it must be written to a file that can seek, not a pipe ({e})"
-        ),
-    )
-}
-
 impl<W: Write + Seek> Mf4Writer<W> {
     /// Starts a log on `out` (at its current position), which must be able to seek.
     pub fn new(mut out: W) -> io::Result<Self> {
-        let origin = out.stream_position().map_err(unseekable)?;
+        let origin = out
+            .stream_position()
+            .map_err(|e| crate::can::log_file::unseekable("ASAM MDF 4", e))?;
         let mut b = Blocks {
             base: ID_BLOCK as u64,
             buf: Vec::with_capacity(16 << 10),

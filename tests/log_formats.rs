@@ -548,3 +548,94 @@ fn a_damaged_mf4_is_named_and_the_frames_before_it_are_counted() {
         "{e}"
     );
 }
+
+fn cache() -> PathBuf {
+    match std::env::var_os("SIDESLIP_CACHE") {
+        Some(d) => PathBuf::from(d),
+        None => {
+            PathBuf::from(std::env::var_os("HOME").expect("HOME is set")).join(".cache/sideslip")
+        }
+    }
+}
+
+/// Files other tools made: python-can 4.6.1's own test logs (tests/setup.sh fetches its
+/// sdist; LGPL-3.0), ASC and BLF from Vector tools and from Vector's structures by hand.
+/// Each reads as python-can reads it, frame for frame (time to the µs, ID, flags, DLC,
+/// data, channel), except the five that hold frames CAN does not have, which we refuse
+/// with the reason: a classic ASC frame of 64 bytes, and BLF frames whose 29-bit IDs lack
+/// the extended flag (python-can takes them as standard IDs above 0x7FF).
+#[test]
+fn python_cans_own_test_logs_read_as_python_can_reads_them() {
+    let dir = cache().join("python-can-4.6.1/test/data");
+    let refused = [
+        ("single_frame.asc", "line 6: DLC `40` is not 0-F"),
+        ("test_CanMessage.blf", "ID 4444444 is not a standard ID"),
+        ("test_CanMessage2.blf", "ID 4444444 is not a standard ID"),
+        ("test_CanFdMessage.blf", "ID 4444444 is not a standard ID"),
+        (
+            "test_CanFdMessage64.blf",
+            "ID 15555555 is not a standard ID",
+        ),
+    ];
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| panic!("{}: {e} (run tests/setup.sh)", dir.display()))
+        .map(|e| e.unwrap().path())
+        .filter(|p| matches!(p.extension().and_then(|e| e.to_str()), Some("asc" | "blf")))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 17, "{} files", files.len());
+    let (mut read, mut frames_read) = (0, 0);
+    for path in &files {
+        let name = path.file_name().unwrap().to_str().unwrap();
+        let ours: Result<Vec<TimedFrame>, _> = LogFileReader::open(path).unwrap().collect();
+        if let Some((_, why)) = refused.iter().find(|(f, _)| *f == name) {
+            let e = ours.expect_err(name).to_string();
+            assert!(e.contains(why), "{name}: {e}");
+            continue;
+        }
+        let ours = ours.unwrap_or_else(|e| panic!("{name}: {e}"));
+        let theirs: Vec<serde_json::Value> = python(&["dump".as_ref(), path.as_os_str()])
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        assert_eq!(ours.len(), theirs.len(), "{name}");
+        for (o, p) in ours.iter().zip(&theirs) {
+            let f = &o.frame;
+            let at = format!("{name}: {o:?} vs {p}");
+            let us = (o.timestamp.0 + 500).div_euclid(1000);
+            assert!((p["t_us"].as_i64().unwrap() - us).abs() <= 1, "{at}");
+            assert_eq!(o.interface, format!("can{}", p["channel"]), "{at}");
+            assert_eq!(p["error"], f.kind() == FrameKind::Error, "{at}");
+            if f.kind() == FrameKind::Error {
+                continue;
+            }
+            assert_eq!(p["id"], u64::from(f.id().raw()), "{at}");
+            assert_eq!(p["ext"], f.id().is_extended(), "{at}");
+            assert_eq!(p["remote"], f.kind() == FrameKind::Remote, "{at}");
+            // A remote frame logged on a CANFD line (the flags say: no EDL, RTR) is
+            // classic CAN, which has remote frames; python-can calls it FD.
+            if f.kind() != FrameKind::Remote {
+                assert_eq!(p["fd"], f.fd_flags().is_some(), "{at}");
+                let flags = f.fd_flags().unwrap_or(0);
+                assert_eq!(p["brs"], flags & 1 != 0, "{at}");
+                assert_eq!(p["esi"], flags & 2 != 0, "{at}");
+            }
+            // python-can gives a classic frame's raw DLC above 8 as the CAN FD length of
+            // that code (D: 32); we keep 8 bytes and the raw DLC.
+            let dlc = match f.raw_dlc() {
+                Some(d) => sideslip::can::frame::FD_LENGTHS[usize::from(d)],
+                None => f.len(),
+            };
+            assert_eq!(p["dlc"], dlc as u64, "{at}");
+            let hex: String = f.data().iter().map(|b| format!("{b:02x}")).collect();
+            assert_eq!(p["data"], hex, "{at}");
+        }
+        read += 1;
+        frames_read += ours.len();
+    }
+    eprintln!("{read} files, {frames_read} frames read as python-can reads them");
+    assert!(
+        read >= 12 && frames_read >= 1500,
+        "{read} files, {frames_read} frames"
+    );
+}

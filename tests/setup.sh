@@ -23,6 +23,19 @@ if ! python3 -c 'import asammdf' 2>/dev/null; then
   python3 -m pip install --quiet --disable-pip-version-check asammdf
 fi
 
+# python-can's own test logs (test/data/*.asc, *.blf of its 4.6.1 sdist, LGPL-3.0, made
+# with Vector tools or by hand from Vector's structures): real files for tests/log_formats.rs.
+pcan="$cache/python-can-4.6.1"
+if [ ! -f "$pcan/.complete" ]; then
+  echo "setup: fetching python-can 4.6.1's test logs (sdist) from PyPI" >&2
+  tmp=$(mktemp -d)
+  python3 -m pip download --quiet --disable-pip-version-check --no-deps --no-binary :all: python-can==4.6.1 -d "$tmp"
+  rm -rf "$pcan" && mkdir -p "$pcan"
+  tar xzf "$tmp"/python_can-4.6.1.tar.gz -C "$pcan" --strip-components=1 python_can-4.6.1/test/data python_can-4.6.1/LICENSE.txt
+  rm -rf "$tmp"
+  touch "$pcan/.complete"
+fi
+
 odbc="$cache/opendbc-0.3.1"
 if [ ! -f "$odbc/.complete" ]; then
   echo "setup: fetching opendbc 0.3.1 (production DBC files) from PyPI" >&2

@@ -361,7 +361,12 @@ impl<R: BufRead> AscReader<R> {
         w: &mut impl Iterator<Item = &'a str>,
     ) -> Result<Frame, LineError> {
         let kind = w.next().ok_or_else(|| bad("line ends before `d` or `r`"))?;
-        let dlc_word = w.next();
+        let mut dlc_word = w.next();
+        if matches!(kind, "r" | "R") && dlc_word.is_some_and(|d| u8::from_str_radix(d, 16).is_err())
+        {
+            // A remote frame without a DLC, then Vector's `Length = …` details.
+            dlc_word = None;
+        }
         let dlc = match dlc_word {
             Some(d) => u8::from_str_radix(d, 16)
                 .ok()
@@ -429,7 +434,23 @@ impl<R: BufRead> AscReader<R> {
             .ok_or_else(|| bad("CANFD line ends before the length"))?;
         let len: usize = len_word
             .parse()
-            .map_err(|_| bad(format!("data length `{len_word}` is not a number")))?;
+            .ok()
+            .filter(|n| *n <= 64)
+            .ok_or_else(|| bad(format!("data length `{len_word}` is not 0-64")))?;
+        if len > 0 && super::frame::FD_LENGTHS.get(usize::from(dlc)) != Some(&len) {
+            return Err(bad(format!("DLC {dlc:X} does not give {len} bytes")));
+        }
+        let mut data = [0u8; 64];
+        for (k, b) in data[..len].iter_mut().enumerate() {
+            *b = self.byte(w.next(), k)?;
+        }
+        // Then duration, bit count and the message flags: RTR (0x10) without EDL
+        // (0x1000) is a classic remote frame on an FD channel. (Other flags are not
+        // trusted: files written by hand leave them 0 on FD frames.)
+        let flags = w.nth(2).and_then(|f| u32::from_str_radix(f, 16).ok());
+        if flags.is_some_and(|f| f & 0x1000 == 0 && f & 0x10 != 0) {
+            return Frame::new_remote(id, dlc.min(8)).map_err(|e| bad(e.to_string()));
+        }
         if len == 0 && dlc != 0 {
             return Err(bad(
                 "a CAN FD remote frame does not exist (length 0, DLC not 0)",
@@ -437,10 +458,6 @@ impl<R: BufRead> AscReader<R> {
         }
         if super::frame::FD_LENGTHS.get(usize::from(dlc)) != Some(&len) {
             return Err(bad(format!("DLC {dlc:X} does not give {len} bytes")));
-        }
-        let mut data = [0u8; 64];
-        for (k, b) in data[..len].iter_mut().enumerate() {
-            *b = self.byte(w.next(), k)?;
         }
         let flags = u8::from(brs) | (u8::from(esi) << 1);
         Frame::new_fd(id, flags, &data[..len]).map_err(|e| bad(e.to_string()))

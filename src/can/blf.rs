@@ -388,7 +388,13 @@ impl<R: Read> BlfReader<R> {
                 let n = usize::from(body[2]).min(64);
                 let id = id(u32_at(body, 4).unwrap_or(0))?;
                 let fd = u32_at(body, 12).unwrap_or(0);
-                let data = body.get(40..40 + n).ok_or_else(|| short(40 + n))?;
+                // CANoe leaves out data bytes at the end of the object (python-can's
+                // issue 1905: 48 of 64 bytes stored); they read as 0, as python-can
+                // reads them.
+                let stored = body.get(40..).unwrap_or(&[]);
+                let mut padded = [0u8; 64];
+                padded[..n.min(stored.len())].copy_from_slice(&stored[..n.min(stored.len())]);
+                let data = &padded[..n];
                 let frame = if fd & 0x1000 == 0 {
                     if fd & 0x10 != 0 {
                         Frame::new_remote(id, body[1].min(8)).map_err(frame_err)?

@@ -52,6 +52,32 @@ if [ ! -f "$odbc/.complete" ]; then
   touch "$odbc/.complete"
 fi
 
+# opendbc's Python side (its CANPacker and checksum functions, tests/e2e_opendbc.rs)
+# imports opendbc.car, which needs pycapnp and numpy.
+if ! python3 -c 'import capnp, numpy' 2>/dev/null; then
+  echo "setup: installing pycapnp and numpy (for opendbc's CANPacker) from PyPI" >&2
+  python3 -m pip install --quiet --disable-pip-version-check pycapnp numpy
+fi
+
+# opendbc makes its car DBCs (hyundai_canfd_generated, toyota_*_generated, honda_*_generated)
+# from parts at import time; write them out as files for the Rust side.
+if [ ! -f "$odbc/generated/.complete" ]; then
+  echo "setup: writing opendbc's generated DBC files" >&2
+  mkdir -p "$odbc/generated"
+  PYTHONPATH="$odbc" python3 -c '
+import sys
+from opendbc.dbc.generator.generator import generate_all
+for name, text in generate_all().items():
+    open(sys.argv[1] + "/" + name + ".dbc", "w").write(text)
+' "$odbc/generated"
+  n=$(find "$odbc/generated" -name '*.dbc' | wc -l)
+  if [ "$n" -lt 30 ]; then
+    echo "setup: expected over 30 generated DBC files, found $n" >&2
+    exit 1
+  fi
+  touch "$odbc/generated/.complete"
+fi
+
 # The eval plots lay text out with a TrueType font (plotters bundles none).
 if [ ! -f /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf ]; then
   echo "setup: installing fonts-dejavu-core (font for the eval plots)" >&2

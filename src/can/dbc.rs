@@ -238,13 +238,22 @@ impl Signal {
     /// Writes a physical value, clamped to the DBC's [min|max] (unless `[0|0]`) and to
     /// what the bits can hold; integers are rounded to the nearest raw step.
     pub fn encode(&self, data: &mut [u8], physical: f64) -> Result<(), EncodeError> {
-        if !physical.is_finite() {
-            return Err(EncodeError::NotFinite(self.name.clone()));
-        }
         let mut v = physical;
         if !(self.min == 0.0 && self.max == 0.0) && self.min <= self.max {
             v = v.clamp(self.min, self.max);
         }
+        self.encode_in_bits(data, v)
+    }
+
+    /// Writes a physical value clamped only to what the bits can hold. Production DBCs
+    /// often give [min|max] in raw units or not at all (opendbc's `[0|255]` on a signal
+    /// with offset −18.9), so the simulator writes a car's signals this way, as an ECU
+    /// would.
+    pub fn encode_in_bits(&self, data: &mut [u8], physical: f64) -> Result<(), EncodeError> {
+        if !physical.is_finite() {
+            return Err(EncodeError::NotFinite(self.name.clone()));
+        }
+        let v = physical;
         let scaled = (v - self.offset) / self.factor;
         let size = self.layout.size();
         let bits = match self.kind {

@@ -76,6 +76,13 @@ impl Metrics {
                 counter!("sideslipd_input_frames_dropped_total", "reason" => why).absolute(n);
             }
             counter!("sideslipd_input_counter_errors_total").absolute(inputs.counter_errors);
+            // Values the source ECU itself flagged (quality signal, not-available raw).
+            for (why, n) in [
+                ("source_invalid", inputs.source_invalid),
+                ("not_available", inputs.not_available),
+            ] {
+                counter!("sideslipd_input_values_unusable_total", "reason" => why).absolute(n);
+            }
             gauge!("sideslipd_up").set(1.0);
         });
     }

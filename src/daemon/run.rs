@@ -144,6 +144,7 @@ pub async fn run<C: Connect>(
                     frames = %per_id(st), estimates = st.estimates, valid = st.valid,
                     sent = st.sent, unsent = st.unsent, ignored = c.ignored, wrong_length = c.wrong_length,
                     crc_errors = c.crc_errors, counter_errors = c.counter_errors, not_finite = c.not_finite,
+                    source_invalid = c.source_invalid, not_available = c.not_available,
                     latency_p50_us = l.p50, latency_p99_us = l.p99, clock_steps = st.clock_steps, "stats"
                 );
             }
@@ -216,6 +217,8 @@ pub async fn run<C: Connect>(
         crc_errors = c.crc_errors,
         counter_errors = c.counter_errors,
         not_finite = c.not_finite,
+        source_invalid = c.source_invalid,
+        not_available = c.not_available,
         outages = st.outages,
         faults = st.faults,
         clock_steps = st.clock_steps,

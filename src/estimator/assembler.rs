@@ -12,6 +12,7 @@
 use crate::can::e2e::Protection;
 use crate::can::{CanId, Database, Frame, FrameKind, Message};
 
+use super::bus_field::{BusField, FieldValue};
 use super::signal_map::{MapError, QUANTITIES, Quantity, SignalMap};
 
 /// Counts of what the assembler saw, since it was made.
@@ -29,6 +30,10 @@ pub struct InputCounts {
     pub counter_errors: u64,
     /// Signal values that were NaN or infinite after scaling: dropped.
     pub not_finite: u64,
+    /// Values whose source's quality signal said "not valid" (failure, initialising).
+    pub source_invalid: u64,
+    /// Values that were a raw "signal not available" value.
+    pub not_available: u64,
 }
 
 /// Input-integrity flags raised since the last [`Assembler::take_flags`].
@@ -55,18 +60,7 @@ struct Slot {
     message: Message,
     protection: Option<Protection>,
     last_counter: Option<u64>,
-    fields: Vec<Field>,
-}
-
-/// One mapped signal of a message.
-#[derive(Copy, Clone, Debug)]
-struct Field {
-    /// Signal index in the message.
-    signal: usize,
-    quantity: Quantity,
-    /// SI value = physical × factor + offset.
-    factor: f64,
-    offset: f64,
+    fields: Vec<BusField>,
 }
 
 /// Latest values of every quantity.
@@ -79,6 +73,9 @@ pub struct Assembler {
     timeouts_ns: [i64; QUANTITIES.len()],
     counts: InputCounts,
     flags: InputFlags,
+    /// Quantities whose latest frame said "invalid" or "not available": stale until a
+    /// frame brings a valid value.
+    invalid: u16,
 }
 
 impl Assembler {
@@ -110,15 +107,9 @@ impl Assembler {
             slots.len() - 1
         };
         for q in map.on_bus() {
-            let (message, idx) = map.resolve(q, db).map_err(|e| vec![e])?;
-            let src = map.source(q).expect("on the bus");
+            let (message, field) = map.field(q, db)?;
             let i = slot_of(&mut slots, message);
-            slots[i].fields.push(Field {
-                signal: idx,
-                quantity: q,
-                factor: src.factor,
-                offset: src.offset,
-            });
+            slots[i].fields.push(field);
         }
         // The reference message may carry no mapped signal: still listen to it. A map
         // without one (measurement files only) has no reference ID.
@@ -138,6 +129,7 @@ impl Assembler {
             timeouts_ns,
             counts: InputCounts::default(),
             flags: InputFlags::default(),
+            invalid: 0,
         })
     }
 
@@ -215,28 +207,29 @@ impl Assembler {
         }
         self.counts.accepted += 1;
         let mut updated = 0u16;
-        for &Field {
-            signal: idx,
-            quantity: q,
-            factor,
-            offset,
-        } in &slot.fields
-        {
-            // A multiplexed signal is data only on the pages that select it.
-            if !slot.message.is_active(idx, data) {
-                continue;
-            }
-            let sig = &slot.message.signals[idx];
-            match sig.decode(data).map(|v| v * factor + offset) {
-                Some(v) if v.is_finite() => {
+        for field in &slot.fields {
+            let q = field.quantity;
+            match field.read(&slot.message, data) {
+                FieldValue::Value(v) => {
                     self.values[q.index()] = v;
                     self.stamps[q.index()] = Some(t_ns);
-                    updated |= 1 << q.index();
+                    self.invalid &= !q.bit();
+                    updated |= q.bit();
                 }
-                _ => {
+                FieldValue::Invalid => {
+                    self.counts.source_invalid += 1;
+                    self.invalid |= q.bit();
+                }
+                FieldValue::NotAvailable => {
+                    self.counts.not_available += 1;
+                    self.invalid |= q.bit();
+                }
+                FieldValue::NotFinite => {
                     self.counts.not_finite += 1;
                     self.flags.integrity_error = true;
                 }
+                // A multiplexed signal is data only on the pages that select it.
+                FieldValue::Absent => {}
             }
         }
         Accepted { updated, reference }
@@ -260,8 +253,10 @@ impl Assembler {
 
     /// Bit `q.index()` set for each quantity not received within its timeout of `t_ns`
     /// (either way: a clock that stepped back makes fresh values look "future").
+    /// A quantity whose source said "invalid" or "not available" in its latest frame is
+    /// stale too (see [`Assembler::invalid`]).
     pub fn stale(&self, t_ns: i64) -> u16 {
-        let mut mask = 0;
+        let mut mask = self.invalid;
         for q in QUANTITIES {
             let i = q.index();
             let fresh = self.stamps[i]
@@ -271,6 +266,12 @@ impl Assembler {
             }
         }
         mask
+    }
+
+    /// Bit `q.index()` set for each quantity whose source's latest frame said its
+    /// value is invalid or not available.
+    pub fn invalid(&self) -> u16 {
+        self.invalid
     }
 
     /// The counts so far.
@@ -373,18 +374,8 @@ BO_ 100 IMU: 8 A\n SG_ PAGE M : 0|8@1+ (1,0) [0|1] \"\" A\n SG_ YAW m0 : 8|16@1-
 BO_ 101 SPEED: 8 A\n SG_ VEH : 0|16@1+ (0.01,0) [0|0] \"km/h\" A\n SG_ CHK4 : 60|4@1+ (1,0) [0|15] \"\" A\n SG_ ALIVE : 56|4@1+ (1,0) [0|15] \"\" A\n";
 
     fn mux_map() -> SignalMap {
-        let src = |s: &str, f: f64| crate::estimator::signal_map::SignalSource {
-            signal: Some(s.into()),
-            column: None,
-            factor: f,
-            offset: 0.0,
-            timeout_ms: 50.0,
-        };
-        let none = crate::estimator::signal_map::E2eSpec {
-            profile: crate::estimator::signal_map::E2eProfile::None,
-            counter: None,
-            crc: None,
-        };
+        let src = crate::estimator::signal_map::SignalSource::new;
+        let none = crate::estimator::signal_map::E2eSpec::none();
         SignalMap {
             reference: Some("IMU".into()),
             steering_ratio: 1.0,
@@ -456,14 +447,8 @@ BO_ 101 SPEED: 8 A\n SG_ VEH : 0|16@1+ (0.01,0) [0|0] \"km/h\" A\n SG_ CHK4 : 60
             "{p:?}"
         );
         use crate::estimator::signal_map::{E2eProfile, E2eSpec};
-        map.e2e.insert(
-            "SPEED".into(),
-            E2eSpec {
-                profile: E2eProfile::Crc8SaeJ1850,
-                counter: Some("ALIVE".into()),
-                crc: Some("CHK4".into()),
-            },
-        );
+        map.e2e
+            .insert("SPEED".into(), E2eSpec::crc8("ALIVE", "CHK4"));
         let p: Vec<String> = map.problems(&db).iter().map(|e| e.to_string()).collect();
         assert_eq!(
             p,

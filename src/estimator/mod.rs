@@ -7,6 +7,7 @@
 
 pub mod assembler;
 pub mod baselines;
+pub mod bus_field;
 pub mod differentiator;
 pub mod features;
 pub mod frame_step;

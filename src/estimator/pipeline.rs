@@ -29,10 +29,14 @@ pub mod status {
     /// The grip is lost (the kinematics and the network disagree on how β changes: a
     /// spin); β follows the kinematics alone.
     pub const LOST_GRIP: u8 = 1 << 5;
+    /// An input's source ECU says its value is not valid (its quality signal: failure,
+    /// initialising) or not available (a raw "not available" value); STALE is set too.
+    pub const SOURCE_INVALID: u8 = 1 << 6;
     /// Bits that clear VALID.
-    pub const INVALIDATING: u8 = STALE | OUT_OF_DOMAIN | SATURATED | LOST_GRIP;
+    pub const INVALIDATING: u8 = STALE | OUT_OF_DOMAIN | SATURATED | LOST_GRIP | SOURCE_INVALID;
     /// Every defined bit.
-    pub const ALL: u8 = STALE | OUT_OF_DOMAIN | SATURATED | COUNTER | INTEGRITY | LOST_GRIP;
+    pub const ALL: u8 =
+        STALE | OUT_OF_DOMAIN | SATURATED | COUNTER | INTEGRITY | LOST_GRIP | SOURCE_INVALID;
 }
 
 /// The pipeline cannot be built.
@@ -55,6 +59,8 @@ pub struct Tick {
     pub stale: bool,
     /// Integrity flags since the previous tick.
     pub flags: InputFlags,
+    /// Some input's source says its latest value is invalid or not available.
+    pub source_invalid: bool,
 }
 
 /// Frames → feature vectors at each reference frame (no network).
@@ -115,6 +121,7 @@ impl FeatureStage {
             t,
             stale: self.assembler.stale(t_ns) & self.needed != 0 || self.builder.settling(),
             flags: self.assembler.take_flags(),
+            source_invalid: self.assembler.invalid() & self.needed != 0,
         })
     }
 
@@ -291,6 +298,9 @@ impl Pipeline {
         }
         if tick.flags.integrity_error {
             st |= status::INTEGRITY;
+        }
+        if tick.source_invalid {
+            st |= status::SOURCE_INVALID;
         }
         for (k, (x, &Domain { lo, hi })) in self.stage.features.iter().zip(&self.accept).enumerate()
         {

@@ -6,6 +6,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::bus_field::{BusField, lookup};
+pub use super::bus_field::{NotAvailable, Quality};
 pub use crate::can::e2e::{E2eProfile, E2eSpec};
 use crate::can::{Database, Message};
 
@@ -111,6 +113,20 @@ pub struct SignalSource {
     /// Older than this, the value is stale, ms.
     #[serde(default = "default_timeout")]
     pub timeout_ms: f64,
+    /// Sign of a sign-magnitude pair: a one-bit `MESSAGE.SIGNAL` of the value's message,
+    /// 1 = negative (VW's `Yaw_Rate_Sign`, `LWI_VZ_Lenkradwinkel`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sign: Option<String>,
+    /// A signal of the same message added to the value before factor and offset: the
+    /// fine part of a coarse/fine pair (Toyota's `STEER_FRACTION`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plus: Option<String>,
+    /// The source ECU's quality/status signal and its valid raw values.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub quality: Option<Quality>,
+    /// Raw values (or value-table labels) that mean "signal not available".
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub not_available: Vec<NotAvailable>,
 }
 
 fn one() -> f64 {
@@ -121,13 +137,18 @@ fn default_timeout() -> f64 {
 }
 
 impl SignalSource {
-    fn new(signal: &str, factor: f64) -> SignalSource {
+    /// `signal` × `factor`, with the default timeout and nothing else.
+    pub fn new(signal: &str, factor: f64) -> SignalSource {
         SignalSource {
             signal: Some(signal.to_owned()),
             column: None,
             factor,
             offset: 0.0,
             timeout_ms: DEFAULT_TIMEOUT_MS,
+            sign: None,
+            plus: None,
+            quality: None,
+            not_available: Vec::new(),
         }
     }
 }
@@ -239,11 +260,7 @@ impl SignalMap {
     pub fn sideslip_dbc(steering_ratio: f64) -> SignalMap {
         let kmh = 1.0 / 3.6;
         let deg = std::f64::consts::PI / 180.0;
-        let crc8 = E2eSpec {
-            profile: E2eProfile::Crc8SaeJ1850,
-            counter: Some("COUNTER".into()),
-            crc: Some("CRC".into()),
-        };
+        let crc8 = E2eSpec::crc8("COUNTER", "CRC");
         let e2e = [
             "WHEEL_SPEEDS",
             "IMU",
@@ -380,9 +397,20 @@ impl SignalMap {
                 ));
             }
             if s.signal.is_some()
-                && let Err(e) = self.resolve(q, db)
+                && let Err(e) = BusField::resolve(&key, q, s, db)
             {
-                out.push(e);
+                out.extend(e);
+            }
+            if s.signal.is_none()
+                && (s.sign.is_some()
+                    || s.plus.is_some()
+                    || s.quality.is_some()
+                    || !s.not_available.is_empty())
+            {
+                out.push(invalid(
+                    &key,
+                    "sign, plus, quality and not_available describe a bus signal; this source has none".into(),
+                ));
             }
         }
         out.extend(self.e2e_problems(db));
@@ -456,22 +484,22 @@ impl SignalMap {
                 key: key.clone(),
                 problem: "no bus signal mapped".into(),
             })?;
-        let (m, sig) = signal.split_once('.').ok_or_else(|| MapError::Malformed {
-            key: key.clone(),
-            signal: signal.to_owned(),
+        lookup(&key, signal, db)
+    }
+
+    /// `q`'s bus signals resolved in its message (see [`BusField`]).
+    pub fn field<'a>(
+        &self,
+        q: Quantity,
+        db: &'a Database,
+    ) -> Result<(&'a Message, BusField), Vec<MapError>> {
+        let source = self.source(q).ok_or_else(|| {
+            vec![MapError::Invalid {
+                key: q.key().into(),
+                problem: "not mapped".into(),
+            }]
         })?;
-        let message = db.message_by_name(m).ok_or_else(|| MapError::NoMessage {
-            key: key.clone(),
-            message: m.to_owned(),
-        })?;
-        let idx = message
-            .signal_index(sig)
-            .ok_or_else(|| MapError::NoSignal {
-                key,
-                message: m.to_owned(),
-                signal: sig.to_owned(),
-            })?;
-        Ok((message, idx))
+        BusField::resolve(q.key(), q, source, db)
     }
 }
 

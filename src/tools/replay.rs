@@ -67,7 +67,7 @@ impl std::fmt::Display for ReplayStats {
         let c = &self.inputs;
         write!(
             f,
-            "{} frames in, {} SIDESLIP frames out ({} valid); inputs: {} used, {} ignored, {} wrong length, {} CRC errors, {} counter errors",
+            "{} frames in, {} SIDESLIP frames out ({} valid); inputs: {} used, {} ignored, {} wrong length, {} CRC errors, {} counter errors, {} values invalid at the source, {} not available",
             self.frames,
             self.estimates,
             self.valid,
@@ -75,7 +75,9 @@ impl std::fmt::Display for ReplayStats {
             c.ignored,
             c.wrong_length,
             c.crc_errors,
-            c.counter_errors
+            c.counter_errors,
+            c.source_invalid,
+            c.not_available
         )
     }
 }

@@ -1,0 +1,288 @@
+//! One mapped quantity resolved against its DBC message: where its value, its sign, its
+//! fine part and its source's quality sit, and which raw values mean "not available".
+//! The assembler reads frames through it and the simulator writes a car's frames
+//! through it, so both sides of the bus use the same conversion.
+
+use serde::{Deserialize, Serialize};
+
+use crate::can::dbc::{EncodeError, Raw};
+use crate::can::{Database, Message};
+
+use super::signal_map::{MapError, Quantity, SignalSource};
+
+/// The source ECU's own verdict on a value: a status signal of the same message and the
+/// raw values of it that mean "valid" (e.g. Hyundai's `IMU_YawSigSta`, valid = [0]).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Quality {
+    /// `MESSAGE.SIGNAL`, in the value's message.
+    pub signal: String,
+    /// Raw values that mean the value is valid; any other makes it invalid.
+    pub valid: Vec<u64>,
+}
+
+/// A raw value that means "signal not available": the number, or its label in the
+/// DBC's value table (`VAL_`), such as VW's "Init" and "Fehler".
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum NotAvailable {
+    /// The raw value.
+    Raw(i64),
+    /// A value-table label of the signal.
+    Label(String),
+}
+
+/// What a frame says about a quantity.
+#[derive(Copy, Clone, Debug, PartialEq)]
+pub enum FieldValue {
+    /// A value in SI units.
+    Value(f64),
+    /// The quality signal says the source is not valid (failure, initialising).
+    Invalid,
+    /// The raw value is one that means "not available".
+    NotAvailable,
+    /// The value is NaN or infinite after scaling (or the payload is too short).
+    NotFinite,
+    /// A multiplexed signal not on this page.
+    Absent,
+}
+
+/// A quantity's signals, resolved to indices in its message.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BusField {
+    /// The quantity.
+    pub quantity: Quantity,
+    /// Value signal.
+    pub signal: usize,
+    /// One-bit sign signal (1 = negative).
+    pub sign: Option<usize>,
+    /// Signal added to the value (fine part).
+    pub plus: Option<usize>,
+    /// Quality signal and its valid raw values.
+    pub quality: Option<(usize, Vec<u64>)>,
+    /// Raw values of `signal` meaning "not available".
+    pub not_available: Vec<i64>,
+    /// SI value = physical × factor + offset.
+    pub factor: f64,
+    /// See `factor`.
+    pub offset: f64,
+}
+
+fn raw_int(r: Raw) -> Option<i64> {
+    match r {
+        Raw::Unsigned(v) => i64::try_from(v).ok(),
+        Raw::Signed(v) => Some(v),
+        Raw::Float(_) => None,
+    }
+}
+
+impl BusField {
+    /// Resolves `source` (the map's entry for `quantity`, key `key`) against `db`.
+    pub fn resolve<'a>(
+        key: &str,
+        quantity: Quantity,
+        source: &SignalSource,
+        db: &'a Database,
+    ) -> Result<(&'a Message, BusField), Vec<MapError>> {
+        let signal = source.signal.as_deref().ok_or_else(|| {
+            vec![MapError::Invalid {
+                key: key.into(),
+                problem: "no bus signal mapped".into(),
+            }]
+        })?;
+        let (message, idx) = lookup(key, signal, db).map_err(|e| vec![e])?;
+        let mut problems = Vec::new();
+        // The companions must be in the value's own frame: they describe that sample.
+        let companion = |sub: &str, name: &str, problems: &mut Vec<MapError>| -> Option<usize> {
+            let k = format!("{key}.{sub}");
+            match lookup(&k, name, db) {
+                Ok((m, i)) if m.id == message.id => Some(i),
+                Ok((m, _)) => {
+                    problems.push(MapError::Invalid {
+                        key: k,
+                        problem: format!(
+                            "{name} is in message {}, not in {} with the value",
+                            m.name, message.name
+                        ),
+                    });
+                    None
+                }
+                Err(e) => {
+                    problems.push(e);
+                    None
+                }
+            }
+        };
+        let sign = source
+            .sign
+            .as_deref()
+            .and_then(|s| companion("sign", s, &mut problems));
+        if let Some(si) = sign {
+            let bits = message.signals[si].layout.size();
+            if bits != 1 {
+                problems.push(MapError::Invalid {
+                    key: format!("{key}.sign"),
+                    problem: format!(
+                        "a sign signal must be one bit; {} is {bits} bits",
+                        message.signals[si].name
+                    ),
+                });
+            }
+        }
+        let plus = source
+            .plus
+            .as_deref()
+            .and_then(|s| companion("plus", s, &mut problems));
+        let quality = source.quality.as_ref().and_then(|q| {
+            if q.valid.is_empty() {
+                problems.push(MapError::Invalid {
+                    key: format!("{key}.quality.valid"),
+                    problem: "lists no valid value: every frame would be invalid".into(),
+                });
+            }
+            companion("quality", &q.signal, &mut problems).map(|i| (i, q.valid.clone()))
+        });
+        let sig = &message.signals[idx];
+        let mut not_available = Vec::new();
+        for na in &source.not_available {
+            match na {
+                NotAvailable::Raw(v) => not_available.push(*v),
+                NotAvailable::Label(label) => match sig.choices.iter().find(|(_, l)| l == label) {
+                    Some((v, _)) => not_available.push(*v),
+                    None => problems.push(MapError::Invalid {
+                        key: format!("{key}.not_available"),
+                        problem: format!(
+                            "{signal} has no value labelled {label:?} in the DBC's value table{}",
+                            if sig.choices.is_empty() {
+                                " (it has none)".to_string()
+                            } else {
+                                format!(
+                                    " (its labels: {})",
+                                    sig.choices
+                                        .iter()
+                                        .map(|(v, l)| format!("{v} {l:?}"))
+                                        .collect::<Vec<_>>()
+                                        .join(", ")
+                                )
+                            }
+                        ),
+                    }),
+                },
+            }
+        }
+        if !problems.is_empty() {
+            return Err(problems);
+        }
+        Ok((
+            message,
+            BusField {
+                quantity,
+                signal: idx,
+                sign,
+                plus,
+                quality,
+                not_available,
+                factor: source.factor,
+                offset: source.offset,
+            },
+        ))
+    }
+
+    /// Every signal index the field reads.
+    pub fn signals(&self) -> impl Iterator<Item = usize> + '_ {
+        std::iter::once(self.signal)
+            .chain(self.sign)
+            .chain(self.plus)
+            .chain(self.quality.as_ref().map(|q| q.0))
+    }
+
+    /// The quantity in `data`, a frame of `message`.
+    #[inline]
+    pub fn read(&self, message: &Message, data: &[u8]) -> FieldValue {
+        if !message.is_active(self.signal, data) {
+            return FieldValue::Absent;
+        }
+        if let Some((qi, valid)) = &self.quality {
+            match message.signals[*qi].layout.extract(data) {
+                Some(q) if valid.contains(&q) => {}
+                _ => return FieldValue::Invalid,
+            }
+        }
+        let sig = &message.signals[self.signal];
+        let Some(raw) = sig.decode_raw(data) else {
+            return FieldValue::NotFinite;
+        };
+        if !self.not_available.is_empty()
+            && raw_int(raw).is_some_and(|r| self.not_available.contains(&r))
+        {
+            return FieldValue::NotAvailable;
+        }
+        let mut v = sig.scale(raw);
+        if let Some(pi) = self.plus {
+            match message.signals[pi].decode(data) {
+                Some(p) => v += p,
+                None => return FieldValue::NotFinite,
+            }
+        }
+        if let Some(si) = self.sign {
+            match message.signals[si].layout.extract(data) {
+                Some(1) => v = -v,
+                Some(_) => {}
+                None => return FieldValue::NotFinite,
+            }
+        }
+        let v = v * self.factor + self.offset;
+        if v.is_finite() {
+            FieldValue::Value(v)
+        } else {
+            FieldValue::NotFinite
+        }
+    }
+
+    /// Writes `si` (SI units) into `data` as the car's ECU would: sign and magnitude,
+    /// coarse value and fine remainder, and a valid quality value. Clamped only to what
+    /// the bits hold.
+    pub fn write(&self, message: &Message, data: &mut [u8], si: f64) -> Result<(), EncodeError> {
+        let mut phys = (si - self.offset) / self.factor;
+        if let Some(si) = self.sign {
+            message.signals[si]
+                .layout
+                .insert(data, u64::from(phys < 0.0));
+            phys = phys.abs();
+        }
+        let sig = &message.signals[self.signal];
+        sig.encode_in_bits(data, phys)?;
+        if let Some(pi) = self.plus {
+            let coarse = sig.decode(data).unwrap_or(0.0);
+            message.signals[pi].encode_in_bits(data, phys - coarse)?;
+        }
+        if let Some((qi, valid)) = &self.quality {
+            message.signals[*qi].layout.insert(data, valid[0]);
+        }
+        Ok(())
+    }
+}
+
+/// `MESSAGE.SIGNAL` in `db`.
+pub fn lookup<'a>(
+    key: &str,
+    signal: &str,
+    db: &'a Database,
+) -> Result<(&'a Message, usize), MapError> {
+    let (m, sig) = signal.split_once('.').ok_or_else(|| MapError::Malformed {
+        key: key.to_owned(),
+        signal: signal.to_owned(),
+    })?;
+    let message = db.message_by_name(m).ok_or_else(|| MapError::NoMessage {
+        key: key.to_owned(),
+        message: m.to_owned(),
+    })?;
+    let idx = message
+        .signal_index(sig)
+        .ok_or_else(|| MapError::NoSignal {
+            key: key.to_owned(),
+            message: m.to_owned(),
+            signal: sig.to_owned(),
+        })?;
+    Ok((message, idx))
+}

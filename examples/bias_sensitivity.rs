@@ -31,6 +31,7 @@ fn main() -> anyhow::Result<()> {
     let db = sideslip::assets::sideslip_db();
     let fusion = FusionConfig::default();
     let est = Estimator {
+        car: None,
         model: &model,
         map: &map,
         db: &db,

@@ -291,6 +291,7 @@ fn eval_on_the_paper_maneuvers_fused_is_smoother_than_the_network_and_beats_the_
     let params = VehicleParams::default_sedan();
     let (map, db) = (map(), db());
     let est = eval::Estimator {
+        car: None,
         model: &m,
         map: &map,
         db: &db,

@@ -414,6 +414,7 @@ fn daemon_estimates_live_reloads_safely_and_its_output_replays_exactly() {
     let params = sideslip::vehicle::VehicleParams::default_sedan();
     let map = sideslip::estimator::SignalMap::sideslip_dbc(params.steering_ratio);
     let est = sideslip::eval::Estimator {
+        car: None,
         model: &model,
         map: &map,
         db: &db,

@@ -56,8 +56,12 @@ struct Args {
     #[arg(long)]
     reference_sensor: bool,
     /// DBC to encode frames with (default: the shipped dbc/sideslip.dbc).
-    #[arg(long, value_name = "FILE")]
+    #[arg(long, value_name = "FILE", conflicts_with = "config")]
     dbc: Option<PathBuf>,
+    /// Speak a real car's bus: encode the sensors through this car profile's DBC files
+    /// and signal map (units, quantisation, signs, quality values, counters, checksums).
+    #[arg(long, value_name = "CAR.toml")]
+    config: Option<PathBuf>,
     /// Send the frames live on this SocketCAN interface (e.g. vcan0), each at its simulated time.
     #[arg(long, value_name = "NAME")]
     interface: Option<String>,
@@ -137,6 +141,7 @@ fn run(args: Args) -> anyhow::Result<()> {
         vehicle: args.vehicle,
         sensors: args.sensors,
         dbc: args.dbc,
+        car: args.config,
         reference_sensor: args.reference_sensor,
         truth_rate_hz: 100.0,
     };

@@ -306,6 +306,9 @@ pub struct Estimator<'a> {
     pub db: &'a Database,
     /// The fused estimate's settings.
     pub fusion: &'a FusionConfig,
+    /// The car profile `map` and `db` come from, if any: simulated drives then speak
+    /// that car's bus (sideslip-sim --config); None: dbc/sideslip.dbc.
+    pub car: Option<&'a std::path::Path>,
 }
 
 impl Estimator<'_> {
@@ -327,6 +330,7 @@ pub fn run_case(
 ) -> anyhow::Result<(CaseResult, Trace)> {
     let mut sc = case.scenario(seed);
     sc.vehicle = vehicle_file.map(|p| p.to_owned());
+    sc.car = est.car.map(|p| p.to_owned());
     sc.truth_rate_hz = 1000.0;
     let mut sim = sc.build()?;
     let mut sink = EvalSink {

@@ -34,6 +34,12 @@ pub enum EncoderError {
         /// Cause.
         source: ProtectionError,
     },
+    /// A car profile without bus signals (measurement files only).
+    #[error("{car}: the car profile maps no bus signal, so there is nothing to send")]
+    NoBus {
+        /// The profile.
+        car: String,
+    },
     /// A value could not be written.
     #[error(transparent)]
     Encode(#[from] EncodeError),
@@ -171,5 +177,33 @@ impl FrameEncoder {
             Frame::new(m.id, payload)?
         };
         Ok(frame)
+    }
+}
+
+/// What the simulated ECUs speak: our own DBC, or a real car's bus through its profile.
+#[derive(Clone, Debug)]
+pub enum BusEncoder {
+    /// dbc/sideslip.dbc (or a DBC with its message names).
+    Sideslip(Box<FrameEncoder>),
+    /// A car profile's DBC and signal map.
+    Car(Box<super::car_frames::CarEncoder>),
+}
+
+impl From<FrameEncoder> for BusEncoder {
+    fn from(e: FrameEncoder) -> BusEncoder {
+        BusEncoder::Sideslip(Box::new(e))
+    }
+}
+
+impl BusEncoder {
+    /// Takes `reading` and appends the frames it sends to `out`.
+    pub fn encode(&mut self, reading: &Reading, out: &mut Vec<Frame>) -> Result<(), EncoderError> {
+        match self {
+            BusEncoder::Sideslip(e) => {
+                out.push(e.encode(reading)?);
+                Ok(())
+            }
+            BusEncoder::Car(e) => e.encode(reading, out),
+        }
     }
 }

@@ -5,6 +5,7 @@
 //! gives a command, the speed controller turns it into motor torques, due sensor
 //! readings and truth rows are taken from the current state, then RK4 advances it.
 
+pub mod car_frames;
 pub mod files;
 pub mod frames;
 pub mod live;
@@ -16,8 +17,9 @@ use crate::maneuver::{Drive, Maneuver, SpeedController};
 use crate::sensors::{Reading, SensorSuite, TrueSignals};
 use crate::vehicle::{Inputs, State, Vehicle, idx, sideslip, speed};
 
+pub use car_frames::CarEncoder;
 pub use files::FileSink;
-pub use frames::{EncoderError, FrameEncoder};
+pub use frames::{BusEncoder, EncoderError, FrameEncoder};
 pub use scenario::{ManeuverSource, Scenario};
 pub use truth::TruthRow;
 
@@ -80,7 +82,9 @@ pub struct Simulation {
     vehicle: Vehicle,
     maneuver: Box<dyn Maneuver>,
     /// Sensors and frame encoder; None for a truth-only run (maneuver sizing).
-    bus: Option<(SensorSuite, FrameEncoder)>,
+    bus: Option<(SensorSuite, BusEncoder)>,
+    /// Frames of the current step (reused).
+    frames: Vec<Frame>,
     controller: SpeedController,
     config: SimConfig,
     state: State,
@@ -102,10 +106,10 @@ impl Simulation {
         vehicle: Vehicle,
         maneuver: Box<dyn Maneuver>,
         sensors: SensorSuite,
-        encoder: FrameEncoder,
+        encoder: impl Into<BusEncoder>,
         config: SimConfig,
     ) -> Simulation {
-        Self::build(vehicle, maneuver, Some((sensors, encoder)), config)
+        Self::build(vehicle, maneuver, Some((sensors, encoder.into())), config)
     }
 
     /// A run that produces truth rows only, no sensor frames.
@@ -120,7 +124,7 @@ impl Simulation {
     fn build(
         vehicle: Vehicle,
         maneuver: Box<dyn Maneuver>,
-        bus: Option<(SensorSuite, FrameEncoder)>,
+        bus: Option<(SensorSuite, BusEncoder)>,
         config: SimConfig,
     ) -> Simulation {
         let state = vehicle.straight_state(maneuver.initial_speed());
@@ -131,6 +135,7 @@ impl Simulation {
             vehicle,
             maneuver,
             bus,
+            frames: Vec::with_capacity(8),
             controller: SpeedController::default(),
             state,
             t_ns: 0,
@@ -258,8 +263,11 @@ impl Simulation {
                 self.readings.clear();
                 sensors.sample(self.t_ns, &signals, &mut self.readings);
                 for r in &self.readings {
-                    let frame = encoder.encode(r)?;
-                    sink.frame(ts, &frame)?;
+                    self.frames.clear();
+                    encoder.encode(r, &mut self.frames)?;
+                    for frame in &self.frames {
+                        sink.frame(ts, frame)?;
+                    }
                 }
             }
             if truth_due {

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 
-use super::{FrameEncoder, SimConfig, SimSink, Simulation, TruthRow};
+use super::{BusEncoder, CarEncoder, FrameEncoder, SimConfig, SimSink, Simulation, TruthRow};
 use crate::can::{Database, Frame, Timestamp};
 use crate::maneuver::{BuiltinKind, BuiltinManeuver, CsvManeuver, LIST, Maneuver, TrainingDrive};
 use crate::sensors::{SensorConfig, SensorSuite};
@@ -99,6 +99,9 @@ pub struct Scenario {
     pub sensors: Option<PathBuf>,
     /// DBC the frames are encoded with (None: the shipped one).
     pub dbc: Option<PathBuf>,
+    /// A car profile whose bus the frames are encoded for, through its signal map
+    /// (instead of `dbc`).
+    pub car: Option<PathBuf>,
     /// Add the reference slip-angle sensor (REF_SENSOR frames) whatever the sensor
     /// file says.
     pub reference_sensor: bool,
@@ -121,6 +124,7 @@ impl Scenario {
             vehicle: None,
             sensors: None,
             dbc: None,
+            car: None,
             reference_sensor: false,
             truth_rate_hz: 100.0,
         }
@@ -197,9 +201,16 @@ impl Scenario {
                 self.speed_kmh.unwrap_or(90.0),
             )?),
         };
-        let encoder = match &self.dbc {
-            Some(p) => FrameEncoder::new(Database::load(p)?)?,
-            None => FrameEncoder::builtin(),
+        let encoder: BusEncoder = match (&self.dbc, &self.car) {
+            (Some(_), Some(_)) => {
+                bail!("--dbc and --config: give one (a car profile names its own DBC files)")
+            }
+            (Some(p), None) => FrameEncoder::new(Database::load(p)?)?.into(),
+            (None, Some(c)) => BusEncoder::Car(Box::new(CarEncoder::new(
+                crate::car::Car::load(c)?,
+                params.steering_ratio,
+            )?)),
+            (None, None) => FrameEncoder::builtin().into(),
         };
         let vehicle = Vehicle::new(params, self.tire);
         Ok(Simulation::new(

@@ -69,6 +69,7 @@ pub fn evaluate(opts: &EvalOptions) -> anyhow::Result<EvalReport> {
     let fusion = car
         .as_ref()
         .map_or_else(FusionConfig::default, |c| c.profile.fusion.clone());
+    let car_path = car.as_ref().map(|c| c.path.clone());
     let (map, db) = match car {
         Some(c) => (c.profile.signals, c.db),
         None => (
@@ -87,6 +88,7 @@ pub fn evaluate(opts: &EvalOptions) -> anyhow::Result<EvalReport> {
         let mut plot_files = Vec::new();
         for (k, file) in opts.drives.iter().enumerate() {
             let est = Estimator {
+                car: car_path.as_deref(),
                 model: &m,
                 map: &map,
                 db: &db,
@@ -120,6 +122,7 @@ pub fn evaluate(opts: &EvalOptions) -> anyhow::Result<EvalReport> {
         anyhow::bail!("no sensor seeds to run the simulated cases with");
     }
     let est = Estimator {
+        car: car_path.as_deref(),
         model: &m,
         map: &map,
         db: &db,

@@ -8,6 +8,9 @@ on PYTHONPATH (tests/setup.sh) and its dependencies.
                                    checksum), random signal values: "NAME ADDR HEX"
   e2e.py captures                  JSON: the VW MQB captures and the Honda known checksums
   e2e.py vw-data-ids               JSON: address -> the 16 data IDs
+  e2e.py verify DBC LOG            every frame of a candump LOG that DBC gives a
+                                   checksum: opendbc's checksum function agrees, and
+                                   each COUNTER advances by one; prints the counts
 """
 import ast
 import json
@@ -17,6 +20,8 @@ from pathlib import Path
 
 import opendbc
 from opendbc.can import CANPacker
+from opendbc.can.packer import set_value
+from opendbc.can.parser import get_raw_value
 from opendbc.can.dbc import DBC, SignalType
 
 
@@ -83,12 +88,49 @@ def vw_data_ids():
     print(json.dumps({str(a): v for a, v in VOLKSWAGEN_MQB_MEB_CONSTANTS.items()}))
 
 
+def verify(dbc_name, log):
+    import re
+    dbc = DBC(dbc_name)
+    n, bad, last = 0, [], {}
+    for line in open(log):
+        m = re.match(r"^\((\S+)\) (\S+) ([0-9A-F]+)(?:##[0-9A-F]|#)([0-9A-F]*)", line)
+        if not m:
+            continue
+        addr = int(m.group(3), 16)
+        data = bytearray.fromhex(m.group(4))
+        msg = dbc.addr_to_msg.get(addr)
+        if msg is None:
+            continue
+        chk = next((s for s in msg.sigs.values() if s.type > SignalType.COUNTER and s.calc_checksum), None)
+        if chk is None:
+            continue
+        got = get_raw_value(data, chk)
+        zeroed = bytearray(data)
+        set_value(zeroed, chk, 0)
+        want = chk.calc_checksum(addr, chk, zeroed)
+        n += 1
+        if got != want:
+            bad.append("%s: checksum %d, opendbc says %d" % (line.strip(), got, want))
+        ctr = msg.sigs.get("COUNTER")
+        if ctr is not None:
+            c = get_raw_value(data, ctr)
+            if addr in last and c != (last[addr] + 1) % (1 << ctr.size):
+                bad.append("%s: counter %d after %d" % (line.strip(), c, last[addr]))
+            last[addr] = c
+    for b in bad[:10]:
+        print("BAD", b)
+    print("%d frames with an opendbc checksum: %s" % (n, "all agree" if not bad else "%d errors" % len(bad)))
+    sys.exit(1 if bad or n == 0 else 0)
+
+
 if __name__ == "__main__":
     cmd = sys.argv[1]
     if cmd == "pack":
         pack(sys.argv[2], sys.argv[3], int(sys.argv[4]), int(sys.argv[5]))
     elif cmd == "captures":
         captures()
+    elif cmd == "verify":
+        verify(sys.argv[2], sys.argv[3])
     elif cmd == "vw-data-ids":
         vw_data_ids()
     else:

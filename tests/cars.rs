@@ -9,6 +9,10 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+#[path = "opendbc/env.rs"]
+mod env;
+use env::{installed, opendbc};
+
 use sideslip::can::Database;
 use sideslip::eval::DEFAULT_SEEDS;
 use sideslip::recorded::{MIN_SPEED_MPS, Window};
@@ -19,30 +23,6 @@ const CARS: [(&str, &str); 3] = [
     ("vw-meb", "vw_meb"),
     ("toyota-tss2", "toyota_nodsu_pt_generated"),
 ];
-
-fn opendbc() -> PathBuf {
-    let cache = match std::env::var_os("SIDESLIP_CACHE") {
-        Some(d) => PathBuf::from(d),
-        None => PathBuf::from(std::env::var_os("HOME").expect("HOME")).join(".cache/sideslip"),
-    };
-    let d = cache.join("opendbc-0.3.1");
-    assert!(
-        d.join("generated/.complete").is_file(),
-        "{} is incomplete: run tests/setup.sh first",
-        d.display()
-    );
-    d
-}
-
-/// The DBC file tests/setup.sh installed for `name`.
-fn installed(name: &str) -> PathBuf {
-    let plain = opendbc().join("opendbc/dbc").join(format!("{name}.dbc"));
-    if plain.is_file() {
-        plain
-    } else {
-        opendbc().join("generated").join(format!("{name}.dbc"))
-    }
-}
 
 fn run(bin: &str, args: &[&str]) -> std::process::Output {
     Command::new(bin).args(args).output().expect("runs")
@@ -607,4 +587,26 @@ fn a_failing_source_makes_the_estimate_stale_at_that_frame() {
             "{car} {signal}"
         );
     }
+}
+
+/// Simulated training drives speak the car profile's bus. On our own profile
+/// (config/sideslipd.toml) that encoder gives the built-in encoder's dataset exactly,
+/// so the shipped model's training is unchanged by it.
+#[test]
+fn our_own_profile_through_the_car_encoder_gives_the_builtin_dataset() {
+    use sideslip::estimator::features::InputSpec;
+    use sideslip::sim::Scenario;
+    use sideslip::train::dataset::from_scenario;
+    let car = sideslip::car::Car::load(Path::new("config/sideslipd.toml")).unwrap();
+    let cfg = sideslip::train::ensemble::TrainConfig::shipped();
+    let specs: Vec<InputSpec> = cfg.specs();
+    let mut sc = Scenario::named("training");
+    sc.seed = 1000;
+    sc.duration_s = Some(20.0);
+    let builtin = from_scenario(&sc, &specs, car.map(), &car.db, 1).unwrap();
+    sc.car = Some(PathBuf::from("config/sideslipd.toml"));
+    let through_map = from_scenario(&sc, &specs, car.map(), &car.db, 1).unwrap();
+    assert!(builtin.rows.len() > 10_000);
+    assert_eq!(builtin.rows, through_map.rows);
+    assert_eq!(builtin.targets, through_map.targets);
 }

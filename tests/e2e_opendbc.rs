@@ -6,25 +6,14 @@
 //! these tests fail, they do not skip.
 
 use std::collections::HashMap;
-use std::path::PathBuf;
 use std::process::Command;
+
+#[path = "opendbc/env.rs"]
+mod env;
+use env::{installed, opendbc};
 
 use sideslip::can::e2e::{E2eProfile, E2eSpec, Protection};
 use sideslip::can::{Database, Message};
-
-fn opendbc() -> PathBuf {
-    let cache = match std::env::var_os("SIDESLIP_CACHE") {
-        Some(d) => PathBuf::from(d),
-        None => PathBuf::from(std::env::var_os("HOME").expect("HOME")).join(".cache/sideslip"),
-    };
-    let d = cache.join("opendbc-0.3.1");
-    assert!(
-        d.join("generated/.complete").is_file(),
-        "{} is incomplete: run tests/setup.sh first",
-        d.display()
-    );
-    d
-}
 
 fn python(args: &[&str]) -> String {
     let out = Command::new("python3")
@@ -42,13 +31,7 @@ fn python(args: &[&str]) -> String {
 }
 
 fn database(name: &str) -> Database {
-    let d = opendbc();
-    let plain = d.join("opendbc/dbc").join(format!("{name}.dbc"));
-    let path = if plain.is_file() {
-        plain
-    } else {
-        d.join("generated").join(format!("{name}.dbc"))
-    };
+    let path = installed(name);
     Database::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 

@@ -485,7 +485,10 @@ fn simulated_drives_on_a_car_profile_that_cannot_read_them_are_an_error_not_an_e
         sideslip::tools::train::training_data(&cfg).unwrap_err()
     );
     assert!(
-        e.contains("training drive 0 (seed 1000) gave no rows: the car profile's signal map does not read the simulator's frames"),
+        e.contains("training drive 0 (seed 1000)")
+            && e.contains(
+                "race-car.toml: the car profile maps no bus signal, so there is nothing to send"
+            ),
         "{e}"
     );
 }

@@ -27,6 +27,27 @@ fn run_vm(scenario: &str) -> (PathBuf, String, tempfile::TempDir) {
     (out.path().to_owned(), text, out)
 }
 
+/// `sideslip replay` of the input frames of `bus` (with `args`) into `out`: the
+/// payloads of the SIDESLIP frames it writes.
+fn replayed_payloads(bus: &Path, args: &[&str], out: &Path) -> Vec<Vec<u8>> {
+    let o = Command::new(env!("CARGO_BIN_EXE_sideslip"))
+        .arg("replay")
+        .args(args)
+        .arg("--log")
+        .arg(bus)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut r = sideslip::can::candump::LogReader::open(out).unwrap();
+    let mut again = Vec::new();
+    while let Some(f) = r.next_frame().unwrap() {
+        again.push(f.frame.data().to_vec());
+    }
+    again
+}
+
 /// The `ID#DATA` field of every frame line.
 fn frames(path: &Path) -> Vec<String> {
     std::fs::read_to_string(path)
@@ -342,20 +363,7 @@ fn daemon_estimates_live_reloads_safely_and_its_output_replays_exactly() {
     // 0x131, which the shipped DBC does not map.
     let captured = &captured[..1100];
     // The same input frames through `sideslip replay`: the same payloads, byte for byte.
-    let replayed = out.join("replayed.log");
-    let o = Command::new(env!("CARGO_BIN_EXE_sideslip"))
-        .args(["replay", "--log"])
-        .arg(&bus)
-        .arg("--out")
-        .arg(&replayed)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let mut r = LogReader::open(&replayed).unwrap();
-    let mut again = Vec::new();
-    while let Some(f) = r.next_frame().unwrap() {
-        again.push(f.frame.data().to_vec());
-    }
+    let again = replayed_payloads(&bus, &[], &out.join("replayed.log"));
     assert_eq!(again.len(), captured.len());
     let differing = captured.iter().zip(&again).filter(|(a, b)| a != b).count();
     assert_eq!(
@@ -671,4 +679,58 @@ fn daemon_survives_bus_trouble_silenced_and_corrupt_inputs_and_a_flood() {
             "{field}{n}: the flood and the corrupt CRCs must be counted"
         );
     }
+}
+
+#[test]
+fn a_can_fd_car_runs_end_to_end_on_vcan0() {
+    use sideslip::can::candump::LogReader;
+    build_release();
+    let (out, text, _keep) = run_vm("daemon_canfd");
+    assert!(
+        text.contains("mtu 72"),
+        "vcan0 is not a CAN FD interface:\n{text}"
+    );
+    assert!(text.contains("daemon exit 0"), "{text}");
+    let bus = out.join("bus.log");
+    let log = std::fs::read_to_string(&bus).unwrap();
+    // The car's CAN FD frames on the wire, as candump shows them.
+    for (id, len) in [("04A", 32), ("0A0", 24), ("125", 16)] {
+        let line = log
+            .lines()
+            .find(|l| l.contains(&format!(" {id}##")))
+            .unwrap_or_else(|| panic!("no CAN FD frame {id} in the capture"));
+        let data = line.split("##").nth(1).unwrap();
+        assert_eq!(data.len(), 1 + 2 * len, "{line}");
+    }
+    let (mut captured, mut imu) = (Vec::new(), 0);
+    let mut r = LogReader::open(&bus).unwrap();
+    while let Some(f) = r.next_frame().unwrap() {
+        match f.frame.id().raw() {
+            0x2B0 => captured.push(f.frame.data().to_vec()),
+            0x04A => imu += 1,
+            _ => {}
+        }
+    }
+    assert_eq!(imu, 800);
+    assert_eq!(captured.len(), 800, "one SIDESLIP frame per IMU frame");
+    // The daemon read every frame: no CRC or counter error on the car's profile, and the
+    // same inputs through `sideslip replay --config` give its very frames.
+    assert!(
+        text.contains("crc_errors=0") && text.contains("counter_errors=0"),
+        "{text}"
+    );
+    let again = replayed_payloads(
+        &bus,
+        &["--config", "config/cars/hyundai-egmp.toml"],
+        &out.join("replayed.log"),
+    );
+    assert_eq!(again.len(), captured.len());
+    let differing = captured.iter().zip(&again).filter(|(a, b)| a != b).count();
+    eprintln!(
+        "CAN FD car in the VM: {} estimates, {differing} differ from the replay",
+        captured.len()
+    );
+    assert_eq!(differing, 0, "the daemon's frames differ from the replay's");
+    let valid = captured.iter().filter(|d| d[3] & 0x10 != 0).count();
+    assert!(valid > 700, "VALID on {valid} of 800");
 }

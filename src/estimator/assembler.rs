@@ -469,4 +469,123 @@ BO_ 101 SPEED: 8 A\n SG_ VEH : 0|16@1+ (0.01,0) [0|0] \"km/h\" A\n SG_ CHK4 : 60
         a.accept(1, &Frame::new(CanId::Standard(0x130), &bad).unwrap());
         assert_eq!(a.counts().crc_errors, 1);
     }
+
+    /// A car-like message: a sign-magnitude yaw rate, a coarse/fine steering angle, a
+    /// quality nibble and a not-available value from the value table.
+    fn car() -> (Database, Assembler) {
+        let dbc = "VERSION \"\"\nBS_:\nBU_: A\nBO_ 16 ESC: 8 A\n SG_ YAW : 0|14@1+ (0.01,0) [0|0] \"deg/s\" A\n SG_ YAW_SIGN : 14|1@1+ (1,0) [0|1] \"\" A\n SG_ YAW_STA : 16|4@1+ (1,0) [0|15] \"\" A\n SG_ ANGLE : 24|12@1- (1.5,0) [0|0] \"deg\" A\n SG_ FRACTION : 36|4@1- (0.1,0) [0|0] \"deg\" A\n SG_ CNT : 40|4@1+ (1,0) [0|15] \"\" A\nVAL_ 16 YAW 16382 \"Init\" 16383 \"Fehler\" ;\n";
+        let db = Database::parse(dbc, "car.dbc").unwrap();
+        let text = r#"
+            reference = "ESC"
+            steering_ratio = 1.0
+            yaw_rate = { signal = "ESC.YAW", sign = "ESC.YAW_SIGN", factor = 0.017453292519943295, quality = { signal = "ESC.YAW_STA", valid = [0, 4] }, not_available = ["Init", 16383] }
+            steering_wheel = { signal = "ESC.ANGLE", plus = "ESC.FRACTION", factor = 0.017453292519943295 }
+            [e2e]
+            ESC = { profile = "counter", counter = "CNT" }
+        "#;
+        let map: SignalMap = toml::from_str(text).unwrap();
+        let a = Assembler::new(&map, &db).unwrap();
+        (db, a)
+    }
+
+    fn esc(
+        db: &Database,
+        yaw_raw: u64,
+        negative: bool,
+        status: u64,
+        angle: (i64, i64),
+        cnt: u64,
+    ) -> Frame {
+        let m = db.message_by_name("ESC").unwrap();
+        let mut d = m.zeroed();
+        let raw = |n: &str, v: u64, d: &mut Vec<u8>| {
+            m.signal(n).unwrap().layout.insert(d, v).unwrap();
+        };
+        raw("YAW", yaw_raw, &mut d);
+        raw("YAW_SIGN", u64::from(negative), &mut d);
+        raw("YAW_STA", status, &mut d);
+        raw("ANGLE", angle.0 as u64 & 0xFFF, &mut d);
+        raw("FRACTION", angle.1 as u64 & 0xF, &mut d);
+        raw("CNT", cnt, &mut d);
+        Frame::new(m.id, &d).unwrap()
+    }
+
+    #[test]
+    fn sign_magnitude_fine_parts_quality_and_not_available_values() {
+        let (db, mut a) = car();
+        let (yaw, sw) = (Quantity::YawRate, Quantity::SteeringWheel);
+        // -12.34 deg/s as magnitude 1234 with the sign bit; -7.5 + -0.3 deg.
+        a.accept(0, &esc(&db, 1234, true, 0, (-5, -3), 0));
+        assert!((a.value(yaw) - (-12.34f64).to_radians()).abs() < 1e-12);
+        assert!((a.value(sw) - (-7.8f64).to_radians()).abs() < 1e-12);
+        assert_eq!(a.stale(0), a.stale(0) & !(yaw.bit() | sw.bit()));
+        // Status 4 is listed as valid; 1 (failure) and 2 (initialising) are not.
+        a.accept(1, &esc(&db, 500, false, 4, (2, 1), 1));
+        assert!((a.value(yaw) - 5f64.to_radians()).abs() < 1e-12);
+        for (k, status) in [(2u64, 1u64), (3, 2)] {
+            let r = a.accept(k as i64, &esc(&db, 900, false, status, (2, 1), k));
+            assert_eq!(r.updated & yaw.bit(), 0, "status {status}: not a value");
+            assert_ne!(r.updated & sw.bit(), 0, "the steering angle is still good");
+            assert!((a.value(yaw) - 5f64.to_radians()).abs() < 1e-12, "kept");
+            // Stale at once, however fresh its last value.
+            assert_ne!(a.stale(k as i64) & yaw.bit(), 0);
+            assert_ne!(a.invalid() & yaw.bit(), 0);
+        }
+        assert_eq!(a.counts().source_invalid, 2);
+        // A valid frame clears it.
+        a.accept(4, &esc(&db, 900, false, 0, (2, 1), 4));
+        assert_eq!(a.invalid(), 0);
+        assert_eq!(a.stale(4) & yaw.bit(), 0);
+        // "Init" (by its label) and 16383 (by number) are not numbers.
+        for (k, raw) in [(5u64, 16382u64), (6, 16383)] {
+            let r = a.accept(k as i64, &esc(&db, raw, false, 0, (2, 1), k));
+            assert_eq!(r.updated & yaw.bit(), 0);
+            assert_ne!(a.stale(k as i64) & yaw.bit(), 0);
+        }
+        assert_eq!(a.counts().not_available, 2);
+        assert_eq!(
+            a.take_flags(),
+            InputFlags::default(),
+            "not an integrity error"
+        );
+        // The counter-only profile: a skipped counter is flagged, there is no CRC.
+        a.accept(7, &esc(&db, 1, false, 0, (0, 0), 9));
+        assert!(a.take_flags().counter_error);
+        assert_eq!(a.counts().crc_errors, 0);
+    }
+
+    #[test]
+    fn a_sign_signal_must_be_one_bit_and_in_the_values_message() {
+        let (db, _) = car();
+        let mut map: SignalMap = toml::from_str(
+            r#"
+            reference = "ESC"
+            steering_ratio = 1.0
+            yaw_rate = { signal = "ESC.YAW", sign = "ESC.YAW_STA", quality = { signal = "ESC.YAW_STA", valid = [] }, not_available = ["Off"] }
+            [e2e]
+            ESC = { profile = "counter" }
+        "#,
+        )
+        .unwrap();
+        let p: Vec<String> = map.problems(&db).iter().map(|e| e.to_string()).collect();
+        assert_eq!(
+            p,
+            vec![
+                "yaw_rate.sign: a sign signal must be one bit; YAW_STA is 4 bits",
+                "yaw_rate.quality.valid: lists no valid value: every frame would be invalid",
+                "yaw_rate.not_available: ESC.YAW has no value labelled \"Off\" in the DBC's value table (its labels: 16382 \"Init\", 16383 \"Fehler\")",
+                "e2e.ESC: message ESC: profile \"counter\" needs counter = \"SIGNAL\"",
+            ]
+        );
+        map.yaw_rate.as_mut().unwrap().sign = None;
+        map.yaw_rate.as_mut().unwrap().column = Some("yaw".into());
+        map.yaw_rate.as_mut().unwrap().signal = None;
+        let p: Vec<String> = map.problems(&db).iter().map(|e| e.to_string()).collect();
+        assert!(
+            p.iter().any(|e| e.starts_with(
+                "yaw_rate: sign, plus, quality and not_available describe a bus signal"
+            )),
+            "{p:?}"
+        );
+    }
 }

@@ -247,8 +247,8 @@ impl TrainConfig {
 /// The shipped training config.
 pub use crate::assets::TRAIN_TOML as SHIPPED;
 
-/// Simulates the configured training drives (their frames read with `map` on `db`)
-/// and collects the dataset.
+/// Simulates the configured training drives on the bus of the config's car profile
+/// (their frames read with `map` on `db`) and collects the dataset.
 pub fn simulate_dataset(
     cfg: &TrainConfig,
     map: &SignalMap,
@@ -262,11 +262,14 @@ pub fn simulate_dataset(
         sc.duration_s = Some(cfg.data.drive_duration_s);
         sc.tire = cfg.data.tires[k % cfg.data.tires.len()];
         sc.vehicle = cfg.vehicle.clone();
+        // The drives speak the car profile's bus (sideslip-sim --config), so a car's
+        // model trains on its own DBC's quantisation.
+        sc.car = cfg.car.clone();
         let d = dataset::from_scenario(&sc, &specs, map, db, cfg.data.every)
             .with_context(|| format!("training drive {k} (seed {})", sc.seed))?;
         if d.is_empty() {
             anyhow::bail!(
-                "training drive {k} (seed {}) gave no rows: the car profile's signal map does not read the simulator's frames (dbc/sideslip.dbc); set data.drives = 0 for a car known only from recorded drives",
+                "training drive {k} (seed {}) gave no rows: the car profile's signal map reads none of the simulated frames; set data.drives = 0 for a car known only from recorded drives",
                 sc.seed
             );
         }

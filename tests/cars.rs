@@ -180,7 +180,8 @@ fn a_bad_car_profile_is_exit_78_naming_the_file_and_key() {
 #[test]
 fn the_simulated_cars_send_what_opendbcs_checksums_accept() {
     let dir = tempfile::tempdir().unwrap();
-    for (car, dbc) in &CARS[..2] {
+    // The README's counts: every frame of the lane change that opendbc checksums.
+    for ((car, dbc), n) in CARS[..2].iter().zip([1599, 2399]) {
         let log = dir.path().join(format!("{car}.log"));
         ok(&run(
             env!("CARGO_BIN_EXE_sideslip-sim"),
@@ -201,7 +202,10 @@ fn the_simulated_cars_send_what_opendbcs_checksums_accept() {
             .unwrap();
         let text = ok(&out);
         println!("{car}: {text}");
-        assert!(text.contains("all agree"), "{text}");
+        assert!(
+            text.contains(&format!("{n} frames with an opendbc checksum: all agree")),
+            "{text}"
+        );
         // CAN FD frames are candump's `##` lines.
         let log_text = std::fs::read_to_string(&log).unwrap();
         assert!(log_text.lines().any(|l| l.contains("##")), "{car}");

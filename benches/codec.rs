@@ -5,8 +5,8 @@ use std::hint::black_box;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use sideslip::assets::SIDESLIP_DBC;
-use sideslip::can::candump::{format_line, parse_line};
 use sideslip::can::{CanId, Database, Frame, Timestamp};
+use sideslip::logs::candump::{format_line, parse_line};
 
 fn bench(c: &mut Criterion) {
     let db = Database::parse(SIDESLIP_DBC, "dbc/sideslip.dbc").unwrap();

@@ -6,8 +6,8 @@
 use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use sideslip::bus::memory;
 use sideslip::can::Frame;
-use sideslip::can::bus::memory;
 use sideslip::daemon::{Loaded, control, serve};
 use sideslip::sim::{MemorySink, Scenario};
 

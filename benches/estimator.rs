@@ -8,7 +8,8 @@
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use sideslip::can::{Database, Frame, Timestamp};
 use sideslip::estimator::output_frame::OutputEncoder;
-use sideslip::estimator::{Model, Pipeline, SignalMap};
+use sideslip::estimator::{Model, Pipeline};
+use sideslip::signals::SignalMap;
 use sideslip::sim::{MemorySink, Scenario};
 
 fn bench(c: &mut Criterion) {

@@ -8,14 +8,14 @@
 //! replay of BLF within 1.5× of candump.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use sideslip::can::asc::{AscReader, AscWriter};
-use sideslip::can::blf::BlfReader;
-use sideslip::can::blf_writer::BlfWriter;
-use sideslip::can::candump::{LogReader, LogWriter};
-use sideslip::can::log_file::{LogFileReader, LogFormat};
-use sideslip::can::mf4::{Mf4Reader, Mf4Writer};
 use sideslip::car::Car;
 use sideslip::estimator::Model;
+use sideslip::logs::any::{LogFileReader, LogFormat};
+use sideslip::logs::asc::{AscReader, AscWriter};
+use sideslip::logs::blf::read::BlfReader;
+use sideslip::logs::blf::write::BlfWriter;
+use sideslip::logs::candump::{LogReader, LogWriter};
+use sideslip::logs::mf4::{Mf4Reader, Mf4Writer};
 use sideslip::sim::{MemorySink, Scenario};
 use sideslip::tools::replay::replay;
 use std::io::Cursor;

@@ -7,9 +7,10 @@
 
 use std::path::Path;
 
-use sideslip::estimator::{FusionConfig, Model, SignalMap};
+use sideslip::estimator::{FusionConfig, Model};
 use sideslip::eval::{self, Estimator};
 use sideslip::sensors::{SensorConfig, SensorSuite};
+use sideslip::signals::SignalMap;
 use sideslip::vehicle::VehicleParams;
 
 fn correlation(x: &[f64], y: &[f64]) -> f64 {

@@ -7,7 +7,6 @@ use std::io::BufReader;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use crate::can::candump::{LogReader, format_line, parse_line};
 use crate::can::dbc::Raw;
 use crate::can::{CanId, Database, Frame, Timestamp};
 use crate::config_file::parse_toml;
@@ -16,6 +15,7 @@ use crate::estimator::model_file::rehash;
 use crate::estimator::output_frame::OutputEncoder;
 use crate::estimator::pipeline::status;
 use crate::estimator::{Model, Pipeline};
+use crate::logs::candump::{LogReader, format_line, parse_line};
 
 /// The repository's bench setup: config/sideslipd.toml with its DBC and model.
 struct Shipped {
@@ -60,7 +60,7 @@ pub fn candump_log(data: &[u8]) {
 /// read is written back by our ASC writer and reads back as the same frame at the same
 /// time (to the µs, the format's resolution).
 pub fn asc_log(data: &[u8]) {
-    use crate::can::asc::{AscReader, AscWriter};
+    use crate::logs::asc::{AscReader, AscWriter};
     let reader = AscReader::new(BufReader::new(data), "fuzz.asc");
     for r in reader {
         let Ok(f) = r else { continue };
@@ -93,7 +93,7 @@ pub fn asc_log(data: &[u8]) {
 /// allocation beyond the reader's limits; every frame read is a frame (its length fits
 /// its kind).
 pub fn blf_log(data: &[u8]) {
-    let Ok(reader) = crate::can::blf::BlfReader::new(data, "fuzz.blf") else {
+    let Ok(reader) = crate::logs::blf::read::BlfReader::new(data, "fuzz.blf") else {
         return;
     };
     for r in reader {
@@ -106,7 +106,7 @@ pub fn blf_log(data: &[u8]) {
 /// chain that loops is an error) or an allocation beyond the reader's limits; every
 /// frame read is a frame.
 pub fn mf4_log(data: &[u8]) {
-    let Ok(mut reader) = crate::can::mf4::Mf4Reader::from_bytes(data, "fuzz.mf4") else {
+    let Ok(mut reader) = crate::logs::mf4::Mf4Reader::from_bytes(data, "fuzz.mf4") else {
         return;
     };
     while let Ok(Some(f)) = reader.next_frame() {

@@ -232,7 +232,7 @@ fn replay_rmse(est: &Path, truth: &Path) -> (f64, usize) {
     let t0 = rows[0].0;
     let (mut se, mut n) = (0.0, 0);
     for line in std::fs::read_to_string(est).unwrap().lines() {
-        let Some(f) = sideslip::can::candump::parse_line(line).unwrap() else {
+        let Some(f) = sideslip::logs::candump::parse_line(line).unwrap() else {
             continue;
         };
         let ts = f.timestamp.as_secs_f64();

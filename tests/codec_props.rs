@@ -2,8 +2,8 @@
 
 use proptest::prelude::*;
 use sideslip::can::bits::{BitLayout, ByteOrder};
-use sideslip::can::candump::{format_line, parse_line};
 use sideslip::can::{CanId, Database, Frame, Timestamp};
+use sideslip::logs::candump::{format_line, parse_line};
 
 fn order() -> impl Strategy<Value = ByteOrder> {
     prop_oneof![Just(ByteOrder::LittleEndian), Just(ByteOrder::BigEndian)]

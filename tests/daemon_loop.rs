@@ -7,14 +7,15 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use sideslip::can::bus::memory::{self, Link, MemoryTap};
-use sideslip::can::bus::{BusEvent, BusFault, OpenError};
-use sideslip::can::candump::{LogReader, LogWriter};
+use sideslip::bus::memory::{self, Link, MemoryTap};
+use sideslip::bus::{BusEvent, BusFault, OpenError};
 use sideslip::can::{CanId, Database, Frame, Timestamp};
 use sideslip::daemon::stats::Reloads;
 use sideslip::daemon::{Control, Loaded, RunStats, control, serve};
 use sideslip::estimator::pipeline::status;
-use sideslip::estimator::{Model, Pipeline, SignalMap};
+use sideslip::estimator::{Model, Pipeline};
+use sideslip::logs::candump::{LogReader, LogWriter};
+use sideslip::signals::SignalMap;
 use sideslip::sim::{MemorySink, Scenario};
 use sideslip::tools::replay::replay;
 use sideslip::vehicle::VehicleParams;
@@ -124,7 +125,7 @@ fn replayed(s: &Setup, input: &[(i64, Frame)]) -> Vec<Frame> {
         &db,
         "SIDESLIP",
         std::io::Cursor::new(Vec::new()),
-        sideslip::can::log_file::LogFormat::Candump,
+        sideslip::logs::any::LogFormat::Candump,
     )
     .unwrap();
     let out = out.into_inner();

@@ -4,13 +4,14 @@
 use std::path::Path;
 use std::process::Command;
 
-use sideslip::can::candump::{LogReader, LogWriter};
 use sideslip::can::e2e::Protection;
 use sideslip::can::{Database, Frame, Timestamp};
 use sideslip::estimator::output_frame::OutputEncoder;
 use sideslip::estimator::pipeline::status;
-use sideslip::estimator::{Model, Pipeline, SignalMap};
+use sideslip::estimator::{Model, Pipeline};
 use sideslip::eval;
+use sideslip::logs::candump::{LogReader, LogWriter};
+use sideslip::signals::SignalMap;
 use sideslip::sim::{MemorySink, Scenario};
 use sideslip::train::dataset::Dataset;
 use sideslip::train::ensemble::{self, TrainConfig, simulate_dataset};

@@ -7,9 +7,9 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use sideslip::can::candump::{LogReader, LogWriter};
-use sideslip::can::log_file::LogFileReader;
 use sideslip::can::{CanId, Frame, FrameKind, TimedFrame, Timestamp};
+use sideslip::logs::any::LogFileReader;
+use sideslip::logs::candump::{LogReader, LogWriter};
 use sideslip::sim::{MemorySink, Scenario};
 
 fn python(args: &[&std::ffi::OsStr]) -> String {

@@ -87,7 +87,7 @@ fn a_simulated_drive_logged_with_its_reference_sensor_is_the_same_dataset_as_the
     let direct = dataset::from_scenario(
         &sc,
         &specs,
-        &sideslip::estimator::SignalMap::sideslip_dbc(16.0),
+        &sideslip::signals::SignalMap::sideslip_dbc(16.0),
         &sideslip::assets::sideslip_db(),
         1,
     )

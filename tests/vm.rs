@@ -40,7 +40,7 @@ fn replayed_payloads(bus: &Path, args: &[&str], out: &Path) -> Vec<Vec<u8>> {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let mut r = sideslip::can::candump::LogReader::open(out).unwrap();
+    let mut r = sideslip::logs::candump::LogReader::open(out).unwrap();
     let mut again = Vec::new();
     while let Some(f) = r.next_frame().unwrap() {
         again.push(f.frame.data().to_vec());
@@ -260,7 +260,7 @@ fn live_rmse(betas: &[f64], truth_csv: &Path) -> (f64, usize) {
 
 #[test]
 fn daemon_estimates_live_reloads_safely_and_its_output_replays_exactly() {
-    use sideslip::can::candump::LogReader;
+    use sideslip::logs::candump::LogReader;
     build_release();
     let (out, text, _keep) = run_vm("daemon_live");
     assert!(
@@ -420,7 +420,7 @@ fn daemon_estimates_live_reloads_safely_and_its_output_replays_exactly() {
     let model = sideslip::estimator::Model::load(Path::new("models/default.json")).unwrap();
     let db = sideslip::can::Database::load("dbc/sideslip.dbc").unwrap();
     let params = sideslip::vehicle::VehicleParams::default_sedan();
-    let map = sideslip::estimator::SignalMap::sideslip_dbc(params.steering_ratio);
+    let map = sideslip::signals::SignalMap::sideslip_dbc(params.steering_ratio);
     let est = sideslip::eval::Estimator {
         car: None,
         model: &model,
@@ -442,8 +442,8 @@ fn daemon_estimates_live_reloads_safely_and_its_output_replays_exactly() {
 
 #[test]
 fn daemon_survives_bus_trouble_silenced_and_corrupt_inputs_and_a_flood() {
-    use sideslip::can::candump::LogReader;
     use sideslip::estimator::pipeline::status;
+    use sideslip::logs::candump::LogReader;
     build_release();
     let (out, text, _keep) = run_vm("daemon_faults");
     assert!(text.contains("daemon exit 0"), "{text}");
@@ -683,7 +683,7 @@ fn daemon_survives_bus_trouble_silenced_and_corrupt_inputs_and_a_flood() {
 
 #[test]
 fn a_can_fd_car_runs_end_to_end_on_vcan0() {
-    use sideslip::can::candump::LogReader;
+    use sideslip::logs::candump::LogReader;
     build_release();
     let (out, text, _keep) = run_vm("daemon_canfd");
     assert!(

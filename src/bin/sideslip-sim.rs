@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{ArgGroup, Parser};
-use sideslip::can::bus::SocketCanBus;
+use sideslip::bus::SocketCanBus;
 use sideslip::maneuver::LIST;
 use sideslip::sim::live::run_live;
 use sideslip::sim::{FileSink, ManeuverSource, Scenario};

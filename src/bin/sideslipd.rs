@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
-use sideslip::can::bus::SocketCan;
+use sideslip::bus::SocketCan;
 use sideslip::daemon::config::DEFAULT_PATH;
 use sideslip::daemon::{Control, Loaded, serve};
 

@@ -12,7 +12,8 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use crate::can::Database;
-use crate::estimator::{FusionConfig, Publish, SignalMap};
+use crate::estimator::{FusionConfig, Publish};
+use crate::signals::SignalMap;
 
 /// config/sideslipd.toml.
 #[derive(Clone, Debug, PartialEq, Deserialize)]

@@ -6,8 +6,8 @@ use std::path::Path;
 
 use crate::can::Database;
 use crate::estimator::output_frame::OutputEncoder;
-use crate::estimator::signal_map::QUANTITIES;
 use crate::estimator::{Model, Pipeline};
+use crate::signals::map::QUANTITIES;
 
 pub use crate::car::CarProfile as DaemonConfig;
 

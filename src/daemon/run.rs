@@ -19,8 +19,8 @@ use super::config::Loaded;
 use super::control::Control;
 use super::metrics::Metrics;
 use super::stats::{FaultEpisode, Latency, RunStats};
+use crate::bus::{Bus, BusEvent, Connect, OpenError, SendError};
 use crate::can::CanId;
-use crate::can::bus::{Bus, BusEvent, Connect, OpenError, SendError};
 use crate::estimator::frame_step::FrameStep;
 
 /// How often a missing interface is looked for at start.

@@ -4,8 +4,8 @@
 use metrics_util::storage::Summary;
 use rustc_hash::FxHashMap;
 
+use crate::bus::BusFault;
 use crate::can::CanId;
-use crate::can::bus::BusFault;
 
 /// Reloads on SIGHUP.
 #[derive(Copy, Clone, Debug, Default, PartialEq, Eq)]

@@ -12,8 +12,8 @@
 use crate::can::e2e::Protection;
 use crate::can::{CanId, Database, Frame, FrameKind, Message};
 
-use super::bus_field::{BusField, FieldValue};
-use super::signal_map::{MapError, QUANTITIES, Quantity, SignalMap};
+use crate::signals::field::{BusField, FieldValue};
+use crate::signals::map::{MapError, QUANTITIES, Quantity, SignalMap};
 
 /// Counts of what the assembler saw, since it was made.
 #[derive(Copy, Clone, Debug, Default, PartialEq, Eq)]
@@ -374,8 +374,8 @@ BO_ 100 IMU: 8 A\n SG_ PAGE M : 0|8@1+ (1,0) [0|1] \"\" A\n SG_ YAW m0 : 8|16@1-
 BO_ 101 SPEED: 8 A\n SG_ VEH : 0|16@1+ (0.01,0) [0|0] \"km/h\" A\n SG_ CHK4 : 60|4@1+ (1,0) [0|15] \"\" A\n SG_ ALIVE : 56|4@1+ (1,0) [0|15] \"\" A\n";
 
     fn mux_map() -> SignalMap {
-        let src = crate::estimator::signal_map::SignalSource::new;
-        let none = crate::estimator::signal_map::E2eSpec::none();
+        let src = crate::signals::map::SignalSource::new;
+        let none = crate::signals::map::E2eSpec::none();
         SignalMap {
             reference: Some("IMU".into()),
             steering_ratio: 1.0,
@@ -446,7 +446,7 @@ BO_ 101 SPEED: 8 A\n SG_ VEH : 0|16@1+ (0.01,0) [0|0] \"km/h\" A\n SG_ CHK4 : 60
                     .starts_with("e2e: message SPEED carries a mapped signal but has no entry")),
             "{p:?}"
         );
-        use crate::estimator::signal_map::{E2eProfile, E2eSpec};
+        use crate::signals::map::{E2eProfile, E2eSpec};
         map.e2e
             .insert("SPEED".into(), E2eSpec::crc8("ALIVE", "CHK4"));
         let p: Vec<String> = map.problems(&db).iter().map(|e| e.to_string()).collect();

@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use super::assembler::{Accepted, Assembler};
 use super::differentiator::{Differentiator, DifferentiatorSpec};
-use super::signal_map::{QUANTITIES, Quantity, SignalMap};
+use crate::signals::map::{QUANTITIES, Quantity, SignalMap};
 
 /// A measured channel, SI units.
 #[derive(Copy, Clone, Debug, PartialEq, Eq, Hash)]

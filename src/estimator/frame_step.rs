@@ -10,8 +10,8 @@ use std::time::Instant;
 
 use super::output_frame::OutputEncoder;
 use super::pipeline::{Estimate, Pipeline};
-use crate::can::bus::Stamps;
-use crate::can::stamp_clock::StampClock;
+use crate::bus::Stamps;
+use crate::bus::stamp_clock::StampClock;
 use crate::can::{Frame, Timestamp};
 
 /// An estimate and the frame that carries it.

@@ -7,7 +7,6 @@
 
 pub mod assembler;
 pub mod baselines;
-pub mod bus_field;
 pub mod differentiator;
 pub mod features;
 pub mod frame_step;
@@ -17,9 +16,7 @@ pub mod model_file;
 pub mod output_frame;
 pub mod pipeline;
 pub mod prior;
-pub mod signal_map;
 
 pub use fusion::FusionConfig;
 pub use model_file::Model;
 pub use pipeline::{Estimate, FeatureStage, Pipeline, Publish};
-pub use signal_map::SignalMap;

@@ -11,7 +11,7 @@ use super::fusion::{Fusion, FusionConfig, Kinematics, NetworkBeta};
 use super::mlp::MinMax;
 use super::model_file::Model;
 use super::prior::Prior;
-use super::signal_map::{MapError, QUANTITIES, SignalMap};
+use crate::signals::map::{MapError, QUANTITIES, SignalMap};
 
 /// STATUS bits of the SIDESLIP frame (see dbc/sideslip.dbc).
 pub mod status {
@@ -136,7 +136,7 @@ impl FeatureStage {
     }
 
     /// True when the signal map has a source for `q`.
-    pub fn is_mapped(&self, q: super::signal_map::Quantity) -> bool {
+    pub fn is_mapped(&self, q: crate::signals::map::Quantity) -> bool {
         self.mapped & q.bit() != 0
     }
 
@@ -254,7 +254,7 @@ impl Pipeline {
 
     /// The same pipeline with fusion settings `cfg`, publishing `publish`.
     pub fn with_fusion(mut self, cfg: FusionConfig, publish: Publish) -> Pipeline {
-        use super::signal_map::Quantity;
+        use crate::signals::map::Quantity;
         let kinematics = self.stage.is_mapped(Quantity::Ay)
             && self.stage.is_mapped(Quantity::YawRate)
             && self.stage.builder.has_vx();

@@ -19,8 +19,9 @@ use crate::can::{Database, Frame, Timestamp};
 use crate::estimator::baselines::{
     KinematicIntegrator, LinearBicycleKf, Measurements, Observer, TwoTrackEkf, ekf,
 };
-use crate::estimator::{Estimate, FusionConfig, Model, Pipeline, Publish, SignalMap};
+use crate::estimator::{Estimate, FusionConfig, Model, Pipeline, Publish};
 use crate::recorded::{self, DriveFile, Window};
+use crate::signals::SignalMap;
 use crate::sim::{Scenario, SimSink, TruthRow};
 use crate::vehicle::{TireModel, VehicleParams};
 

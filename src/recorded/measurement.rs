@@ -16,11 +16,10 @@ use anyhow::{Context, bail};
 
 use super::mf4_measurement::Mf4Measurement;
 use crate::can::Timestamp;
-use crate::estimator::SignalMap;
-use crate::estimator::signal_map::QUANTITIES;
+use crate::signals::SignalMap;
+use crate::signals::map::QUANTITIES;
 
-/// One row: its time and the SI value of each mapped quantity (None: no sample).
-pub type Values = [Option<f64>; QUANTITIES.len()];
+use crate::signals::quantity::Values;
 
 /// Reads the rows of a measurement file (CSV, or MDF 4: told by the content) through a
 /// signal map.

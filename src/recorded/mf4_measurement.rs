@@ -6,7 +6,7 @@
 //! quantities (the others: no sample), rows of different groups at the same instant
 //! merged; times are the groups' master channels after the header's start.
 //!
-//! The file is streamed like a bus log ([`crate::can::mf4::blocks`]): a measurement of
+//! The file is streamed like a bus log ([`crate::logs::mf4::blocks`]): a measurement of
 //! any length reads in a few MB.
 
 use std::collections::HashMap;
@@ -14,14 +14,14 @@ use std::path::Path;
 
 use anyhow::{Context, bail};
 
-use super::measurement::Values;
 use crate::can::Timestamp;
-use crate::can::candump::LogError;
-use crate::can::mf4::blocks::{
+use crate::logs::error::LogError;
+use crate::logs::mf4::blocks::{
     Block, Ctx, Field, Input, Layout, Merged, ReadSeek, Time, chain, linear,
 };
-use crate::estimator::SignalMap;
-use crate::estimator::signal_map::QUANTITIES;
+use crate::signals::SignalMap;
+use crate::signals::map::QUANTITIES;
+use crate::signals::quantity::Values;
 
 /// A channel read into a quantity: field, its conversion a + b·x, quantity index, the
 /// map's factor and offset.

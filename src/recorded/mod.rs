@@ -16,14 +16,16 @@ use std::path::{Path, PathBuf};
 use anyhow::bail;
 use serde::Deserialize;
 
-use crate::can::log_file::LogFileReader;
 use crate::can::{Frame, Timestamp};
 use crate::estimator::features::Channel;
 use crate::estimator::pipeline::{Estimate, Tick};
-use crate::estimator::signal_map::Quantity;
-use crate::estimator::{FeatureStage, Pipeline, SignalMap};
+use crate::estimator::{FeatureStage, Pipeline};
+use crate::logs::any::LogFileReader;
+use crate::signals::SignalMap;
+use crate::signals::map::Quantity;
 
-pub use measurement::{MeasurementReader, Values};
+pub use crate::signals::quantity::Values;
+pub use measurement::MeasurementReader;
 
 /// Default minimum speed of scored instants and training rows, m/s.
 pub const MIN_SPEED_MPS: f64 = 5.0;

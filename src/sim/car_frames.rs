@@ -11,11 +11,11 @@
 use crate::can::e2e::Protection;
 use crate::can::frame::Frame;
 use crate::car::Car;
-use crate::estimator::bus_field::BusField;
-use crate::estimator::signal_map::{QUANTITIES, Quantity};
 use crate::sensors::Reading;
+use crate::signals::field::BusField;
+use crate::signals::map::{QUANTITIES, Quantity};
 
-use super::frames::EncoderError;
+use super::encode_error::EncoderError;
 
 /// Which reading a quantity comes from.
 #[derive(Copy, Clone, Debug, PartialEq, Eq)]

@@ -7,7 +7,7 @@ use anyhow::Context;
 
 use super::{SimSink, TruthRow};
 use crate::can::frame::{Frame, Timestamp};
-use crate::can::log_file::{LogFileWriter, LogFormat};
+use crate::logs::any::{LogFileWriter, LogFormat};
 use crate::output::{AtomicFile, flush};
 
 /// Writes frames to a candump log and truth rows to CSV; either may be absent.

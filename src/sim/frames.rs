@@ -1,52 +1,10 @@
 //! Sensor readings to CAN frames, through the DBC: what the car's ECUs put on the bus.
 
-use crate::can::dbc::{Database, EncodeError, Message};
-use crate::can::e2e::{Protection, ProtectionError};
-use crate::can::frame::{Frame, FrameError};
+use super::encode_error::EncoderError;
+use crate::can::dbc::{Database, Message};
+use crate::can::e2e::Protection;
+use crate::can::frame::Frame;
 use crate::sensors::Reading;
-
-/// A DBC that lacks what the simulator sends.
-#[derive(Debug, thiserror::Error)]
-pub enum EncoderError {
-    /// Message missing.
-    #[error("{dbc}: no message {message} (the simulator sends it)")]
-    MissingMessage {
-        /// DBC path.
-        dbc: String,
-        /// Message name.
-        message: &'static str,
-    },
-    /// Signal missing.
-    #[error("{dbc}: message {message} has no signal {signal}")]
-    MissingSignal {
-        /// DBC path.
-        dbc: String,
-        /// Message name.
-        message: &'static str,
-        /// Signal name.
-        signal: &'static str,
-    },
-    /// Counter/CRC unusable.
-    #[error("{dbc}: {source}")]
-    Protection {
-        /// DBC path.
-        dbc: String,
-        /// Cause.
-        source: ProtectionError,
-    },
-    /// A car profile without bus signals (measurement files only).
-    #[error("{car}: the car profile maps no bus signal, so there is nothing to send")]
-    NoBus {
-        /// The profile.
-        car: String,
-    },
-    /// A value could not be written.
-    #[error(transparent)]
-    Encode(#[from] EncodeError),
-    /// The message size does not make a frame.
-    #[error(transparent)]
-    Frame(#[from] FrameError),
-}
 
 #[derive(Clone, Debug)]
 struct Slot {
@@ -177,33 +135,5 @@ impl FrameEncoder {
             Frame::new(m.id, payload)?
         };
         Ok(frame)
-    }
-}
-
-/// What the simulated ECUs speak: our own DBC, or a real car's bus through its profile.
-#[derive(Clone, Debug)]
-pub enum BusEncoder {
-    /// dbc/sideslip.dbc (or a DBC with its message names).
-    Sideslip(Box<FrameEncoder>),
-    /// A car profile's DBC and signal map.
-    Car(Box<super::car_frames::CarEncoder>),
-}
-
-impl From<FrameEncoder> for BusEncoder {
-    fn from(e: FrameEncoder) -> BusEncoder {
-        BusEncoder::Sideslip(Box::new(e))
-    }
-}
-
-impl BusEncoder {
-    /// Takes `reading` and appends the frames it sends to `out`.
-    pub fn encode(&mut self, reading: &Reading, out: &mut Vec<Frame>) -> Result<(), EncoderError> {
-        match self {
-            BusEncoder::Sideslip(e) => {
-                out.push(e.encode(reading)?);
-                Ok(())
-            }
-            BusEncoder::Car(e) => e.encode(reading, out),
-        }
     }
 }

@@ -11,7 +11,7 @@
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use super::{FileSink, SimError, SimSink, Simulation, TruthRow};
-use crate::can::bus::{SendError, SocketCanBus};
+use crate::bus::{SendError, SocketCanBus};
 use crate::can::frame::{Frame, Timestamp};
 
 /// What a live run did.

@@ -5,7 +5,9 @@
 //! gives a command, the speed controller turns it into motor torques, due sensor
 //! readings and truth rows are taken from the current state, then RK4 advances it.
 
+pub mod bus_encoder;
 pub mod car_frames;
+pub mod encode_error;
 pub mod files;
 pub mod frames;
 pub mod live;
@@ -17,9 +19,11 @@ use crate::maneuver::{Drive, Maneuver, SpeedController};
 use crate::sensors::{Reading, SensorSuite, TrueSignals};
 use crate::vehicle::{Inputs, State, Vehicle, idx, sideslip, speed};
 
+pub use bus_encoder::BusEncoder;
 pub use car_frames::CarEncoder;
+pub use encode_error::EncoderError;
 pub use files::FileSink;
-pub use frames::{BusEncoder, EncoderError, FrameEncoder};
+pub use frames::FrameEncoder;
 pub use scenario::{ManeuverSource, Scenario};
 pub use truth::TruthRow;
 

@@ -5,8 +5,8 @@
 use std::io::{Seek, Write};
 use std::time::Duration;
 
-use crate::can::bus::{Bus, BusEvent};
-use crate::can::log_file::{LogFileWriter, LogFormat};
+use crate::bus::{Bus, BusEvent};
+use crate::logs::any::{LogFileWriter, LogFormat};
 
 /// What a capture saw.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]

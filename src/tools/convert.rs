@@ -6,7 +6,7 @@ use std::path::Path;
 
 use anyhow::Context;
 
-use crate::can::log_file::{LogFileReader, LogFileWriter, LogFormat};
+use crate::logs::any::{LogFileReader, LogFileWriter, LogFormat};
 use crate::output::{AtomicFile, flush};
 
 /// Converts `input` to `output`; returns the frames written. On a bad input record the

@@ -2,10 +2,10 @@
 
 use std::io::Write;
 
-use crate::can::candump::LogError;
 use crate::can::dbc::{Database, Raw};
 use crate::can::frame::{FrameKind, Timestamp};
-use crate::can::log_file::FrameSource;
+use crate::logs::FrameSource;
+use crate::logs::error::LogError;
 
 /// What a decode run saw.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]

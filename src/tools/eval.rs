@@ -5,11 +5,12 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use crate::car::Car;
-use crate::estimator::{FusionConfig, Model, SignalMap};
+use crate::estimator::{FusionConfig, Model};
 use crate::eval::report::{self, Target};
 use crate::eval::rows::Row;
 use crate::eval::{self as cases, Case, CaseResult, Estimator, Trace};
 use crate::recorded::{DriveFile, Window};
+use crate::signals::SignalMap;
 use crate::vehicle::VehicleParams;
 
 /// What to evaluate.

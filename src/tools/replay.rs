@@ -6,13 +6,14 @@
 use std::io::{Seek, Write};
 use std::time::Instant;
 
+use crate::bus::log::LogBus;
+use crate::bus::{Bus, BusEvent};
 use crate::can::Database;
-use crate::can::bus::log::LogBus;
-use crate::can::bus::{Bus, BusEvent};
-use crate::can::log_file::{FrameSource, LogFormat};
 use crate::estimator::Pipeline;
 use crate::estimator::frame_step::FrameStep;
 use crate::estimator::output_frame::OutputEncoder;
+use crate::logs::FrameSource;
+use crate::logs::any::LogFormat;
 
 /// What a replay saw.
 #[derive(Clone, Debug, Default, PartialEq)]

@@ -9,8 +9,9 @@ use anyhow::Context;
 
 use crate::can::Database;
 use crate::car::Car;
+use crate::estimator::Model;
 use crate::estimator::features::InputName;
-use crate::estimator::{Model, SignalMap};
+use crate::signals::SignalMap;
 use crate::train::ablation::{self, Trial};
 use crate::train::dataset::{self, Dataset};
 use crate::train::ensemble::{self, TrainConfig, simulate_dataset};

@@ -8,9 +8,10 @@ use std::path::Path;
 use anyhow::{Context, bail};
 
 use crate::can::{Database, Frame, Timestamp};
+use crate::estimator::FeatureStage;
 use crate::estimator::features::{InputName, InputSpec};
-use crate::estimator::{FeatureStage, SignalMap};
 use crate::recorded::{DriveFile, Window};
+use crate::signals::SignalMap;
 use crate::sim::{Scenario, SimSink, TruthRow};
 
 /// Rows of features and targets.

@@ -14,7 +14,6 @@ use serde::Deserialize;
 use super::dataset::{self, Dataset};
 use super::lm::{self, LmConfig, LmReport, Samples};
 use crate::can::Database;
-use crate::estimator::SignalMap;
 use crate::estimator::differentiator::DifferentiatorSpec;
 use crate::estimator::features::{InputName, InputSpec};
 use crate::estimator::mlp::{MAX_HIDDEN, MinMax, Mlp};
@@ -22,6 +21,7 @@ use crate::estimator::model_file::{
     self, Model, ModelInput, ModelOutput, NetReport, TrainingRecord,
 };
 use crate::estimator::prior::{Prior, PriorKind};
+use crate::signals::SignalMap;
 use crate::sim::Scenario;
 use crate::vehicle::{TireModel, VehicleParams};
 

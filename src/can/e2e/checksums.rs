@@ -53,6 +53,9 @@ const fn crc8_table(poly: u8) -> [u8; 256] {
 
 const CRC8_2F: [u8; 256] = crc8_table(0x2F);
 
+/// CRC-8/SAE-J1850.
+pub const CRC8: crc::Crc<u8> = crc::Crc::<u8>::new(&crc::CRC_8_SAE_J1850);
+
 /// CRC-16/XMODEM (polynomial 0x1021, init 0, no reflection).
 const CRC16_XMODEM: crc::Crc<u16> = crc::Crc::<u16>::new(&crc::CRC_16_XMODEM);
 
@@ -61,7 +64,7 @@ impl Algorithm {
     pub fn compute(&self, id: CanId, data: &[u8]) -> u64 {
         match self {
             Algorithm::Crc8SaeJ1850 { crc_byte } => {
-                let mut d = super::CRC8.digest();
+                let mut d = CRC8.digest();
                 d.update(&data[..(*crc_byte).min(data.len())]);
                 if crc_byte + 1 < data.len() {
                     d.update(&data[crc_byte + 1..]);

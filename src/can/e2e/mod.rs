@@ -14,7 +14,7 @@ mod checksums;
 
 use serde::{Deserialize, Serialize};
 
-pub use self::checksums::Algorithm;
+pub use self::checksums::{Algorithm, CRC8};
 use super::bits::BitLayout;
 use super::dbc::Message;
 
@@ -93,9 +93,6 @@ impl E2eProfile {
         }
     }
 }
-
-/// CRC-8/SAE-J1850.
-pub const CRC8: crc::Crc<u8> = crc::Crc::<u8>::new(&crc::CRC_8_SAE_J1850);
 
 /// Where a message keeps its counter and checksum, and how the checksum is computed.
 #[derive(Copy, Clone, Debug, PartialEq, Eq)]

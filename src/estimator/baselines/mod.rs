@@ -12,7 +12,7 @@ pub use linear_kf::LinearBicycleKf;
 
 use super::FeatureStage;
 use super::features::Channel;
-use super::signal_map::Quantity;
+use crate::signals::map::Quantity;
 
 /// What the baselines see at a reference instant (SI units).
 #[derive(Copy, Clone, Debug, Default, PartialEq)]

@@ -6,7 +6,7 @@
 //! nanosecond. The header's size, object count and stop time are known only at the
 //! end: `finish` seeks back to complete it, so the output must be a file, not a pipe.
 //!
-//! Interface names: see [`super::channels`]; the naming comment is an `APP_TEXT`
+//! Interface names: see [`crate::logs::channels`]; the naming comment is an `APP_TEXT`
 //! object (type 65, source 0: a measurement comment). An error frame is written as a
 //! `CAN_ERROR_EXT` with its data bytes; its SocketCAN error class has no place in BLF.
 
@@ -15,12 +15,12 @@ use std::io::{self, Seek, SeekFrom, Write};
 use flate2::Compression;
 use flate2::write::ZlibEncoder;
 
-use super::blf::{
+use super::read::{
     APP_TEXT, CAN_ERROR_EXT, CAN_FD_MESSAGE, CAN_MESSAGE, CAN_MSG_EXT, FILE_HEADER_SIZE,
     LOG_CONTAINER, REMOTE_FLAG,
 };
-use super::channels::ChannelNumbers;
-use super::frame::{CanId, FD_LENGTHS, Frame, FrameKind, Timestamp};
+use crate::can::frame::{CanId, FD_LENGTHS, Frame, FrameKind, Timestamp};
+use crate::logs::channels::ChannelNumbers;
 
 const CONTAINER_BYTES: usize = 128 * 1024;
 const NS_PER_MS: i64 = 1_000_000;
@@ -50,7 +50,7 @@ impl<W: Write + Seek> BlfWriter<W> {
     pub fn new(mut out: W) -> io::Result<Self> {
         let origin = out
             .stream_position()
-            .map_err(|e| crate::can::log_file::unseekable("Vector BLF", e))?;
+            .map_err(|e| crate::logs::unseekable("Vector BLF", e))?;
         out.write_all(&[0u8; FILE_HEADER_SIZE])?;
         Ok(BlfWriter {
             out,
@@ -251,8 +251,8 @@ fn systemtime(ns: Option<i64>) -> [u8; 16] {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::can::blf::BlfReader;
-    use crate::can::log_file::Stream;
+    use crate::logs::Stream;
+    use crate::logs::blf::read::BlfReader;
     use std::io::Cursor;
 
     #[test]

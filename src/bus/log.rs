@@ -1,4 +1,4 @@
-//! A bus log (any format of [`crate::can::log_file`]) as a bus: frames come from the log, as fast as they are taken, with
+//! A bus log (any format of [`crate::logs::any`]) as a bus: frames come from the log, as fast as they are taken, with
 //! their recorded stamps; frames sent go to an output log, stamped with the time and
 //! interface of the last frame read (the instant they were computed for). So the daemon's
 //! loop runs over a recorded drive exactly as it would have run live.
@@ -8,9 +8,10 @@
 use std::io::{Seek, Write};
 
 use super::{Bus, BusEvent, SendError, Stamps};
-use crate::can::candump::LogError;
 use crate::can::frame::{Frame, Timestamp};
-use crate::can::log_file::{FrameSource, LogFileWriter, LogFormat};
+use crate::logs::FrameSource;
+use crate::logs::any::{LogFileWriter, LogFormat};
+use crate::logs::error::LogError;
 
 /// A log in, a log out.
 pub struct LogBus<R, W: Write + Seek> {

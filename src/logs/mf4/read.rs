@@ -20,9 +20,9 @@ use super::blocks::{
 use super::{
     DATA_FRAME, DT_BYTES, DT_UINT_BE, DT_UINT_LE, ERROR_FRAME, REMOTE_FRAME, SOCKETCAN_CLASS,
 };
-use crate::can::candump::LogError;
-use crate::can::channels;
 use crate::can::frame::{CanId, FD_LENGTHS, Frame, FrameError, TimedFrame, Timestamp};
+use crate::logs::channels;
+use crate::logs::error::LogError;
 
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
 enum Kind {

@@ -12,18 +12,12 @@
 use std::io::{self, BufRead, Write};
 use std::path::{Path, PathBuf};
 
-use super::frame::{CanId, Frame, FrameKind, TimedFrame, Timestamp};
+use super::FrameSource;
+use super::error::{LineError, LogError};
+use crate::can::frame::{CanId, Frame, FrameKind, TimedFrame, Timestamp};
 
 /// SocketCAN's error-frame flag in the 32-bit ID word.
 pub const CAN_ERR_FLAG: u32 = 0x2000_0000;
-
-/// A line that is not a candump frame.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("{what} (expected `(SECONDS.FRACTION) IFACE ID#DATA`)")]
-pub struct LineError {
-    /// What is wrong.
-    pub what: String,
-}
 
 fn bad(what: impl Into<String>) -> LineError {
     LineError { what: what.into() }
@@ -233,39 +227,6 @@ pub fn parse_line(line: &str) -> Result<Option<LogLine<'_>>, LineError> {
     }))
 }
 
-/// A log line that failed to parse, with where it was.
-#[derive(Debug, thiserror::Error)]
-pub enum LogError {
-    /// Reading failed.
-    #[error("{path}: {source}")]
-    Io {
-        /// File (or `-` for stdin).
-        path: PathBuf,
-        /// Cause.
-        source: io::Error,
-    },
-    /// A malformed line.
-    #[error("{path}:{line}: {source}")]
-    Line {
-        /// File.
-        path: PathBuf,
-        /// 1-based line number.
-        line: usize,
-        /// What is wrong.
-        source: LineError,
-    },
-    /// A malformed record of another log format (ASC, BLF).
-    #[error("{path}: {at}: {what}")]
-    Record {
-        /// File.
-        path: PathBuf,
-        /// Where: `line N`, `byte N`.
-        at: String,
-        /// What is wrong.
-        what: String,
-    },
-}
-
 /// Streams frames from a candump log.
 pub struct LogReader<R> {
     input: R,
@@ -274,20 +235,11 @@ pub struct LogReader<R> {
     buf: String,
 }
 
-/// A log file opened for buffered reading (64 KiB), an error naming it otherwise.
-pub fn open_buffered(path: &Path) -> Result<io::BufReader<std::fs::File>, LogError> {
-    let f = std::fs::File::open(path).map_err(|source| LogError::Io {
-        path: path.to_owned(),
-        source,
-    })?;
-    Ok(io::BufReader::with_capacity(1 << 16, f))
-}
-
 impl LogReader<io::BufReader<std::fs::File>> {
     /// Opens a log file.
     pub fn open(path: impl AsRef<Path>) -> Result<Self, LogError> {
         let path = path.as_ref();
-        Ok(LogReader::new(open_buffered(path)?, path))
+        Ok(LogReader::new(super::open_buffered(path)?, path))
     }
 }
 
@@ -421,6 +373,12 @@ impl<W: Write> LogWriter<W> {
     pub fn finish(mut self) -> io::Result<W> {
         self.out.flush()?;
         Ok(self.out)
+    }
+}
+
+impl<R: BufRead> FrameSource for LogReader<R> {
+    fn next_frame(&mut self) -> Result<Option<TimedFrame>, LogError> {
+        LogReader::next_frame(self)
     }
 }
 

@@ -19,7 +19,7 @@ use super::{
     CC_IDENTITY, CC_LINEAR, CN_MASTER, CN_VIRTUAL_MASTER, DT_FLOAT_BE, DT_FLOAT_LE, DT_INT_BE,
     DT_INT_LE, DT_UINT_BE, DT_UINT_LE, HEADER, ID_BLOCK, f64_at, u16_at, u32_at, u64_at,
 };
-use crate::can::candump::LogError;
+use crate::logs::error::LogError;
 
 /// Remembers the blocks of a chain: a block met twice is a loop in a damaged file.
 #[derive(Default)]

@@ -7,7 +7,7 @@
 //!
 //! Times are float64 seconds after the first frame (the header's start, in ns): exact
 //! to the nanosecond for a log of up to 52 days. Interface names: see
-//! [`crate::can::channels`]; the comments are the `BusChannel` channels' comment,
+//! [`crate::logs::channels`]; the comments are the `BusChannel` channels' comment,
 //! written at the end (only then are all interfaces known): a file cut short or never
 //! finished reads with channels `canN-1`.
 //! An error frame keeps its SocketCAN class in an extra component,
@@ -19,8 +19,8 @@ use super::{
     CG_BUS_EVENT, CN_BUS_EVENT, CN_FIXED, CN_MASTER, DATA_FRAME, DT_BYTES, DT_FLOAT_LE, DT_UINT_LE,
     ERROR_FRAME, HEADER, ID_BLOCK, REMOTE_FRAME, SI_BUS, SI_CAN, SOCKETCAN_CLASS,
 };
-use crate::can::channels::ChannelNumbers;
 use crate::can::frame::{CanId, FD_LENGTHS, Frame, FrameKind, Timestamp};
+use crate::logs::channels::ChannelNumbers;
 
 /// A component: name, byte offset in the record (after the record ID), bits, type.
 type Component = (&'static str, u32, u32, u8);
@@ -140,7 +140,7 @@ impl<W: Write + Seek> Mf4Writer<W> {
     pub fn new(mut out: W) -> io::Result<Self> {
         let origin = out
             .stream_position()
-            .map_err(|e| crate::can::log_file::unseekable("ASAM MDF 4", e))?;
+            .map_err(|e| crate::logs::unseekable("ASAM MDF 4", e))?;
         let mut b = Blocks {
             base: ID_BLOCK as u64,
             buf: Vec::with_capacity(16 << 10),

@@ -5,6 +5,7 @@
 pub mod log;
 pub mod memory;
 pub mod socket;
+pub mod stamp_clock;
 
 use std::future::Future;
 use std::io;
@@ -95,7 +96,7 @@ pub enum SendError {
 #[derive(Copy, Clone, Debug, PartialEq, Eq)]
 pub enum Stamps {
     /// Receive times on this machine's realtime clock: they may step (NTP), so the
-    /// daemon maps them onto a continuous clock (`can::stamp_clock`).
+    /// daemon maps them onto a continuous clock (`bus::stamp_clock`).
     Live,
     /// Recorded times (a log): used exactly as they are, so a replay is reproducible.
     Recorded,

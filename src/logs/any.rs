@@ -5,15 +5,17 @@
 //! comes from the output's extension: `.asc`, `.blf`, `.mf4`, else candump.
 
 use std::fs::File;
-use std::io::{self, BufRead, BufReader, Read, Seek, Write};
+use std::io::{self, BufReader, Read, Seek, Write};
 use std::path::Path;
 
+use super::FrameSource;
 use super::asc::{AscReader, AscWriter};
 use super::blf::BlfReader;
-use super::blf_writer::BlfWriter;
-use super::candump::{LogError, LogReader, LogWriter};
-use super::frame::{Frame, TimedFrame, Timestamp};
+use super::blf::BlfWriter;
+use super::candump::{LogReader, LogWriter};
+use super::error::LogError;
 use super::mf4::{Mf4Reader, Mf4Writer};
+use crate::can::frame::{Frame, TimedFrame, Timestamp};
 
 /// A log format.
 #[derive(Copy, Clone, Debug, PartialEq, Eq)]
@@ -159,30 +161,6 @@ impl Iterator for LogFileReader {
     }
 }
 
-/// Anything frames are read from, one at a time.
-pub trait FrameSource {
-    /// The next frame, `Ok(None)` at the end.
-    fn next_frame(&mut self) -> Result<Option<TimedFrame>, LogError>;
-}
-
-impl FrameSource for LogFileReader {
-    fn next_frame(&mut self) -> Result<Option<TimedFrame>, LogError> {
-        LogFileReader::next_frame(self)
-    }
-}
-
-impl<R: BufRead> FrameSource for LogReader<R> {
-    fn next_frame(&mut self) -> Result<Option<TimedFrame>, LogError> {
-        LogReader::next_frame(self)
-    }
-}
-
-impl<R: BufRead> FrameSource for AscReader<R> {
-    fn next_frame(&mut self) -> Result<Option<TimedFrame>, LogError> {
-        AscReader::next_frame(self)
-    }
-}
-
 /// Writes frames in a chosen format. The output must be able to seek (BLF completes
 /// its header at the end); a pipe or terminal goes in a [`Stream`].
 pub enum LogFileWriter<W: Write + Seek> {
@@ -233,46 +211,9 @@ impl<W: Write + Seek> LogFileWriter<W> {
     }
 }
 
-/// The error of a writer whose format (`name`) completes its header at the end, given
-/// an output that cannot seek.
-pub(crate) fn unseekable(name: &str, e: io::Error) -> io::Error {
-    io::Error::new(
-        e.kind(),
-        format!(
-            "a {name} log is completed at its start when it ends, so it must be written to a file that can seek, not a pipe ({e})"
-        ),
-    )
-}
-
-/// An output that cannot seek (standard output, a `Vec`): the text formats are written
-/// to it as they are; a format that must seek fails to start with a clear error.
-pub struct Stream<W>(pub W);
-
-impl<W> Stream<W> {
-    /// The wrapped output.
-    pub fn into_inner(self) -> W {
-        self.0
-    }
-}
-
-impl<W: Write> Write for Stream<W> {
-    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
-        self.0.write(buf)
-    }
-    fn write_all(&mut self, buf: &[u8]) -> io::Result<()> {
-        self.0.write_all(buf)
-    }
-    fn flush(&mut self) -> io::Result<()> {
-        self.0.flush()
-    }
-}
-
-impl<W> Seek for Stream<W> {
-    fn seek(&mut self, _: io::SeekFrom) -> io::Result<u64> {
-        Err(io::Error::new(
-            io::ErrorKind::Unsupported,
-            "the output is a stream, which cannot seek",
-        ))
+impl FrameSource for LogFileReader {
+    fn next_frame(&mut self) -> Result<Option<TimedFrame>, LogError> {
+        LogFileReader::next_frame(self)
     }
 }
 

@@ -3,34 +3,12 @@
 //! The assembler reads frames through it and the simulator writes a car's frames
 //! through it, so both sides of the bus use the same conversion.
 
-use serde::{Deserialize, Serialize};
-
 use crate::can::dbc::{EncodeError, Raw};
 use crate::can::{Database, Message};
 
-use super::signal_map::{MapError, Quantity, SignalSource};
-
-/// The source ECU's own verdict on a value: a status signal of the same message and the
-/// raw values of it that mean "valid" (e.g. Hyundai's `IMU_YawSigSta`, valid = [0]).
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Quality {
-    /// `MESSAGE.SIGNAL`, in the value's message.
-    pub signal: String,
-    /// Raw values that mean the value is valid; any other makes it invalid.
-    pub valid: Vec<u64>,
-}
-
-/// A raw value that means "signal not available": the number, or its label in the
-/// DBC's value table (`VAL_`), such as VW's "Init" and "Fehler".
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(untagged)]
-pub enum NotAvailable {
-    /// The raw value.
-    Raw(i64),
-    /// A value-table label of the signal.
-    Label(String),
-}
+use super::error::MapError;
+use super::quantity::Quantity;
+use super::source::{NotAvailable, SignalSource};
 
 /// What a frame says about a quantity.
 #[derive(Copy, Clone, Debug, PartialEq)]

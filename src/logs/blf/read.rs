@@ -22,9 +22,9 @@ use std::collections::HashMap;
 use std::io::{self, Read};
 use std::path::{Path, PathBuf};
 
-use super::candump::LogError;
-use super::channels;
-use super::frame::{CanId, FD_LENGTHS, Frame, TimedFrame, Timestamp};
+use crate::can::frame::{CanId, FD_LENGTHS, Frame, TimedFrame, Timestamp};
+use crate::logs::channels;
+use crate::logs::error::LogError;
 
 const FILE_HEADER: usize = 72;
 /// The header as written: its fields and padding.
@@ -86,7 +86,7 @@ impl BlfReader<io::BufReader<std::fs::File>> {
     /// Opens a BLF file and reads its header.
     pub fn open(path: impl AsRef<Path>) -> Result<Self, LogError> {
         let path = path.as_ref();
-        BlfReader::new(super::candump::open_buffered(path)?, path)
+        BlfReader::new(crate::logs::open_buffered(path)?, path)
     }
 }
 
@@ -309,7 +309,7 @@ impl<R: Read> BlfReader<R> {
         let short = |need: usize| {
             self.bad_inner(at, format!("object type {kind} of {size} bytes: its frame needs {need} bytes after the header"))
         };
-        let frame_err = |e: super::frame::FrameError| self.bad_inner(at, e.to_string());
+        let frame_err = |e: crate::can::frame::FrameError| self.bad_inner(at, e.to_string());
         let id = |raw: u32| {
             let ext = raw & CAN_MSG_EXT != 0;
             let v = raw & 0x1FFF_FFFF;

@@ -36,9 +36,10 @@ use std::collections::HashMap;
 use std::io::{self, BufRead, Write};
 use std::path::{Path, PathBuf};
 
-use super::candump::{LineError, LogError};
+use super::FrameSource;
 use super::channels::{self, ChannelNumbers};
-use super::frame::{CanId, Frame, FrameKind, TimedFrame, Timestamp};
+use super::error::{LineError, LogError};
+use crate::can::frame::{CanId, Frame, FrameKind, TimedFrame, Timestamp};
 
 fn bad(what: impl Into<String>) -> LineError {
     LineError { what: what.into() }
@@ -151,7 +152,7 @@ impl AscReader<io::BufReader<std::fs::File>> {
     /// Opens an ASC file.
     pub fn open(path: impl AsRef<Path>) -> Result<Self, LogError> {
         let path = path.as_ref();
-        Ok(AscReader::new(super::candump::open_buffered(path)?, path))
+        Ok(AscReader::new(super::open_buffered(path)?, path))
     }
 }
 
@@ -437,7 +438,7 @@ impl<R: BufRead> AscReader<R> {
             .ok()
             .filter(|n| *n <= 64)
             .ok_or_else(|| bad(format!("data length `{len_word}` is not 0-64")))?;
-        if len > 0 && super::frame::FD_LENGTHS.get(usize::from(dlc)) != Some(&len) {
+        if len > 0 && crate::can::frame::FD_LENGTHS.get(usize::from(dlc)) != Some(&len) {
             return Err(bad(format!("DLC {dlc:X} does not give {len} bytes")));
         }
         let mut data = [0u8; 64];
@@ -456,7 +457,7 @@ impl<R: BufRead> AscReader<R> {
                 "a CAN FD remote frame does not exist (length 0, DLC not 0)",
             ));
         }
-        if super::frame::FD_LENGTHS.get(usize::from(dlc)) != Some(&len) {
+        if crate::can::frame::FD_LENGTHS.get(usize::from(dlc)) != Some(&len) {
             return Err(bad(format!("DLC {dlc:X} does not give {len} bytes")));
         }
         let flags = u8::from(brs) | (u8::from(esi) << 1);
@@ -570,7 +571,7 @@ impl<W: Write> AscWriter<W> {
                 }
             }
             (FrameKind::Data, Some(flags)) => {
-                let dlc = super::frame::FD_LENGTHS
+                let dlc = crate::can::frame::FD_LENGTHS
                     .iter()
                     .position(|n| *n == frame.len())
                     .expect("an FD frame has an FD length");
@@ -614,6 +615,12 @@ impl<W: Write> AscWriter<W> {
         writeln!(self.out, "End TriggerBlock")?;
         self.out.flush()?;
         Ok(self.out)
+    }
+}
+
+impl<R: BufRead> FrameSource for AscReader<R> {
+    fn next_frame(&mut self) -> Result<Option<TimedFrame>, LogError> {
+        AscReader::next_frame(self)
     }
 }
 

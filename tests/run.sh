@@ -5,6 +5,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash tests/setup.sh
+# Everything setup.sh installed is now required: a test that would skip without it
+# (plain `cargo test` on a fresh clone) fails instead.
+export SIDESLIP_REQUIRE_SETUP=1
 cargo fmt --check
 cargo clippy --release --all-targets -- -D warnings
 # The fuzz targets still build (running them needs cargo-fuzz: fuzz/run.sh); their

@@ -37,11 +37,14 @@ repo=$(cd "$(dirname "$0")/../.." && pwd)
 cache="${SIDESLIP_CACHE:-$HOME/.cache/sideslip}/vm"
 mkdir -p "$cache" "$out_dir"
 out_dir=$(cd "$out_dir" && pwd)
+# The binaries under test: SIDESLIP_BIN_DIR (the test harness sets it to its own
+# build's), else target/release.
+bin_dir=${SIDESLIP_BIN_DIR:-$repo/target/release}
 bins=()
 for b in sideslip-sim sideslip sideslipd; do
-  [ -x "$repo/target/release/$b" ] && bins+=("$repo/target/release/$b")
+  [ -x "$bin_dir/$b" ] && bins+=("$bin_dir/$b")
 done
-[ ${#bins[@]} -gt 0 ] || die "no release binaries in $repo/target/release: run cargo build --release first"
+[ ${#bins[@]} -gt 0 ] || die "no binaries in $bin_dir: run cargo build --release first"
 tools=(candump cansend canplayer cangen cansequence)
 
 native_ok() {
@@ -63,7 +66,7 @@ if native_ok; then
   for f in "$@"; do cp -r "$f" "$work/in/"; done
   for d in config dbc models; do [ -d "$repo/$d" ] && cp -r "$repo/$d" "$work/run/"; done
   set +e
-  (cd "$work/run" && IN="$work/in" OUT="$out_dir" PATH="$repo/target/release:$PATH" sh "$(cd "$(dirname "$script")" && pwd)/$(basename "$script")")
+  (cd "$work/run" && IN="$work/in" OUT="$out_dir" PATH="$bin_dir:$PATH" sh "$(cd "$(dirname "$script")" && pwd)/$(basename "$script")")
   rc=$?
   exit $rc
 fi

@@ -7,8 +7,8 @@ ip link set vcan0 mtu 72
 ip link set vcan0 up
 echo "mtu $(cat /sys/class/net/vcan0/mtu)"
 # The profile with its paths made absolute and the interface set to vcan0.
-sed -e "s|\"\.\./\.\./|\"$PWD/|g" -e 's/^interface = .*/interface = "vcan0"/' \
-  config/cars/hyundai-egmp.toml > /tmp/car.toml
+sed -e "s|\"\.\./\.\./\.\./|\"$PWD/|g" -e 's/^interface = .*/interface = "vcan0"/' \
+  config/cars/hyundai-egmp/profile.toml > /tmp/car.toml
 sideslipd --check-config /tmp/car.toml
 candump -L vcan0 > "$OUT/bus.log" &
 cap=$!

@@ -6,23 +6,8 @@
 use std::path::PathBuf;
 use std::process::Command;
 
-fn cache() -> PathBuf {
-    match std::env::var_os("SIDESLIP_CACHE") {
-        Some(d) => PathBuf::from(d),
-        None => {
-            PathBuf::from(std::env::var_os("HOME").expect("HOME is set")).join(".cache/sideslip")
-        }
-    }
-}
-
 fn opendbc_dir() -> PathBuf {
-    let d = cache().join("opendbc-0.3.1/opendbc/dbc");
-    assert!(
-        d.is_dir(),
-        "{} is missing: run tests/setup.sh first (it fetches opendbc and cantools)",
-        d.display()
-    );
-    d
+    crate::util::opendbc().join("opendbc/dbc")
 }
 
 fn dbc_files(dir: &std::path::Path, out: &mut Vec<PathBuf>) {
@@ -52,6 +37,7 @@ fn python(args: &[&str]) -> String {
 
 #[test]
 fn every_opendbc_file_loads() {
+    require!(Cantools, Opendbc);
     let mut files = Vec::new();
     dbc_files(&opendbc_dir(), &mut files);
     assert_eq!(files.len(), 115, "opendbc 0.3.1 ships 115 DBC files");
@@ -77,6 +63,7 @@ fn every_opendbc_file_loads() {
 
 #[test]
 fn opendbc_frames_decode_exactly_as_cantools_does() {
+    require!(Cantools, Opendbc);
     let dir = opendbc_dir();
     let text = python(&[
         "tests/cantools/diff_decode.py",
@@ -93,6 +80,7 @@ fn opendbc_frames_decode_exactly_as_cantools_does() {
 
 #[test]
 fn simulator_frames_decode_as_cantools_does() {
+    require!(Cantools, Opendbc);
     let tmp = tempfile::tempdir().unwrap();
     for (maneuver, tire) in [("sine-with-dwell", "dugoff"), ("training", "magic-formula")] {
         let log = tmp.path().join(format!("{maneuver}.log"));
@@ -127,6 +115,7 @@ fn simulator_frames_decode_as_cantools_does() {
 
 #[test]
 fn simulator_counters_and_crcs_check_out_in_python() {
+    require!(Cantools, Opendbc);
     // An independent CRC-8/SAE-J1850 and counter check, in Python, of what the simulator sends.
     let tmp = tempfile::tempdir().unwrap();
     let log = tmp.path().join("s.log");

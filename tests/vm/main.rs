@@ -1,5 +1,7 @@
 //! Real SocketCAN: scenarios run on vcan0 in a qemu VM (or natively where the kernel has
-//! vcan) through tests/vm/run.sh. A VM that cannot boot fails these tests.
+//! vcan) through tests/vm/run.sh, with the binaries of this build. A VM that cannot boot
+//! fails these tests. A test binary of its own, so that no other test's load runs beside
+//! a TCG guest whose pacing is measured.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -8,10 +10,29 @@ use std::sync::Mutex;
 /// One VM at a time: two TCG guests on two cores would distort the pacing measurements.
 static VM: Mutex<()> = Mutex::new(());
 
+/// The scenarios time the daemon and the simulator's pacing: an unoptimised build would
+/// measure the build, not the code. Under plain `cargo test` they say so and skip;
+/// with SIDESLIP_REQUIRE_SETUP=1 (tests/run.sh, CI) that is a failure.
+fn optimised() -> bool {
+    if !cfg!(debug_assertions) {
+        return true;
+    }
+    assert!(
+        std::env::var_os("SIDESLIP_REQUIRE_SETUP").is_none_or(|v| v != "1"),
+        "the VM scenarios need release binaries: cargo test --release"
+    );
+    eprintln!(
+        "\nskipped: the VM scenarios need release binaries (cargo test --release, tests/run.sh)"
+    );
+    false
+}
+
 fn run_vm(scenario: &str) -> (PathBuf, String, tempfile::TempDir) {
     let _guard = VM.lock().unwrap_or_else(|e| e.into_inner());
     let out = tempfile::tempdir().unwrap();
+    let bins = Path::new(env!("CARGO_BIN_EXE_sideslip")).parent().unwrap();
     let o = Command::new("bash")
+        .env("SIDESLIP_BIN_DIR", bins)
         .args(["tests/vm/run.sh", "--out"])
         .arg(out.path())
         .arg(format!("tests/vm/scenarios/{scenario}.sh"))
@@ -95,6 +116,9 @@ fn build_release() {
 
 #[test]
 fn canplayer_replays_our_log_frame_for_frame() {
+    if !optimised() {
+        return;
+    }
     build_release();
     let (out, _, _keep) = run_vm("canplayer_roundtrip");
     let sent = frames(&out.join("sim.log"));
@@ -109,6 +133,9 @@ fn canplayer_replays_our_log_frame_for_frame() {
 
 #[test]
 fn live_simulator_matches_its_offline_log() {
+    if !optimised() {
+        return;
+    }
     build_release();
     let (out, text, _keep) = run_vm("live_vs_log");
     let capture = out.join("capture.log");
@@ -137,6 +164,9 @@ fn live_simulator_matches_its_offline_log() {
 
 #[test]
 fn live_simulator_survives_interface_down_and_deletion() {
+    if !optimised() {
+        return;
+    }
     build_release();
     let (out, text, _keep) = run_vm("interface_faults");
     assert!(text.contains("simulator exit 0"), "{text}");
@@ -173,6 +203,9 @@ fn live_simulator_survives_interface_down_and_deletion() {
 
 #[test]
 fn capture_filters_in_the_kernel_stamps_frames_and_survives_the_interface() {
+    if !optimised() {
+        return;
+    }
     build_release();
     let (out, text, _keep) = run_vm("capture");
     let got = frames(&out.join("capture.log"));
@@ -260,6 +293,9 @@ fn live_rmse(betas: &[f64], truth_csv: &Path) -> (f64, usize) {
 
 #[test]
 fn daemon_estimates_live_reloads_safely_and_its_output_replays_exactly() {
+    if !optimised() {
+        return;
+    }
     use sideslip::logs::candump::LogReader;
     build_release();
     let (out, text, _keep) = run_vm("daemon_live");
@@ -442,6 +478,9 @@ fn daemon_estimates_live_reloads_safely_and_its_output_replays_exactly() {
 
 #[test]
 fn daemon_survives_bus_trouble_silenced_and_corrupt_inputs_and_a_flood() {
+    if !optimised() {
+        return;
+    }
     use sideslip::estimator::pipeline::status;
     use sideslip::logs::candump::LogReader;
     build_release();
@@ -683,6 +722,9 @@ fn daemon_survives_bus_trouble_silenced_and_corrupt_inputs_and_a_flood() {
 
 #[test]
 fn a_can_fd_car_runs_end_to_end_on_vcan0() {
+    if !optimised() {
+        return;
+    }
     use sideslip::logs::candump::LogReader;
     build_release();
     let (out, text, _keep) = run_vm("daemon_canfd");
@@ -721,7 +763,7 @@ fn a_can_fd_car_runs_end_to_end_on_vcan0() {
     );
     let again = replayed_payloads(
         &bus,
-        &["--config", "config/cars/hyundai-egmp.toml"],
+        &["--config", "config/cars/hyundai-egmp/profile.toml"],
         &out.join("replayed.log"),
     );
     assert_eq!(again.len(), captured.len());

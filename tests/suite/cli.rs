@@ -448,12 +448,36 @@ fn sideslipd_waits_for_a_missing_interface_and_stops_on_sigterm() {
     // it, not exit, and SIGTERM must still stop it with exit 0.
     let d = tempfile::tempdir().unwrap();
     let cfg = shipped_config_on(d.path(), "vcan9");
-    let child = Command::new(env!("CARGO_BIN_EXE_sideslipd"))
+    let mut child = Command::new(env!("CARGO_BIN_EXE_sideslipd"))
         .args(["--config", &cfg])
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(1500));
+    // Wait for the warning (however loaded the machine), then for two more attempts
+    // (one a second), which must not warn again.
+    let mut lines = std::io::BufRead::lines(std::io::BufReader::new(child.stderr.take().unwrap()));
+    let mut err = String::new();
+    for line in lines.by_ref() {
+        let line = line.unwrap();
+        err.push_str(&line);
+        err.push('\n');
+        if line.contains("cannot open the interface; retrying") {
+            break;
+        }
+    }
+    assert!(
+        err.contains("retrying"),
+        "the daemon ended without the warning:\n{err}"
+    );
+    let rest = std::thread::spawn(move || {
+        let mut t = String::new();
+        for l in lines {
+            t.push_str(&l.unwrap());
+            t.push('\n');
+        }
+        t
+    });
+    std::thread::sleep(std::time::Duration::from_millis(2500));
     assert!(
         Command::new("kill")
             .args(["-TERM", &child.id().to_string()])
@@ -461,9 +485,9 @@ fn sideslipd_waits_for_a_missing_interface_and_stops_on_sigterm() {
             .unwrap()
             .success()
     );
-    let o = child.wait_with_output().unwrap();
-    let err = stderr(&o);
-    assert_eq!(o.status.code(), Some(0), "{err}");
+    let status = child.wait().unwrap();
+    err.push_str(&rest.join().unwrap());
+    assert_eq!(status.code(), Some(0), "{err}");
     assert_eq!(
         err.matches("cannot open the interface; retrying").count(),
         1,

@@ -9,9 +9,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-#[path = "opendbc/env.rs"]
-mod env;
-use env::{installed, opendbc};
+use crate::util::{installed, opendbc};
 
 use sideslip::can::Database;
 use sideslip::eval::DEFAULT_SEEDS;
@@ -40,6 +38,7 @@ fn ok(out: &std::process::Output) -> String {
 
 #[test]
 fn the_dbc_copies_are_what_setup_installs() {
+    require!(Opendbc);
     for (_, dbc) in CARS {
         let ours = std::fs::read(format!("dbc/opendbc/{dbc}.dbc")).unwrap();
         let theirs = std::fs::read(installed(dbc)).unwrap();
@@ -61,30 +60,69 @@ fn the_dbc_copies_are_what_setup_installs() {
     }
 }
 
+/// Every folder of config/cars/ is a car with a profile.toml; a profile that maps bus
+/// signals passes `sideslipd --check-config`, one of measurement files alone (the race
+/// car) is refused for having no bus. A new car folder is checked without a list here.
 #[test]
-fn every_car_profile_is_clean_under_check_config() {
+fn every_car_profile_in_config_cars_is_clean_under_check_config() {
+    let mut seen = Vec::new();
+    for entry in std::fs::read_dir("config/cars").unwrap() {
+        let dir = entry.unwrap().path();
+        assert!(
+            dir.is_dir(),
+            "{}: config/cars/ holds one folder per car",
+            dir.display()
+        );
+        let profile = dir.join("profile.toml");
+        assert!(profile.is_file(), "{}: no profile.toml", dir.display());
+        let text = std::fs::read_to_string(&profile).unwrap();
+        let out = run(
+            env!("CARGO_BIN_EXE_sideslipd"),
+            &["--check-config", profile.to_str().unwrap()],
+        );
+        let said = String::from_utf8_lossy(&out.stderr);
+        if text.lines().any(|l| l.trim() == "dbc = []") {
+            assert_eq!(out.status.code(), Some(78), "{said}");
+            assert!(
+                said.contains("dbc = []: the daemon needs the DBC file(s)"),
+                "{said}"
+            );
+        } else {
+            assert!(ok(&out).contains(": ok"), "{said}");
+        }
+        seen.push(dir.file_name().unwrap().to_string_lossy().into_owned());
+    }
+    seen.sort();
+    let mut expected: Vec<String> = CARS.iter().map(|(c, _)| c.to_string()).collect();
+    expected.push("race-car".into());
+    expected.sort();
+    assert_eq!(
+        seen, expected,
+        "each bus car also needs its opendbc DBC in CARS"
+    );
+}
+
+/// The bus cars' profiles on the DBC files tests/setup.sh installed from opendbc's wheel.
+#[test]
+fn every_bus_car_profile_is_clean_on_opendbcs_own_dbc_files() {
+    require!(Opendbc);
     let dir = tempfile::tempdir().unwrap();
     for (car, dbc) in CARS {
-        let path = format!("config/cars/{car}.toml");
-        let text = ok(&run(
-            env!("CARGO_BIN_EXE_sideslipd"),
-            &["--check-config", &path],
-        ));
-        assert!(text.contains(": ok"), "{text}");
+        let path = format!("config/cars/{car}/profile.toml");
         // The same profile on the DBC file tests/setup.sh installed.
         let profile = std::fs::read_to_string(&path).unwrap();
         let root = std::env::current_dir().unwrap();
         let moved = profile
             .replace(
-                &format!("\"../../dbc/opendbc/{dbc}.dbc\""),
+                &format!("\"../../../dbc/opendbc/{dbc}.dbc\""),
                 &format!("{:?}", installed(dbc)),
             )
             .replace(
-                "\"../../dbc/sideslip-output.dbc\"",
+                "\"../../../dbc/sideslip-output.dbc\"",
                 &format!("{:?}", root.join("dbc/sideslip-output.dbc")),
             )
             .replace(
-                "\"../../models/no-torque.json\"",
+                "\"../../../models/no-torque.json\"",
                 &format!("{:?}", root.join("models/no-torque.json")),
             );
         assert_ne!(moved, profile);
@@ -99,12 +137,12 @@ fn every_car_profile_is_clean_under_check_config() {
 
 /// `car`'s profile with `from` replaced by `to`, written to `dir`.
 fn broken(dir: &Path, car: &str, from: &str, to: &str) -> PathBuf {
-    let text = std::fs::read_to_string(format!("config/cars/{car}.toml")).unwrap();
+    let text = std::fs::read_to_string(format!("config/cars/{car}/profile.toml")).unwrap();
     assert!(text.contains(from), "{from}");
     let root = std::env::current_dir().unwrap();
     let text = text
         .replace(from, to)
-        .replace("\"../../", &format!("\"{}/", root.display()));
+        .replace("\"../../../", &format!("\"{}/", root.display()));
     let p = dir.join(format!("{car}.toml"));
     std::fs::write(&p, text).unwrap();
     p
@@ -179,6 +217,7 @@ fn a_bad_car_profile_is_exit_78_naming_the_file_and_key() {
 
 #[test]
 fn the_simulated_cars_send_what_opendbcs_checksums_accept() {
+    require!(OpendbcPython);
     let dir = tempfile::tempdir().unwrap();
     // The README's counts: every frame of the lane change that opendbc checksums.
     for ((car, dbc), n) in CARS[..2].iter().zip([1599, 2399]) {
@@ -187,7 +226,7 @@ fn the_simulated_cars_send_what_opendbcs_checksums_accept() {
             env!("CARGO_BIN_EXE_sideslip-sim"),
             &[
                 "--config",
-                &format!("config/cars/{car}.toml"),
+                &format!("config/cars/{car}/profile.toml"),
                 "--maneuver",
                 "single-lane-change",
                 "--log",
@@ -296,7 +335,7 @@ fn simulate_log_replay_on_each_cars_bus() {
     );
     println!("own DBC: RMSE {:.3} deg over {} frames", own.0, own.1);
     for (car, _) in CARS {
-        let profile = format!("config/cars/{car}.toml");
+        let profile = format!("config/cars/{car}/profile.toml");
         let (log, truth) = sim(&["--config", &profile], car);
         let got = replay_rmse(&replay(&log, &["--config", &profile]), &truth);
         println!("{car}: RMSE {:.3} deg over {} frames", got.0, got.1);
@@ -325,14 +364,7 @@ fn the_readme_table_of_the_cars_buses_is_what_eval_computes() {
         assert_eq!(cells.len(), 5, "{line}");
         let (config, model) = match cells[0] {
             "bus: dbc/sideslip.dbc" => (None, Some(PathBuf::from("models/no-torque.json"))),
-            c => (
-                Some(PathBuf::from(format!(
-                    "config/cars/{}.toml",
-                    c.trim_start_matches("bus: config/cars/")
-                        .trim_end_matches(".toml")
-                ))),
-                None,
-            ),
+            c => (Some(PathBuf::from(c.trim_start_matches("bus: "))), None),
         };
         let plots = tempfile::tempdir().unwrap();
         let report = evaluate(&EvalOptions {
@@ -407,6 +439,7 @@ fn opendbc_values(dbc: &str, log: &Path, message: &str) -> Vec<(f64, Vec<(String
 /// sensors: the simulator's encoding is checked by a decoder that is not ours.
 #[test]
 fn opendbc_reads_the_simulated_cars_signs_and_pairs_as_the_truth() {
+    require!(OpendbcPython);
     let dir = tempfile::tempdir().unwrap();
     let sim = |car: &str| -> (PathBuf, PathBuf) {
         let log = dir.path().join(format!("{car}.log"));
@@ -415,7 +448,7 @@ fn opendbc_reads_the_simulated_cars_signs_and_pairs_as_the_truth() {
             env!("CARGO_BIN_EXE_sideslip-sim"),
             &[
                 "--config",
-                &format!("config/cars/{car}.toml"),
+                &format!("config/cars/{car}/profile.toml"),
                 "--maneuver",
                 "sine-with-dwell",
                 "--log",
@@ -519,7 +552,7 @@ fn a_failing_source_makes_the_estimate_stale_at_that_frame() {
         ("vw-meb", "LWI_01", "LWI_Lenkradwinkel", 8191),
         ("vw-meb", "LWI_01", "LWI_QBit_Lenkradwinkel", 1),
     ] {
-        let path = PathBuf::from(format!("config/cars/{car}.toml"));
+        let path = PathBuf::from(format!("config/cars/{car}/profile.toml"));
         let c = sideslip::car::Car::load(&path).unwrap();
         let mut p = c
             .profile

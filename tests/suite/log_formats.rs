@@ -142,11 +142,13 @@ fn python_written_reads_back(cmd: &str, name: &str) {
 
 #[test]
 fn asc_written_by_python_can_reads_frame_for_frame() {
+    require!(PythonCan, Asammdf);
     python_written_reads_back("to-asc", "py.asc");
 }
 
 #[test]
 fn blf_written_by_python_can_reads_frame_for_frame() {
+    require!(PythonCan, Asammdf);
     python_written_reads_back("to-blf", "py.blf");
 }
 
@@ -192,6 +194,7 @@ fn cut_file_keeps_its_first_frames(
 /// frames of the containers before it kept and counted, nothing written.
 #[test]
 fn a_damaged_blf_is_named_and_the_frames_before_it_are_counted() {
+    require!(PythonCan, Asammdf);
     let d = tempfile::tempdir().unwrap();
     let p = |n: &str| -> PathBuf { d.path().join(n) };
     let frames = frames(false);
@@ -225,11 +228,13 @@ fn a_damaged_blf_is_named_and_the_frames_before_it_are_counted() {
 
 #[test]
 fn asc_we_write_reads_frame_for_frame_in_python_can() {
+    require!(PythonCan, Asammdf);
     ours_reads_in_python_can("ours.asc");
 }
 
 #[test]
 fn blf_we_write_reads_frame_for_frame_in_python_can() {
+    require!(PythonCan, Asammdf);
     ours_reads_in_python_can("ours.blf");
 }
 
@@ -287,6 +292,7 @@ fn ours_reads_in_python_can(name: &str) {
 /// four formats can hold (neither ASC nor BLF has a place for SocketCAN's class).
 #[test]
 fn candump_to_blf_to_asc_to_mf4_and_back_is_lossless() {
+    require!(PythonCan, Asammdf);
     let d = tempfile::tempdir().unwrap();
     let p = |n: &str| -> PathBuf { d.path().join(n) };
     let mut all = frames(false);
@@ -314,6 +320,7 @@ fn candump_to_blf_to_asc_to_mf4_and_back_is_lossless() {
 
 #[test]
 fn replay_and_decode_read_asc_as_they_read_candump() {
+    require!(PythonCan, Asammdf);
     let d = tempfile::tempdir().unwrap();
     let p = |n: &str| -> PathBuf { d.path().join(n) };
     let sim: Vec<TimedFrame> = frames(false)
@@ -371,6 +378,7 @@ fn replay_and_decode_read_asc_as_they_read_candump() {
 
 #[test]
 fn a_corrupt_asc_line_is_named_and_nothing_is_written() {
+    require!(PythonCan, Asammdf);
     let d = tempfile::tempdir().unwrap();
     let p = |n: &str| -> PathBuf { d.path().join(n) };
     write_candump(&p("a.log"), &frames(false)[..50]);
@@ -412,6 +420,7 @@ fn a_corrupt_asc_line_is_named_and_nothing_is_written() {
 /// hence the µs and `can0`; an error frame from another tool has no SocketCAN class.
 #[test]
 fn mf4_written_by_asammdf_reads_frame_for_frame() {
+    require!(PythonCan, Asammdf);
     let d = tempfile::tempdir().unwrap();
     let log = d.path().join("in.log");
     let want = frames(true);
@@ -445,6 +454,7 @@ fn mf4_written_by_asammdf_reads_frame_for_frame() {
 /// header's start, channel (first appearance: vcan0 is 1), ID, DLC, length, flags, data.
 #[test]
 fn mf4_we_write_reads_frame_for_frame_in_asammdf() {
+    require!(PythonCan, Asammdf);
     let d = tempfile::tempdir().unwrap();
     let (log, mf4) = (d.path().join("in.log"), d.path().join("ours.mf4"));
     let want = frames(true);
@@ -502,6 +512,7 @@ fn mf4_we_write_reads_frame_for_frame_in_asammdf() {
 /// compressed block is named by its byte; a file of measured signals is not a bus log.
 #[test]
 fn a_damaged_mf4_is_named_and_the_frames_before_it_are_counted() {
+    require!(PythonCan, Asammdf);
     let d = tempfile::tempdir().unwrap();
     let p = |n: &str| -> PathBuf { d.path().join(n) };
     let frames = frames(false);
@@ -549,15 +560,6 @@ fn a_damaged_mf4_is_named_and_the_frames_before_it_are_counted() {
     );
 }
 
-fn cache() -> PathBuf {
-    match std::env::var_os("SIDESLIP_CACHE") {
-        Some(d) => PathBuf::from(d),
-        None => {
-            PathBuf::from(std::env::var_os("HOME").expect("HOME is set")).join(".cache/sideslip")
-        }
-    }
-}
-
 /// Files other tools made: python-can 4.6.1's own test logs (tests/setup.sh fetches its
 /// sdist; LGPL-3.0), ASC and BLF from Vector tools and from Vector's structures by hand.
 /// Each reads as python-can reads it, frame for frame (time to the µs, ID, flags, DLC,
@@ -566,7 +568,8 @@ fn cache() -> PathBuf {
 /// the extended flag (python-can takes them as standard IDs above 0x7FF).
 #[test]
 fn python_cans_own_test_logs_read_as_python_can_reads_them() {
-    let dir = cache().join("python-can-4.6.1/test/data");
+    require!(PythonCan, PythonCanLogs);
+    let dir = crate::util::cache().join("python-can-4.6.1/test/data");
     let refused = [
         ("single_frame.asc", "line 6: DLC `40` is not 0-F"),
         ("test_CanMessage.blf", "ID 4444444 is not a standard ID"),
@@ -585,12 +588,14 @@ fn python_cans_own_test_logs_read_as_python_can_reads_them() {
     files.sort();
     assert!(files.len() >= 17, "{} files", files.len());
     let (mut read, mut frames_read) = (0, 0);
+    let mut refusals_met = Vec::new();
     for path in &files {
         let name = path.file_name().unwrap().to_str().unwrap();
         let ours: Result<Vec<TimedFrame>, _> = LogFileReader::open(path).unwrap().collect();
         if let Some((_, why)) = refused.iter().find(|(f, _)| *f == name) {
             let e = ours.expect_err(name).to_string();
             assert!(e.contains(why), "{name}: {e}");
+            refusals_met.push(name.to_owned());
             continue;
         }
         let ours = ours.unwrap_or_else(|e| panic!("{name}: {e}"));
@@ -634,6 +639,11 @@ fn python_cans_own_test_logs_read_as_python_can_reads_them() {
         frames_read += ours.len();
     }
     eprintln!("{read} files, {frames_read} frames read as python-can reads them");
+    // Every refusal was met: a file renamed or gone would otherwise pass unseen.
+    let mut expected: Vec<&str> = refused.iter().map(|(f, _)| *f).collect();
+    expected.sort_unstable();
+    refusals_met.sort();
+    assert_eq!(refusals_met, expected, "the refused files");
     // The README's figures for python-can 4.6.1's sdist.
     assert_eq!((read, frames_read), (13, 1533), "files, frames");
 }

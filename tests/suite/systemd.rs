@@ -61,6 +61,7 @@ fn assert_verifies_clean(dir: &Path) {
 
 #[test]
 fn unit_rates_0_9_safe_and_verifies_clean() {
+    require!(SystemdAnalyze);
     let dir = unit_dir(false);
     let score = rating(dir.path());
     assert_eq!(score, 0.9, "the README quotes 0.9 SAFE");
@@ -69,6 +70,7 @@ fn unit_rates_0_9_safe_and_verifies_clean() {
 
 #[test]
 fn metrics_drop_in_opens_loopback_only_and_keeps_the_rating() {
+    require!(SystemdAnalyze);
     let dir = unit_dir(true);
     let score = rating(dir.path());
     assert_eq!(

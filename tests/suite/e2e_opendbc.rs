@@ -8,9 +8,7 @@
 use std::collections::HashMap;
 use std::process::Command;
 
-#[path = "opendbc/env.rs"]
-mod env;
-use env::{installed, opendbc};
+use crate::util::{installed, opendbc};
 
 use sideslip::can::e2e::{E2eProfile, E2eSpec, Protection};
 use sideslip::can::{Database, Message};
@@ -133,6 +131,7 @@ fn agrees_with_cans_packer(dbc: &str, profile: E2eProfile) -> (usize, usize) {
 
 #[test]
 fn hyundai_canfd_crc16_agrees_with_opendbcs_packer() {
+    require!(Opendbc, OpendbcPython);
     let (m, f) = agrees_with_cans_packer("hyundai_canfd_generated", E2eProfile::HyundaiCanfdCrc16);
     println!("hyundai_canfd_generated: {m} messages, {f} frames");
     assert_eq!((m, f), (71, 71 * 20), "the README's count");
@@ -140,6 +139,7 @@ fn hyundai_canfd_crc16_agrees_with_opendbcs_packer() {
 
 #[test]
 fn vw_meb_and_mqb_agree_with_opendbcs_packer() {
+    require!(Opendbc, OpendbcPython);
     let (m, f) = agrees_with_cans_packer("vw_meb", E2eProfile::VwMqbMeb);
     println!("vw_meb: {m} messages, {f} frames");
     assert_eq!((m, f), (18, 18 * 20), "the README's count");
@@ -150,6 +150,7 @@ fn vw_meb_and_mqb_agree_with_opendbcs_packer() {
 
 #[test]
 fn toyota_agrees_with_opendbcs_packer() {
+    require!(Opendbc, OpendbcPython);
     let (m, f) = agrees_with_cans_packer("toyota_nodsu_pt_generated", E2eProfile::Toyota);
     println!("toyota_nodsu_pt_generated: {m} messages, {f} frames");
     assert_eq!((m, f), (14, 14 * 20), "the README's count");
@@ -157,6 +158,7 @@ fn toyota_agrees_with_opendbcs_packer() {
 
 #[test]
 fn honda_agrees_with_opendbcs_packer() {
+    require!(Opendbc, OpendbcPython);
     let (m, f) = agrees_with_cans_packer(
         "honda_civic_hatchback_ex_2017_can_generated",
         E2eProfile::Honda,
@@ -167,6 +169,7 @@ fn honda_agrees_with_opendbcs_packer() {
 
 #[test]
 fn frames_captured_from_real_cars_check_out() {
+    require!(Opendbc, OpendbcPython);
     let v: serde_json::Value = serde_json::from_str(&python(&["captures"])).unwrap();
     let ids = vw_data_ids();
     // VW MQB: 16 frames (every counter value) per message, captured on cars.

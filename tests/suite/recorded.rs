@@ -15,9 +15,7 @@ use sideslip::tools::eval::{EvalOptions, evaluate};
 use sideslip::train::dataset;
 use sideslip::train::ensemble::TrainConfig;
 
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
+use crate::util::root;
 
 /// The shipped car profile with its paths absolute, plus `extra` under [signals] and
 /// `e2e` entries, written to `dir/car.toml`.
@@ -232,7 +230,7 @@ fn measurement_csvs_read_gzip_or_plain_and_bad_input_names_file_line_and_column(
     // A profile without bus signals is not a daemon config.
     let o = Command::new(env!("CARGO_BIN_EXE_sideslipd"))
         .arg("--check-config")
-        .arg(root().join("config/cars/race-car.toml"))
+        .arg(root().join("config/cars/race-car/profile.toml"))
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(78));
@@ -325,8 +323,8 @@ fn race_car_test_part_meets_its_targets_and_is_what_the_readme_says() {
     let plots = tempfile::tempdir().unwrap();
     let report = evaluate(&EvalOptions {
         model: None, // the car profile's: models/race-car.json
-        config: Some(root().join("config/cars/race-car.toml")),
-        vehicle: Some(root().join("config/cars/race-car-vehicle.toml")),
+        config: Some(root().join("config/cars/race-car/profile.toml")),
+        vehicle: Some(root().join("config/cars/race-car/vehicle.toml")),
         drives: vec![DriveFile::Csv(root().join("data/race-car/drive.csv.gz"))],
         window: Window::new(Some(330.0), None).unwrap(),
         min_speed_mps: MIN_SPEED_MPS,
@@ -391,7 +389,7 @@ fn race_car_test_part_meets_its_targets_and_is_what_the_readme_says() {
 #[test]
 fn race_car_training_reproduces_the_shipped_race_car_model() {
     let report = sideslip::tools::train::train(
-        &root().join("config/cars/race-car-train.toml"),
+        &root().join("config/cars/race-car/train.toml"),
         None,
         &Default::default(),
         |_| {},
@@ -477,7 +475,7 @@ fn identify_recovers_the_simulated_cars_cornering_stiffness_and_yaw_inertia() {
 
 #[test]
 fn simulated_drives_on_a_car_profile_that_cannot_read_them_are_an_error_not_an_empty_dataset() {
-    let mut cfg = TrainConfig::load(&root().join("config/cars/race-car-train.toml")).unwrap();
+    let mut cfg = TrainConfig::load(&root().join("config/cars/race-car/train.toml")).unwrap();
     cfg.data.drives = 1;
     cfg.data.drive_duration_s = 5.0;
     let e = format!(
@@ -487,7 +485,7 @@ fn simulated_drives_on_a_car_profile_that_cannot_read_them_are_an_error_not_an_e
     assert!(
         e.contains("training drive 0 (seed 1000)")
             && e.contains(
-                "race-car.toml: the car profile maps no bus signal, so there is nothing to send"
+                "race-car/profile.toml: the car profile maps no bus signal, so there is nothing to send"
             ),
         "{e}"
     );
@@ -598,6 +596,7 @@ fn a_logged_drive_trains_and_evaluates_from_the_command_line_with_paths_beside_t
 /// bus log is not a measurement.
 #[test]
 fn an_mf4_measurement_file_reads_as_its_csv() {
+    require!(Asammdf);
     let d = tempfile::tempdir().unwrap();
     let car = csv_car(d.path());
     let csv = d.path().join("ok.csv");

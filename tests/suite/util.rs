@@ -1,0 +1,253 @@
+//! What the suite's tests share, in the style of ripgrep's tests/util.rs: running our
+//! binaries and Python scripts with every output printed on failure, the cache that
+//! tests/setup.sh fills, and the check that what a test needs from it is there.
+//!
+//! A test that needs tests/setup.sh's tools calls [`ready`] first: without them it
+//! prints `skipped: run tests/setup.sh (...)` on its own line and passes, so a plain
+//! `cargo test` on a fresh clone is green; with `SIDESLIP_REQUIRE_SETUP=1` (set by
+//! tests/run.sh, so CI) a missing tool fails the test instead.
+
+#![allow(dead_code)] // each test module uses a part
+
+use std::collections::HashMap;
+use std::ffi::{OsStr, OsString};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::sync::Mutex;
+
+/// The crate root: tests run there, and every path in them is relative to it.
+pub fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Where tests/setup.sh caches what it downloads (`$SIDESLIP_CACHE`, else
+/// ~/.cache/sideslip).
+pub fn cache() -> PathBuf {
+    match std::env::var_os("SIDESLIP_CACHE") {
+        Some(d) => PathBuf::from(d),
+        None => {
+            PathBuf::from(std::env::var_os("HOME").expect("HOME is set")).join(".cache/sideslip")
+        }
+    }
+}
+
+/// The unpacked opendbc 0.3.1 wheel (with its generated DBC files).
+pub fn opendbc() -> PathBuf {
+    cache().join("opendbc-0.3.1")
+}
+
+/// The DBC file tests/setup.sh installed for `name` (plain or generated).
+pub fn installed(name: &str) -> PathBuf {
+    let plain = opendbc().join("opendbc/dbc").join(format!("{name}.dbc"));
+    if plain.is_file() {
+        plain
+    } else {
+        opendbc().join("generated").join(format!("{name}.dbc"))
+    }
+}
+
+/// Something a test needs that tests/setup.sh installs.
+#[derive(Copy, Clone, Debug, PartialEq, Eq, Hash)]
+pub enum Need {
+    /// Python cantools.
+    Cantools,
+    /// python-can.
+    PythonCan,
+    /// asammdf.
+    Asammdf,
+    /// opendbc's wheel and generated DBC files in the cache.
+    Opendbc,
+    /// opendbc's Python side (its CANPacker: pycapnp and numpy).
+    OpendbcPython,
+    /// python-can 4.6.1's own test logs in the cache.
+    PythonCanLogs,
+    /// systemd-analyze.
+    SystemdAnalyze,
+}
+
+impl Need {
+    fn present(self) -> bool {
+        match self {
+            Need::Cantools => python_imports("cantools"),
+            Need::PythonCan => python_imports("can"),
+            Need::Asammdf => python_imports("asammdf"),
+            Need::Opendbc => opendbc().join("generated/.complete").is_file(),
+            Need::OpendbcPython => {
+                Need::Opendbc.present() && python_imports("capnp") && python_imports("numpy")
+            }
+            Need::PythonCanLogs => cache().join("python-can-4.6.1/.complete").is_file(),
+            Need::SystemdAnalyze => Command::new("systemd-analyze")
+                .arg("--version")
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .status()
+                .is_ok_and(|s| s.success()),
+        }
+    }
+}
+
+fn python_imports(module: &str) -> bool {
+    static SEEN: Mutex<Option<HashMap<String, bool>>> = Mutex::new(None);
+    let mut seen = SEEN.lock().unwrap_or_else(|e| e.into_inner());
+    *seen
+        .get_or_insert_with(HashMap::new)
+        .entry(module.to_owned())
+        .or_insert_with(|| {
+            Command::new("python3")
+                .args(["-c", &format!("import {module}")])
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .status()
+                .is_ok_and(|s| s.success())
+        })
+}
+
+/// True when tests/setup.sh's `needs` are all here. Otherwise: with
+/// `SIDESLIP_REQUIRE_SETUP=1` the test fails naming them; without, it prints
+/// `skipped: run tests/setup.sh` and the caller returns.
+pub fn ready(test: &str, needs: &[Need]) -> bool {
+    let missing: Vec<Need> = needs.iter().copied().filter(|n| !n.present()).collect();
+    if missing.is_empty() {
+        return true;
+    }
+    assert!(
+        std::env::var_os("SIDESLIP_REQUIRE_SETUP").is_none_or(|v| v != "1"),
+        "{test}: missing {missing:?}, which tests/setup.sh installs (SIDESLIP_REQUIRE_SETUP=1 makes this a failure)"
+    );
+    eprintln!("\nskipped: run tests/setup.sh ({test} needs {missing:?})");
+    false
+}
+
+/// Returns from the test unless tests/setup.sh's tools are here (see [`ready`]).
+#[macro_export]
+macro_rules! require {
+    ($($need:ident),+) => {
+        if !$crate::util::ready(module_path!(), &[$($crate::util::Need::$need),+]) {
+            return;
+        }
+    };
+}
+
+/// A finished command: its output and how it was called, printed whole on any failed
+/// check.
+pub struct Run {
+    what: String,
+    /// What it printed and how it ended.
+    pub out: Output,
+}
+
+impl Run {
+    /// Standard output, lossily.
+    pub fn stdout(&self) -> String {
+        String::from_utf8_lossy(&self.out.stdout).into_owned()
+    }
+
+    /// Standard error, lossily.
+    pub fn stderr(&self) -> String {
+        String::from_utf8_lossy(&self.out.stderr).into_owned()
+    }
+
+    /// Both, stdout first.
+    pub fn text(&self) -> String {
+        format!("{}{}", self.stdout(), self.stderr())
+    }
+
+    fn report(&self) -> String {
+        format!(
+            "{}\nexit: {:?}\n--- stdout\n{}\n--- stderr\n{}",
+            self.what,
+            self.out.status.code(),
+            self.stdout(),
+            self.stderr()
+        )
+    }
+
+    /// Asserts exit status 0; returns self.
+    pub fn ok(self) -> Run {
+        assert!(self.out.status.success(), "failed:\n{}", self.report());
+        self
+    }
+
+    /// Asserts the exit code; returns self.
+    pub fn code(self, code: i32) -> Run {
+        assert_eq!(
+            self.out.status.code(),
+            Some(code),
+            "wrong exit code:\n{}",
+            self.report()
+        );
+        self
+    }
+
+    /// Asserts that stderr holds `want`; returns self.
+    pub fn stderr_has(self, want: &str) -> Run {
+        assert!(
+            self.stderr().contains(want),
+            "no `{want}` in stderr:\n{}",
+            self.report()
+        );
+        self
+    }
+
+    /// Asserts that stdout holds `want`; returns self.
+    pub fn stdout_has(self, want: &str) -> Run {
+        assert!(
+            self.stdout().contains(want),
+            "no `{want}` in stdout:\n{}",
+            self.report()
+        );
+        self
+    }
+}
+
+/// Runs `cmd` to its end.
+pub fn run(mut cmd: Command) -> Run {
+    let what = format!("{cmd:?}");
+    let out = cmd
+        .output()
+        .unwrap_or_else(|e| panic!("{what}: cannot start: {e}"));
+    Run { what, out }
+}
+
+/// One of our binaries (`sideslip`, `sideslip-sim`, `sideslipd`), ready for args.
+pub fn bin(name: &str) -> Command {
+    let path = match name {
+        "sideslip" => env!("CARGO_BIN_EXE_sideslip"),
+        "sideslip-sim" => env!("CARGO_BIN_EXE_sideslip-sim"),
+        "sideslipd" => env!("CARGO_BIN_EXE_sideslipd"),
+        other => panic!("no binary {other}"),
+    };
+    Command::new(path)
+}
+
+/// `sideslip ARGS`, run to its end.
+pub fn sideslip<S: AsRef<OsStr>>(args: &[S]) -> Run {
+    let mut c = bin("sideslip");
+    c.args(args);
+    run(c)
+}
+
+/// `sideslip-sim ARGS`, run to its end.
+pub fn sim<S: AsRef<OsStr>>(args: &[S]) -> Run {
+    let mut c = bin("sideslip-sim");
+    c.args(args);
+    run(c)
+}
+
+/// `sideslipd ARGS`, run to its end.
+pub fn daemon<S: AsRef<OsStr>>(args: &[S]) -> Run {
+    let mut c = bin("sideslipd");
+    c.args(args);
+    run(c)
+}
+
+/// `python3 SCRIPT ARGS` (script relative to the crate root) with `env`; its stdout,
+/// after asserting it succeeded.
+pub fn python<S: AsRef<OsStr>>(script: &str, args: &[S], env: &[(&str, OsString)]) -> String {
+    let mut c = Command::new("python3");
+    c.arg(root().join(script)).args(args).env("TZ", "UTC");
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    run(c).ok().stdout()
+}

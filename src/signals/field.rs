@@ -4,11 +4,11 @@
 //! through it, so both sides of the bus use the same conversion.
 
 use crate::can::dbc::{EncodeError, Raw};
-use crate::can::{Database, Message};
+use crate::can::{Database, Message, Signal};
 
 use super::error::MapError;
 use super::quantity::Quantity;
-use super::source::{NotAvailable, SignalSource};
+use super::source::{NotAvailable, Quality, SignalSource};
 
 /// What a frame says about a quantity.
 #[derive(Copy, Clone, Debug, PartialEq)]
@@ -70,84 +70,17 @@ impl BusField {
         })?;
         let (message, idx) = lookup(key, signal, db).map_err(|e| vec![e])?;
         let mut problems = Vec::new();
-        // The companions must be in the value's own frame: they describe that sample.
-        let companion = |sub: &str, name: &str, problems: &mut Vec<MapError>| -> Option<usize> {
-            let k = format!("{key}.{sub}");
-            match lookup(&k, name, db) {
-                Ok((m, i)) if m.id == message.id => Some(i),
-                Ok((m, _)) => {
-                    problems.push(MapError::Invalid {
-                        key: k,
-                        problem: format!(
-                            "{name} is in message {}, not in {} with the value",
-                            m.name, message.name
-                        ),
-                    });
-                    None
-                }
-                Err(e) => {
-                    problems.push(e);
-                    None
-                }
-            }
+        let mut companion = Companions {
+            key,
+            db,
+            message,
+            problems: &mut problems,
         };
-        let sign = source
-            .sign
-            .as_deref()
-            .and_then(|s| companion("sign", s, &mut problems));
-        if let Some(si) = sign {
-            let bits = message.signals[si].layout.size();
-            if bits != 1 {
-                problems.push(MapError::Invalid {
-                    key: format!("{key}.sign"),
-                    problem: format!(
-                        "a sign signal must be one bit; {} is {bits} bits",
-                        message.signals[si].name
-                    ),
-                });
-            }
-        }
-        let plus = source
-            .plus
-            .as_deref()
-            .and_then(|s| companion("plus", s, &mut problems));
-        let quality = source.quality.as_ref().and_then(|q| {
-            if q.valid.is_empty() {
-                problems.push(MapError::Invalid {
-                    key: format!("{key}.quality.valid"),
-                    problem: "lists no valid value: every frame would be invalid".into(),
-                });
-            }
-            companion("quality", &q.signal, &mut problems).map(|i| (i, q.valid.clone()))
-        });
+        let sign = source.sign.as_deref().and_then(|s| companion.sign(s));
+        let plus = source.plus.as_deref().and_then(|s| companion.find("plus", s));
+        let quality = source.quality.as_ref().and_then(|q| companion.quality(q));
         let sig = &message.signals[idx];
-        let mut not_available = Vec::new();
-        for na in &source.not_available {
-            match na {
-                NotAvailable::Raw(v) => not_available.push(*v),
-                NotAvailable::Label(label) => match sig.choices.iter().find(|(_, l)| l == label) {
-                    Some((v, _)) => not_available.push(*v),
-                    None => problems.push(MapError::Invalid {
-                        key: format!("{key}.not_available"),
-                        problem: format!(
-                            "{signal} has no value labelled {label:?} in the DBC's value table{}",
-                            if sig.choices.is_empty() {
-                                " (it has none)".to_string()
-                            } else {
-                                format!(
-                                    " (its labels: {})",
-                                    sig.choices
-                                        .iter()
-                                        .map(|(v, l)| format!("{v} {l:?}"))
-                                        .collect::<Vec<_>>()
-                                        .join(", ")
-                                )
-                            }
-                        ),
-                    }),
-                },
-            }
-        }
+        let not_available = not_available_raws(key, signal, sig, &source.not_available, &mut problems);
         if !problems.is_empty() {
             return Err(problems);
         }
@@ -239,6 +172,106 @@ impl BusField {
         }
         Ok(())
     }
+}
+
+/// The signals beside a value in its own message (sign, fine part, quality), resolved
+/// with every problem collected.
+struct Companions<'a, 'p> {
+    key: &'a str,
+    db: &'a Database,
+    message: &'a Message,
+    problems: &'p mut Vec<MapError>,
+}
+
+impl Companions<'_, '_> {
+    /// `name`'s index in the value's message; a signal of another message is a problem,
+    /// since a companion must describe the same sample.
+    fn find(&mut self, sub: &str, name: &str) -> Option<usize> {
+        let k = format!("{}.{sub}", self.key);
+        match lookup(&k, name, self.db) {
+            Ok((m, i)) if m.id == self.message.id => Some(i),
+            Ok((m, _)) => {
+                self.problems.push(MapError::Invalid {
+                    key: k,
+                    problem: format!(
+                        "{name} is in message {}, not in {} with the value",
+                        m.name, self.message.name
+                    ),
+                });
+                None
+            }
+            Err(e) => {
+                self.problems.push(e);
+                None
+            }
+        }
+    }
+
+    /// A sign signal: one bit.
+    fn sign(&mut self, name: &str) -> Option<usize> {
+        let si = self.find("sign", name)?;
+        let bits = self.message.signals[si].layout.size();
+        if bits != 1 {
+            self.problems.push(MapError::Invalid {
+                key: format!("{}.sign", self.key),
+                problem: format!(
+                    "a sign signal must be one bit; {} is {bits} bits",
+                    self.message.signals[si].name
+                ),
+            });
+        }
+        Some(si)
+    }
+
+    /// A quality signal and its valid raw values (at least one).
+    fn quality(&mut self, q: &Quality) -> Option<(usize, Vec<u64>)> {
+        if q.valid.is_empty() {
+            self.problems.push(MapError::Invalid {
+                key: format!("{}.quality.valid", self.key),
+                problem: "lists no valid value: every frame would be invalid".into(),
+            });
+        }
+        self.find("quality", &q.signal).map(|i| (i, q.valid.clone()))
+    }
+}
+
+/// The raw values of `sig` that mean "not available": numbers as given, labels looked
+/// up in the DBC's value table.
+fn not_available_raws(
+    key: &str,
+    signal: &str,
+    sig: &Signal,
+    listed: &[NotAvailable],
+    problems: &mut Vec<MapError>,
+) -> Vec<i64> {
+    let mut raws = Vec::new();
+    for na in listed {
+        match na {
+            NotAvailable::Raw(v) => raws.push(*v),
+            NotAvailable::Label(label) => match sig.choices.iter().find(|(_, l)| l == label) {
+                Some((v, _)) => raws.push(*v),
+                None => problems.push(MapError::Invalid {
+                    key: format!("{key}.not_available"),
+                    problem: format!(
+                        "{signal} has no value labelled {label:?} in the DBC's value table{}",
+                        if sig.choices.is_empty() {
+                            " (it has none)".to_string()
+                        } else {
+                            format!(
+                                " (its labels: {})",
+                                sig.choices
+                                    .iter()
+                                    .map(|(v, l)| format!("{v} {l:?}"))
+                                    .collect::<Vec<_>>()
+                                    .join(", ")
+                            )
+                        }
+                    ),
+                }),
+            },
+        }
+    }
+    raws
 }
 
 /// `MESSAGE.SIGNAL` in `db`.

@@ -77,6 +77,13 @@ impl VehicleParams {
     }
 
     fn validate(&self, path: &Path) -> Result<(), ParamsError> {
+        self.check_sizes(path)?;
+        self.check_shares_and_shapes(path)
+    }
+
+    /// Masses, lengths, stiffnesses, limits: positive; drag and rolling resistance: not
+    /// negative.
+    fn check_sizes(&self, path: &Path) -> Result<(), ParamsError> {
         let positive = [
             ("mass_kg", self.mass_kg),
             ("yaw_inertia_kgm2", self.yaw_inertia_kgm2),
@@ -125,6 +132,11 @@ impl VehicleParams {
             |v| v.is_finite() && v >= 0.0,
             "a finite number, 0 or more",
         )?;
+        Ok(())
+    }
+
+    /// Gradients, positions, shares and the Magic Formula's shape within their ranges.
+    fn check_shares_and_shapes(&self, path: &Path) -> Result<(), ParamsError> {
         check_all(
             path,
             &[

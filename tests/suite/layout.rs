@@ -289,3 +289,98 @@ fn the_circle_finder_sees_a_circle() {
         edges[&blf_write]
     );
 }
+
+/// Functions longer than `limit` lines (comments not counted), as `file:fn (lines)`.
+/// rustfmt closes a function with `}` at the indentation of its `fn` line.
+fn long_functions(limit: usize) -> Vec<String> {
+    let mut long = Vec::new();
+    let mut files: Vec<PathBuf> = modules().into_values().collect();
+    for e in std::fs::read_dir("src/bin").unwrap() {
+        files.push(e.unwrap().path());
+    }
+    for f in files {
+        let lines = code(&f);
+        for (i, line) in lines.iter().enumerate() {
+            let t = line.trim_start();
+            let indent = line.len() - t.len();
+            let sig = ["pub fn ", "pub(crate) fn ", "fn ", "pub async fn ", "async fn ", "pub const fn ", "const fn "];
+            let Some(rest) = sig.iter().find_map(|s| t.strip_prefix(s)) else {
+                continue;
+            };
+            if line.trim_end().ends_with(';') {
+                continue; // a trait's declaration
+            }
+            let close = format!("{}}}", " ".repeat(indent));
+            let Some(n) = lines[i..].iter().position(|l| l.trim_end() == close) else {
+                continue;
+            };
+            if n + 1 > limit {
+                let name = rest.split(['(', '<']).next().unwrap_or(rest);
+                long.push(format!("{}:{name} ({} lines)", f.display(), n + 1));
+            }
+        }
+    }
+    long
+}
+
+/// Issue 22's rule: no function over ~100 lines outside tests (generated tables are
+/// consts, not functions).
+#[test]
+fn no_function_is_over_100_lines() {
+    let long = long_functions(100);
+    assert!(long.is_empty(), "functions to split into named steps:\n{}", long.join("\n"));
+    // The measure itself can fail: some functions are over 40 lines.
+    assert!(!long_functions(40).is_empty());
+}
+
+/// docs/DESIGN.md's layout map: the fenced block under its `Layout` heading, one path
+/// at the start of each entry. Every path it names exists, and every folder of src/
+/// (and every file directly in it) is named, so the map cannot drift from the tree.
+#[test]
+fn the_layout_map_names_the_tree() {
+    let text = std::fs::read_to_string("docs/DESIGN.md").unwrap();
+    let after = text
+        .split("\n## ")
+        .find(|s| s.starts_with("Layout"))
+        .expect("docs/DESIGN.md has a `## Layout` section");
+    let block = after
+        .split("```")
+        .nth(1)
+        .expect("the Layout section holds a fenced block");
+    let mut named = Vec::new();
+    for line in block.lines().filter(|l| !l.starts_with(' ') && !l.trim().is_empty()) {
+        let path = line.split_whitespace().next().unwrap();
+        if path == "text" {
+            continue; // the fence's language tag
+        }
+        assert!(
+            Path::new(path).exists(),
+            "docs/DESIGN.md's layout map names {path}, which does not exist"
+        );
+        named.push(path.trim_end_matches('/').to_owned());
+    }
+    for e in std::fs::read_dir("src").unwrap() {
+        let p = e.unwrap().path();
+        let p = p.to_str().unwrap().to_owned();
+        if p.ends_with("lib.rs") {
+            continue;
+        }
+        assert!(
+            named.contains(&p),
+            "docs/DESIGN.md's layout map does not name {p}"
+        );
+    }
+}
+
+/// Issue 22's budgets: binaries that only parse, call, print and map exit codes, and a
+/// README that is an entry point, not the manual.
+#[test]
+fn binaries_and_readme_stay_small() {
+    for e in std::fs::read_dir("src/bin").unwrap() {
+        let p = e.unwrap().path();
+        let n = std::fs::read_to_string(&p).unwrap().lines().count();
+        assert!(n <= 90, "{}: {n} lines; move the work into the library", p.display());
+    }
+    let n = std::fs::read_to_string("README.md").unwrap().lines().count();
+    assert!(n <= 250, "README.md: {n} lines; the rest belongs in docs/");
+}

@@ -251,3 +251,62 @@ pub fn python<S: AsRef<OsStr>>(script: &str, args: &[S], env: &[(&str, OsString)
     }
     run(c).ok().stdout()
 }
+
+/// The numbers a doc quotes where `pattern` matches: each `{}` in it stands for one
+/// number (digits, `,` thousands separators, `.`, a leading `-` or `−`), the rest is
+/// literal text. The first match in `doc` (relative to the crate root) counts; a doc
+/// without one fails the test, so a figure a test holds cannot silently leave its doc.
+pub fn quoted(doc: &str, pattern: &str) -> Vec<f64> {
+    let text = std::fs::read_to_string(root().join(doc))
+        .unwrap_or_else(|e| panic!("{doc}: {e}"))
+        .replace('\n', " ");
+    let pieces: Vec<&str> = pattern.split("{}").collect();
+    let number = |s: &str| -> Option<(f64, usize)> {
+        let len: usize = s
+            .char_indices()
+            .take_while(|&(i, c)| {
+                c.is_ascii_digit() || c == ',' || c == '.' || (i == 0 && (c == '-' || c == '−'))
+            })
+            .map(|(_, c)| c.len_utf8())
+            .sum();
+        let t = s[..len].trim_end_matches(['.', ',']);
+        let v = t.replace(',', "").replace('−', "-").parse().ok()?;
+        Some((v, t.len()))
+    };
+    let mut from = 0;
+    while let Some(at) = text[from..].find(pieces[0]) {
+        let start = from + at;
+        let mut i = start + pieces[0].len();
+        let mut values = Vec::new();
+        let matched = pieces[1..].iter().all(|lit| {
+            let Some((v, n)) = number(&text[i..]) else {
+                return false;
+            };
+            values.push(v);
+            i += n;
+            if text[i..].starts_with(lit) {
+                i += lit.len();
+                true
+            } else {
+                false
+            }
+        });
+        if matched {
+            return values;
+        }
+        from = start + pieces[0].len().max(1);
+    }
+    panic!("{doc} quotes nothing like `{pattern}`")
+}
+
+#[test]
+fn quoted_finds_the_numbers_of_a_pattern() {
+    let dir = tempfile::tempdir().unwrap();
+    let doc = dir.path().join("d.md");
+    std::fs::write(&doc, "x 1 files; read 13 files / 1,533\nframes, and −0.25°.").unwrap();
+    let doc = doc.to_str().unwrap();
+    assert_eq!(quoted(doc, "read {} files / {} frames"), [13.0, 1533.0]);
+    assert_eq!(quoted(doc, "and {}°"), [-0.25]);
+    let missing = std::panic::catch_unwind(|| quoted(doc, "{} cars"));
+    assert!(missing.is_err());
+}

@@ -2,7 +2,7 @@
 //! opendbc's DBC files: clean under `sideslipd --check-config` with the copies in
 //! dbc/opendbc/ and with the files tests/setup.sh installs; the simulator speaking each
 //! car's bus (frames that opendbc's own checksum functions accept); simulate → log →
-//! `replay --config` per car; and the README's table of what each car's bus costs,
+//! `replay --config` per car; and docs/RESULTS.md's table of what each car's bus costs,
 //! recomputed cell by cell. Bad car profiles: exit 78 naming the file and the key.
 //! Needs what tests/setup.sh installs; without it these tests fail, they do not skip.
 
@@ -180,7 +180,7 @@ fn a_bad_car_profile_is_exit_78_naming_the_file_and_key() {
 #[test]
 fn the_simulated_cars_send_what_opendbcs_checksums_accept() {
     let dir = tempfile::tempdir().unwrap();
-    // The README's counts: every frame of the lane change that opendbc checksums.
+    // docs/GUIDE.md's counts: every frame of the lane change that opendbc checksums.
     for ((car, dbc), n) in CARS[..2].iter().zip([1599, 2399]) {
         let log = dir.path().join(format!("{car}.log"));
         ok(&run(
@@ -314,13 +314,13 @@ fn simulate_log_replay_on_each_cars_bus() {
     }
 }
 
-/// README "Real cars' buses": the fused / NNLI RMSE medians over the 20 sensor seeds of
-/// the paper's four maneuvers, per bus, each cell to its printed 0.001°.
+/// docs/RESULTS.md, "Real cars' buses": the fused / NNLI RMSE medians over the 20 sensor
+/// seeds of the paper's four maneuvers, per bus, each cell to its printed 0.001°.
 #[test]
 fn the_readme_table_of_the_cars_buses_is_what_eval_computes() {
-    let readme = std::fs::read_to_string("README.md").unwrap();
+    let results = std::fs::read_to_string("docs/RESULTS.md").unwrap();
     let mut checked = 0;
-    for line in readme.lines().filter(|l| l.starts_with("| bus: ")) {
+    for line in results.lines().filter(|l| l.starts_with("| bus: ")) {
         let cells: Vec<&str> = line.trim_matches('|').split('|').map(str::trim).collect();
         assert_eq!(cells.len(), 5, "{line}");
         let (config, model) = match cells[0] {
@@ -354,7 +354,7 @@ fn the_readme_table_of_the_cars_buses_is_what_eval_computes() {
         }
         checked += 1;
     }
-    assert_eq!(checked, 4, "README rows: our DBC and three cars");
+    assert_eq!(checked, 4, "docs/RESULTS.md rows: our DBC and three cars");
 }
 
 /// Truth rows (log time, column) of a truth CSV.

@@ -1,6 +1,6 @@
-//! The README's results table is what the eval computes: `sideslip eval --paper --json`
-//! for the paper's four rows, the library's evaluation for every row, every cell within
-//! the rounding it is printed with (RMSE to 0.001°, peaks and max errors to 0.01°,
+//! The results table of docs/RESULTS.md is what the eval computes: `sideslip eval --paper
+//! --json` for the paper's four rows, the library's evaluation for every row, every cell
+//! within the rounding it is printed with (RMSE to 0.001°, peaks and max errors to 0.01°,
 //! percentages to 0.1 %). Each simulated row is the median and 90th percentile over the
 //! default 20 sensor seeds. A change that moves the accuracy fails here until the table
 //! is updated with the new figures.
@@ -13,8 +13,9 @@ use sideslip::eval::DEFAULT_SEEDS;
 use sideslip::recorded::{MIN_SPEED_MPS, Window};
 use sideslip::tools::eval::{EvalOptions, evaluate};
 
-/// One README row: median peak, then per estimator (RMSE median, RMSE 90th percentile,
-/// max |error| 90th percentile), then the median shares in ±2σ and VALID (percent).
+/// One row of docs/RESULTS.md's table: median peak, then per estimator (RMSE median,
+/// RMSE 90th percentile, max |error| 90th percentile), then the median shares in ±2σ and
+/// VALID (percent).
 #[derive(Debug)]
 struct Row {
     peak: f64,
@@ -27,12 +28,12 @@ fn is_row(line: &str) -> bool {
     line.starts_with("| ") && (line.contains(" km/h mu ") || line.contains("| long drive "))
 }
 
-fn readme_rows() -> HashMap<String, Row> {
-    let text = std::fs::read_to_string("README.md").unwrap();
+fn results_rows() -> HashMap<String, Row> {
+    let text = std::fs::read_to_string("docs/RESULTS.md").unwrap();
     let mut rows = HashMap::new();
     for line in text.lines().filter(|l| is_row(l)) {
         let cells: Vec<&str> = line.trim_matches('|').split('|').map(str::trim).collect();
-        assert_eq!(cells.len(), 9, "README row: {line}");
+        assert_eq!(cells.len(), 9, "docs/RESULTS.md row: {line}");
         let triple = |c: &str| -> [f64; 3] {
             let v: Vec<f64> = c
                 .split(" / ")
@@ -55,12 +56,12 @@ fn readme_rows() -> HashMap<String, Row> {
     rows
 }
 
-/// Checks one computed row against the README's, each cell to its printed rounding.
+/// Checks one computed row against docs/RESULTS.md's, each cell to its printed rounding.
 fn check(label: &str, row: &Row, got: &Row) {
     let near = |what: &str, got: f64, quoted: f64, half_ulp: f64| {
         assert!(
             (got - quoted).abs() <= half_ulp + 1e-9,
-            "{label}: {what} is {got}, the README says {quoted}"
+            "{label}: {what} is {got}, docs/RESULTS.md says {quoted}"
         );
     };
     near("peak |beta|", got.peak, row.peak, 0.005);
@@ -111,8 +112,8 @@ fn from_json(r: &serde_json::Value) -> Row {
 
 #[test]
 fn eval_paper_json_matches_the_readme_table() {
-    let rows = readme_rows();
-    assert_eq!(rows.len(), 32, "the README table has 32 rows");
+    let rows = results_rows();
+    assert_eq!(rows.len(), 32, "the docs/RESULTS.md table has 32 rows");
     let plots = tempfile::tempdir().unwrap();
     let o = Command::new(env!("CARGO_BIN_EXE_sideslip"))
         .args(["eval", "--paper", "--json", "--plots"])
@@ -133,7 +134,7 @@ fn eval_paper_json_matches_the_readme_table() {
         );
         let row = rows
             .get(label)
-            .unwrap_or_else(|| panic!("no README row {label}"));
+            .unwrap_or_else(|| panic!("no docs/RESULTS.md row {label}"));
         check(label, row, &from_json(r));
     }
     assert!(v["targets"].as_array().is_some_and(|t| !t.is_empty()));
@@ -141,7 +142,7 @@ fn eval_paper_json_matches_the_readme_table() {
 
 #[test]
 fn every_row_of_the_readme_table_is_what_eval_computes() {
-    let rows = readme_rows();
+    let rows = results_rows();
     let plots = tempfile::tempdir().unwrap();
     let report = evaluate(&EvalOptions {
         model: Some(Path::new("models/default.json").to_owned()),
@@ -159,7 +160,7 @@ fn every_row_of_the_readme_table_is_what_eval_computes() {
     for r in &report.results {
         let row = rows
             .get(&r.label)
-            .unwrap_or_else(|| panic!("no README row {}", r.label));
+            .unwrap_or_else(|| panic!("no docs/RESULTS.md row {}", r.label));
         let v = serde_json::to_value(r).unwrap();
         check(&r.label, row, &from_json(&v));
     }

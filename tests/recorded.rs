@@ -1,8 +1,8 @@
 //! Recorded drives and car profiles: a simulated drive logged with its reference sensor
 //! is the same dataset as the drive itself; measurement CSVs with bad cells, windows
 //! outside the drive and drives without a reference fail with the file, line and
-//! column; and the race car's results (README, "Results on a real car") are what eval
-//! computes, and beat the figures the issue measured for a linear map.
+//! column; and the race car's results (docs/RESULTS.md, "Results on a real car") are
+//! what eval computes, and beat the figures the issue measured for a linear map.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -301,14 +301,14 @@ fn linear_map_rmse(rows: &[[f64; 7]]) -> f64 {
     (s2 / test.len() as f64).sqrt()
 }
 
-/// The README's race-car row: fused, NNLI, integrator, linear KF, EKF as (rmse, max),
+/// The race-car row of docs/RESULTS.md: fused, NNLI, integrator, linear KF, EKF as (rmse, max),
 /// in ±2σ %, VALID %, the linear map's RMSE.
-fn readme_race_car_row() -> ([(f64, f64); 5], f64, f64, f64) {
-    let text = std::fs::read_to_string(root().join("README.md")).unwrap();
+fn results_race_car_row() -> ([(f64, f64); 5], f64, f64, f64) {
+    let text = std::fs::read_to_string(root().join("docs/RESULTS.md")).unwrap();
     let line = text
         .lines()
         .find(|l| l.starts_with("| race car, test part"))
-        .expect("README has the race-car row");
+        .expect("docs/RESULTS.md has the race-car row");
     let cells: Vec<&str> = line.trim_matches('|').split('|').map(str::trim).collect();
     let pair = |c: &str| {
         let (a, b) = c.split_once(" / ").unwrap();
@@ -357,24 +357,24 @@ fn race_car_test_part_meets_its_targets_and_is_what_the_readme_says() {
     assert!(met("fused RMSE <= 0.30"), "{report}");
     assert!(met("below every baseline"), "{report}");
     assert!(met("VALID on >= 95 %"), "{report}");
-    // The README's figures, each to its printed rounding.
-    let (est, within, valid, quoted_linear) = readme_race_car_row();
+    // The figures of docs/RESULTS.md, each to its printed rounding.
+    let (est, within, valid, quoted_linear) = results_race_car_row();
     for (k, (rmse, max)) in est.iter().enumerate() {
         assert!(
             (r.rmse_deg[k] - rmse).abs() <= 0.0005 + 1e-9,
-            "estimator {k}: rmse {} vs README {rmse}",
+            "estimator {k}: rmse {} vs docs/RESULTS.md {rmse}",
             r.rmse_deg[k]
         );
         assert!(
             (r.max_error_deg[k] - max).abs() <= 0.005 + 1e-9,
-            "estimator {k}: max {} vs README {max}",
+            "estimator {k}: max {} vs docs/RESULTS.md {max}",
             r.max_error_deg[k]
         );
     }
-    assert_eq!(r.samples, 22001, "the README's count of test instants");
+    assert_eq!(r.samples, 22001, "docs/RESULTS.md's count of test instants");
     assert!(
         (100.0 * r.within_2_sigma - within).abs() <= 0.05 + 1e-9,
-        "the README's {within} % within 2 sigma: {}",
+        "docs/RESULTS.md's {within} % within 2 sigma: {}",
         100.0 * r.within_2_sigma
     );
     assert!(
@@ -384,7 +384,7 @@ fn race_car_test_part_meets_its_targets_and_is_what_the_readme_says() {
     );
     assert!(
         (linear - quoted_linear).abs() <= 0.005 + 1e-9,
-        "linear map {linear} vs README {quoted_linear}"
+        "linear map {linear} vs docs/RESULTS.md {quoted_linear}"
     );
 }
 
@@ -398,7 +398,7 @@ fn race_car_training_reproduces_the_shipped_race_car_model() {
     )
     .unwrap();
     let shipped = sideslip::estimator::Model::load(&root().join("models/race-car.json")).unwrap();
-    assert_eq!(report.samples, 32941, "the README's count of training rows");
+    assert_eq!(report.samples, 32941, "RESULTS.md's count of training rows");
     assert_eq!(report.model.inputs, shipped.inputs);
     assert_eq!(
         report.model.nets, shipped.nets,
@@ -457,7 +457,7 @@ fn identify_recovers_the_simulated_cars_cornering_stiffness_and_yaw_inertia() {
         rel(r.yaw_inertia_kgm2, sedan.yaw_inertia_kgm2) < 0.13,
         "{r}"
     );
-    // The README's figures, to the N/rad and kg m² it prints.
+    // The figures of docs/GUIDE.md ("Bring your own car"), to the N/rad and kg m² it prints.
     let quoted = [141_362.0, 83_022.0, 1_836.0];
     let got = [
         r.axle_cornering_stiffness_n_per_rad[0],
@@ -465,7 +465,7 @@ fn identify_recovers_the_simulated_cars_cornering_stiffness_and_yaw_inertia() {
         r.yaw_inertia_kgm2,
     ];
     for (g, q) in got.iter().zip(quoted) {
-        assert!((g - q).abs() <= 0.5, "{g} vs the README's {q}");
+        assert!((g - q).abs() <= 0.5, "{g} vs docs/GUIDE.md's {q}");
     }
     // The vehicle file it writes is one the simulator and the baselines load.
     let out = d.path().join("identified.toml");

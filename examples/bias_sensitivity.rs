@@ -1,7 +1,7 @@
 //! Which sensor error the estimate is sensitive to: the paper's step steer (90 km/h,
 //! μ 0.4, Dugoff) over sensor seeds 1–20, each seed's drawn errors against the RMSE of
 //! the network alone and of the fused estimate, and the correlation of each error with
-//! them (README, "Accuracy with real sensors").
+//! them (docs/RESULTS.md, "Accuracy with real sensors").
 //!
 //! `cargo run --release --example bias_sensitivity`
 

@@ -135,24 +135,24 @@ fn agrees_with_cans_packer(dbc: &str, profile: E2eProfile) -> (usize, usize) {
 fn hyundai_canfd_crc16_agrees_with_opendbcs_packer() {
     let (m, f) = agrees_with_cans_packer("hyundai_canfd_generated", E2eProfile::HyundaiCanfdCrc16);
     println!("hyundai_canfd_generated: {m} messages, {f} frames");
-    assert_eq!((m, f), (71, 71 * 20), "the README's count");
+    assert_eq!((m, f), (71, 71 * 20), "docs/GUIDE.md's count");
 }
 
 #[test]
 fn vw_meb_and_mqb_agree_with_opendbcs_packer() {
     let (m, f) = agrees_with_cans_packer("vw_meb", E2eProfile::VwMqbMeb);
     println!("vw_meb: {m} messages, {f} frames");
-    assert_eq!((m, f), (18, 18 * 20), "the README's count");
+    assert_eq!((m, f), (18, 18 * 20), "docs/GUIDE.md's count");
     let (m, f) = agrees_with_cans_packer("vw_mqb", E2eProfile::VwMqbMeb);
     println!("vw_mqb: {m} messages, {f} frames");
-    assert_eq!((m, f), (23, 23 * 20), "the README's count");
+    assert_eq!((m, f), (23, 23 * 20), "docs/GUIDE.md's count");
 }
 
 #[test]
 fn toyota_agrees_with_opendbcs_packer() {
     let (m, f) = agrees_with_cans_packer("toyota_nodsu_pt_generated", E2eProfile::Toyota);
     println!("toyota_nodsu_pt_generated: {m} messages, {f} frames");
-    assert_eq!((m, f), (14, 14 * 20), "the README's count");
+    assert_eq!((m, f), (14, 14 * 20), "docs/GUIDE.md's count");
 }
 
 #[test]
@@ -162,7 +162,7 @@ fn honda_agrees_with_opendbcs_packer() {
         E2eProfile::Honda,
     );
     println!("honda_civic_hatchback_ex_2017_can_generated: {m} messages, {f} frames");
-    assert_eq!((m, f), (50, 50 * 20), "the README's count");
+    assert_eq!((m, f), (50, 50 * 20), "docs/GUIDE.md's count");
 }
 
 #[test]

@@ -98,7 +98,7 @@ fn shipped_model_matches_the_shipped_config() {
     assert_eq!(m.prior.as_ref().map(|p| p.kind), cfg.residual);
     assert!(
         cfg.residual.is_some(),
-        "README: the shipped model is trained on the residual"
+        "docs/RESULTS.md: the shipped model is trained on the residual"
     );
 }
 

@@ -49,7 +49,7 @@ fn dbc_decode() {
     replay("dbc_decode", sideslip::fuzzing::dbc_decode);
 }
 
-/// What the dbc_decode inputs reach, counted (the README quotes it): DBCs that compile,
+/// What the dbc_decode inputs reach, counted (docs/TESTING.md quotes it): DBCs that compile,
 /// with float signals, multiplexed signals, extended IDs; and float payloads that decode
 /// to NaN, which the target's check must allow.
 #[test]
@@ -84,7 +84,7 @@ fn dbc_decode_inputs_reach_floats_multiplexing_and_extended_ids() {
     eprintln!(
         "dbc_decode: {compiled} DBCs compile; {floats} with float signals, {muxed} with multiplexed signals, {extended} with extended IDs; {nan} NaN decodes of 0xFF payloads"
     );
-    // The README quotes these counts; a re-minimised corpus may only add to them.
+    // docs/TESTING.md quotes these counts; a re-minimised corpus may only add to them.
     assert!(floats >= 9 && muxed >= 39 && extended >= 12 && nan >= 27);
 }
 
@@ -125,7 +125,7 @@ fn asc_log_survives_every_one_byte_change_of_its_seeds() {
             n += 1;
         }
     }
-    assert!(n >= 12_900, "{n} inputs (README: 12,915)");
+    assert!(n >= 12_900, "{n} inputs (docs/LOG_FORMATS.md: 12,915)");
 }
 
 /// The same for the BLF seeds: every byte set to 0x00, 0xFF or flipped, and the file

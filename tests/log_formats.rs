@@ -634,6 +634,6 @@ fn python_cans_own_test_logs_read_as_python_can_reads_them() {
         frames_read += ours.len();
     }
     eprintln!("{read} files, {frames_read} frames read as python-can reads them");
-    // The README's figures for python-can 4.6.1's sdist.
+    // The figures of docs/LOG_FORMATS.md for python-can 4.6.1's sdist.
     assert_eq!((read, frames_read), (13, 1533), "files, frames");
 }

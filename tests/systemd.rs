@@ -63,7 +63,7 @@ fn assert_verifies_clean(dir: &Path) {
 fn unit_rates_0_9_safe_and_verifies_clean() {
     let dir = unit_dir(false);
     let score = rating(dir.path());
-    assert_eq!(score, 0.9, "the README quotes 0.9 SAFE");
+    assert_eq!(score, 0.9, "docs/sideslipd.md quotes 0.9 SAFE");
     assert_verifies_clean(dir.path());
 }
 
@@ -73,7 +73,7 @@ fn metrics_drop_in_opens_loopback_only_and_keeps_the_rating() {
     let score = rating(dir.path());
     assert_eq!(
         score, 1.2,
-        "the README quotes 1.2 OK with the metrics drop-in"
+        "docs/sideslipd.md quotes 1.2 OK with the metrics drop-in"
     );
     let (_, text) = analyze(dir.path(), &["security", "--offline=true"]);
     assert!(

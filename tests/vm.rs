@@ -610,7 +610,7 @@ fn daemon_survives_bus_trouble_silenced_and_corrupt_inputs_and_a_flood() {
     let outs = out_frames(e..f).len();
     eprintln!("10x burst: {imu} IMU frames, {outs} estimates");
     // The guest's emulated CPU is the limit here (5,000 frames/s into one TCG core),
-    // not the daemon: the bound is 85 %, and the README quotes it with what was measured.
+    // not the daemon: the bound is 85 %, and docs/TESTING.md quotes it with what was measured.
     assert!(
         imu == 500 && outs as f64 >= 0.85 * imu as f64,
         "10x burst: {imu} IMU frames, {outs} estimates"

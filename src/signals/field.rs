@@ -77,10 +77,14 @@ impl BusField {
             problems: &mut problems,
         };
         let sign = source.sign.as_deref().and_then(|s| companion.sign(s));
-        let plus = source.plus.as_deref().and_then(|s| companion.find("plus", s));
+        let plus = source
+            .plus
+            .as_deref()
+            .and_then(|s| companion.find("plus", s));
         let quality = source.quality.as_ref().and_then(|q| companion.quality(q));
         let sig = &message.signals[idx];
-        let not_available = not_available_raws(key, signal, sig, &source.not_available, &mut problems);
+        let not_available =
+            not_available_raws(key, signal, sig, &source.not_available, &mut problems);
         if !problems.is_empty() {
             return Err(problems);
         }
@@ -231,7 +235,8 @@ impl Companions<'_, '_> {
                 problem: "lists no valid value: every frame would be invalid".into(),
             });
         }
-        self.find("quality", &q.signal).map(|i| (i, q.valid.clone()))
+        self.find("quality", &q.signal)
+            .map(|i| (i, q.valid.clone()))
     }
 }
 

@@ -220,7 +220,11 @@ fn the_simulated_cars_send_what_opendbcs_checksums_accept() {
     require!(OpendbcPython);
     let dir = tempfile::tempdir().unwrap();
     // docs/GUIDE.md's counts: every frame of the lane change that opendbc checksums.
-    for ((car, dbc), n) in CARS[..2].iter().zip([1599, 2399]) {
+    let q = crate::util::quoted(
+        "docs/GUIDE.md",
+        "accept every simulated VW and Hyundai frame they check ({} and {} on a single lane change",
+    );
+    for ((car, dbc), n) in CARS[..2].iter().zip([q[1] as usize, q[0] as usize]) {
         let log = dir.path().join(format!("{car}.log"));
         ok(&run(
             env!("CARGO_BIN_EXE_sideslip-sim"),

@@ -28,6 +28,18 @@ fn python(args: &[&str]) -> String {
     String::from_utf8(out.stdout).unwrap()
 }
 
+/// docs/GUIDE.md's counts of the messages opendbc checksums: Hyundai CAN FD, VW MEB, VW
+/// MQB with data IDs, Toyota, Honda.
+fn guide_counts() -> Vec<usize> {
+    crate::util::quoted(
+        "docs/GUIDE.md",
+        "every message opendbc computes a checksum for: {} Hyundai CAN FD, {} VW MEB and {} VW MQB messages that have data IDs, {} Toyota, {} Honda",
+    )
+    .into_iter()
+    .map(|v| v as usize)
+    .collect()
+}
+
 fn database(name: &str) -> Database {
     let path = installed(name);
     Database::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
@@ -134,7 +146,11 @@ fn hyundai_canfd_crc16_agrees_with_opendbcs_packer() {
     require!(Opendbc, OpendbcPython);
     let (m, f) = agrees_with_cans_packer("hyundai_canfd_generated", E2eProfile::HyundaiCanfdCrc16);
     println!("hyundai_canfd_generated: {m} messages, {f} frames");
-    assert_eq!((m, f), (71, 71 * 20), "docs/GUIDE.md's count");
+    assert_eq!(
+        (m, f),
+        (guide_counts()[0], guide_counts()[0] * 20),
+        "docs/GUIDE.md's count"
+    );
 }
 
 #[test]
@@ -142,10 +158,18 @@ fn vw_meb_and_mqb_agree_with_opendbcs_packer() {
     require!(Opendbc, OpendbcPython);
     let (m, f) = agrees_with_cans_packer("vw_meb", E2eProfile::VwMqbMeb);
     println!("vw_meb: {m} messages, {f} frames");
-    assert_eq!((m, f), (18, 18 * 20), "docs/GUIDE.md's count");
+    assert_eq!(
+        (m, f),
+        (guide_counts()[1], guide_counts()[1] * 20),
+        "docs/GUIDE.md's count"
+    );
     let (m, f) = agrees_with_cans_packer("vw_mqb", E2eProfile::VwMqbMeb);
     println!("vw_mqb: {m} messages, {f} frames");
-    assert_eq!((m, f), (23, 23 * 20), "docs/GUIDE.md's count");
+    assert_eq!(
+        (m, f),
+        (guide_counts()[2], guide_counts()[2] * 20),
+        "docs/GUIDE.md's count"
+    );
 }
 
 #[test]
@@ -153,7 +177,11 @@ fn toyota_agrees_with_opendbcs_packer() {
     require!(Opendbc, OpendbcPython);
     let (m, f) = agrees_with_cans_packer("toyota_nodsu_pt_generated", E2eProfile::Toyota);
     println!("toyota_nodsu_pt_generated: {m} messages, {f} frames");
-    assert_eq!((m, f), (14, 14 * 20), "docs/GUIDE.md's count");
+    assert_eq!(
+        (m, f),
+        (guide_counts()[3], guide_counts()[3] * 20),
+        "docs/GUIDE.md's count"
+    );
 }
 
 #[test]
@@ -164,7 +192,11 @@ fn honda_agrees_with_opendbcs_packer() {
         E2eProfile::Honda,
     );
     println!("honda_civic_hatchback_ex_2017_can_generated: {m} messages, {f} frames");
-    assert_eq!((m, f), (50, 50 * 20), "docs/GUIDE.md's count");
+    assert_eq!(
+        (m, f),
+        (guide_counts()[4], guide_counts()[4] * 20),
+        "docs/GUIDE.md's count"
+    );
 }
 
 #[test]

@@ -125,7 +125,14 @@ fn asc_log_survives_every_one_byte_change_of_its_seeds() {
             n += 1;
         }
     }
-    assert!(n >= 12_900, "{n} inputs (docs/LOG_FORMATS.md: 12,915)");
+    let quoted = crate::util::quoted(
+        "docs/LOG_FORMATS.md",
+        "every one-byte change of the ASC seeds ({} inputs)",
+    );
+    assert_eq!(
+        n as f64, quoted[0],
+        "inputs, as docs/LOG_FORMATS.md quotes them"
+    );
 }
 
 /// The same for the BLF seeds: every byte set to 0x00, 0xFF or flipped, and the file

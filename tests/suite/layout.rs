@@ -303,7 +303,15 @@ fn long_functions(limit: usize) -> Vec<String> {
         for (i, line) in lines.iter().enumerate() {
             let t = line.trim_start();
             let indent = line.len() - t.len();
-            let sig = ["pub fn ", "pub(crate) fn ", "fn ", "pub async fn ", "async fn ", "pub const fn ", "const fn "];
+            let sig = [
+                "pub fn ",
+                "pub(crate) fn ",
+                "fn ",
+                "pub async fn ",
+                "async fn ",
+                "pub const fn ",
+                "const fn ",
+            ];
             let Some(rest) = sig.iter().find_map(|s| t.strip_prefix(s)) else {
                 continue;
             };
@@ -328,7 +336,11 @@ fn long_functions(limit: usize) -> Vec<String> {
 #[test]
 fn no_function_is_over_100_lines() {
     let long = long_functions(100);
-    assert!(long.is_empty(), "functions to split into named steps:\n{}", long.join("\n"));
+    assert!(
+        long.is_empty(),
+        "functions to split into named steps:\n{}",
+        long.join("\n")
+    );
     // The measure itself can fail: some functions are over 40 lines.
     assert!(!long_functions(40).is_empty());
 }
@@ -348,7 +360,10 @@ fn the_layout_map_names_the_tree() {
         .nth(1)
         .expect("the Layout section holds a fenced block");
     let mut named = Vec::new();
-    for line in block.lines().filter(|l| !l.starts_with(' ') && !l.trim().is_empty()) {
+    for line in block
+        .lines()
+        .filter(|l| !l.starts_with(' ') && !l.trim().is_empty())
+    {
         let path = line.split_whitespace().next().unwrap();
         if path == "text" {
             continue; // the fence's language tag
@@ -379,8 +394,15 @@ fn binaries_and_readme_stay_small() {
     for e in std::fs::read_dir("src/bin").unwrap() {
         let p = e.unwrap().path();
         let n = std::fs::read_to_string(&p).unwrap().lines().count();
-        assert!(n <= 90, "{}: {n} lines; move the work into the library", p.display());
+        assert!(
+            n <= 90,
+            "{}: {n} lines; move the work into the library",
+            p.display()
+        );
     }
-    let n = std::fs::read_to_string("README.md").unwrap().lines().count();
+    let n = std::fs::read_to_string("README.md")
+        .unwrap()
+        .lines()
+        .count();
     assert!(n <= 250, "README.md: {n} lines; the rest belongs in docs/");
 }

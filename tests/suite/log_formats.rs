@@ -645,5 +645,18 @@ fn python_cans_own_test_logs_read_as_python_can_reads_them() {
     refusals_met.sort();
     assert_eq!(refusals_met, expected, "the refused files");
     // The figures of docs/LOG_FORMATS.md for python-can 4.6.1's sdist.
-    assert_eq!((read, frames_read), (13, 1533), "files, frames");
+    let q = crate::util::quoted(
+        "docs/LOG_FORMATS.md",
+        "{} of them read as python-can reads them, {} frames",
+    );
+    assert_eq!(
+        (read as f64, frames_read as f64),
+        (q[0], q[1]),
+        "files, frames"
+    );
+    let q = crate::util::quoted(
+        "docs/LOG_FORMATS.md",
+        "The other {} hold frames CAN does not have",
+    );
+    assert_eq!(refusals_met.len() as f64, q[0], "refused files");
 }

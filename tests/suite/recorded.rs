@@ -369,7 +369,11 @@ fn race_car_test_part_meets_its_targets_and_is_what_the_readme_says() {
             r.max_error_deg[k]
         );
     }
-    assert_eq!(r.samples, 22001, "docs/RESULTS.md's count of test instants");
+    assert_eq!(
+        r.samples as f64,
+        crate::util::quoted("docs/RESULTS.md", "Test part, {} instants above 5 m/s")[0],
+        "docs/RESULTS.md's count of test instants"
+    );
     assert!(
         (100.0 * r.within_2_sigma - within).abs() <= 0.05 + 1e-9,
         "docs/RESULTS.md's {within} % within 2 sigma: {}",
@@ -396,7 +400,14 @@ fn race_car_training_reproduces_the_shipped_race_car_model() {
     )
     .unwrap();
     let shipped = sideslip::estimator::Model::load(&root().join("models/race-car.json")).unwrap();
-    assert_eq!(report.samples, 32941, "RESULTS.md's count of training rows");
+    assert_eq!(
+        report.samples as f64,
+        crate::util::quoted(
+            "docs/RESULTS.md",
+            "Training on the {} rows of the training part"
+        )[0],
+        "RESULTS.md's count of training rows"
+    );
     assert_eq!(report.model.inputs, shipped.inputs);
     assert_eq!(
         report.model.nets, shipped.nets,
@@ -456,13 +467,13 @@ fn identify_recovers_the_simulated_cars_cornering_stiffness_and_yaw_inertia() {
         "{r}"
     );
     // The figures of docs/GUIDE.md ("Bring your own car"), to the N/rad and kg m² it prints.
-    let quoted = [141_362.0, 83_022.0, 1_836.0];
+    let quoted = crate::util::quoted("docs/GUIDE.md", "kg m² as {} / {} N/rad and {} kg m²");
     let got = [
         r.axle_cornering_stiffness_n_per_rad[0],
         r.axle_cornering_stiffness_n_per_rad[1],
         r.yaw_inertia_kgm2,
     ];
-    for (g, q) in got.iter().zip(quoted) {
+    for (g, q) in got.iter().zip(quoted.iter().copied()) {
         assert!((g - q).abs() <= 0.5, "{g} vs docs/GUIDE.md's {q}");
     }
     // The vehicle file it writes is one the simulator and the baselines load.

@@ -64,7 +64,11 @@ fn unit_rates_0_9_safe_and_verifies_clean() {
     require!(SystemdAnalyze);
     let dir = unit_dir(false);
     let score = rating(dir.path());
-    assert_eq!(score, 0.9, "docs/sideslipd.md quotes 0.9 SAFE");
+    assert_eq!(
+        score,
+        crate::util::quoted("docs/sideslipd.md", "**{} SAFE**")[0],
+        "docs/sideslipd.md quotes it"
+    );
     assert_verifies_clean(dir.path());
 }
 
@@ -74,8 +78,9 @@ fn metrics_drop_in_opens_loopback_only_and_keeps_the_rating() {
     let dir = unit_dir(true);
     let score = rating(dir.path());
     assert_eq!(
-        score, 1.2,
-        "docs/sideslipd.md quotes 1.2 OK with the metrics drop-in"
+        score,
+        crate::util::quoted("docs/sideslipd.md", "**{} OK**")[0],
+        "docs/sideslipd.md quotes it with the metrics drop-in"
     );
     let (_, text) = analyze(dir.path(), &["security", "--offline=true"]);
     assert!(

@@ -257,9 +257,11 @@ pub fn python<S: AsRef<OsStr>>(script: &str, args: &[S], env: &[(&str, OsString)
 /// literal text. The first match in `doc` (relative to the crate root) counts; a doc
 /// without one fails the test, so a figure a test holds cannot silently leave its doc.
 pub fn quoted(doc: &str, pattern: &str) -> Vec<f64> {
-    let text = std::fs::read_to_string(root().join(doc))
-        .unwrap_or_else(|e| panic!("{doc}: {e}"))
-        .replace('\n', " ");
+    // Line breaks and indentation are layout, not text: every run of white space is one.
+    let squash = |s: &str| s.split_whitespace().collect::<Vec<_>>().join(" ");
+    let text =
+        squash(&std::fs::read_to_string(root().join(doc)).unwrap_or_else(|e| panic!("{doc}: {e}")));
+    let pattern = squash(pattern);
     let pieces: Vec<&str> = pattern.split("{}").collect();
     let number = |s: &str| -> Option<(f64, usize)> {
         let len: usize = s
@@ -303,7 +305,11 @@ pub fn quoted(doc: &str, pattern: &str) -> Vec<f64> {
 fn quoted_finds_the_numbers_of_a_pattern() {
     let dir = tempfile::tempdir().unwrap();
     let doc = dir.path().join("d.md");
-    std::fs::write(&doc, "x 1 files; read 13 files / 1,533\nframes, and −0.25°.").unwrap();
+    std::fs::write(
+        &doc,
+        "x 1 files; read 13 files / 1,533\nframes, and −0.25°.",
+    )
+    .unwrap();
     let doc = doc.to_str().unwrap();
     assert_eq!(quoted(doc, "read {} files / {} frames"), [13.0, 1533.0]);
     assert_eq!(quoted(doc, "and {}°"), [-0.25]);

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Runs every fuzz target for SECONDS (default 600) one after the other, then
-# minimises each corpus (fuzz/corpus/<target>/, replayed by tests/fuzz_corpora.rs).
+# minimises each corpus (fuzz/corpus/<target>/, replayed by tests/suite/fuzz_corpora.rs).
 # A crash stops the run and leaves its input in fuzz/artifacts/<target>/.
 #   bash fuzz/run.sh [SECONDS] [TARGET...]
 set -euo pipefail

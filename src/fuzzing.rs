@@ -1,5 +1,5 @@
 //! The bodies of the fuzz targets in `fuzz/`: here, in the library, so that
-//! `tests/fuzz_corpora.rs` replays the kept corpora through the very same code under
+//! `tests/suite/fuzz_corpora.rs` replays the kept corpora through the very same code under
 //! `cargo test`. Each takes arbitrary bytes and must return without panicking; where a
 //! result has a property that must hold whatever the input, it is asserted.
 

@@ -11,6 +11,6 @@ export SIDESLIP_REQUIRE_SETUP=1
 cargo fmt --check
 cargo clippy --release --all-targets -- -D warnings
 # The fuzz targets still build (running them needs cargo-fuzz: fuzz/run.sh); their
-# corpora are replayed by tests/fuzz_corpora.rs below.
+# corpora are replayed by tests/suite/fuzz_corpora.rs below.
 (cd fuzz && cargo check --quiet)
 cargo test --release

@@ -11,20 +11,20 @@ if ! python3 -c 'import cantools' 2>/dev/null; then
   python3 -m pip install --quiet --disable-pip-version-check cantools
 fi
 
-# python-can: the independent reader and writer of Vector ASC (tests/log_formats.rs).
+# python-can: the independent reader and writer of Vector ASC (tests/suite/log_formats.rs).
 if ! python3 -c 'import can' 2>/dev/null; then
   echo "setup: installing python-can from PyPI" >&2
   python3 -m pip install --quiet --disable-pip-version-check python-can
 fi
 
-# asammdf: the independent reader and writer of ASAM MDF 4 bus logging (tests/log_formats.rs).
+# asammdf: the independent reader and writer of ASAM MDF 4 bus logging (tests/suite/log_formats.rs).
 if ! python3 -c 'import asammdf' 2>/dev/null; then
   echo "setup: installing asammdf from PyPI" >&2
   python3 -m pip install --quiet --disable-pip-version-check asammdf
 fi
 
 # python-can's own test logs (test/data/*.asc, *.blf of its 4.6.1 sdist, LGPL-3.0, made
-# with Vector tools or by hand from Vector's structures): real files for tests/log_formats.rs.
+# with Vector tools or by hand from Vector's structures): real files for tests/suite/log_formats.rs.
 pcan="$cache/python-can-4.6.1"
 if [ ! -f "$pcan/.complete" ]; then
   echo "setup: fetching python-can 4.6.1's test logs (sdist) from PyPI" >&2
@@ -52,7 +52,7 @@ if [ ! -f "$odbc/.complete" ]; then
   touch "$odbc/.complete"
 fi
 
-# opendbc's Python side (its CANPacker and checksum functions, tests/e2e_opendbc.rs)
+# opendbc's Python side (its CANPacker and checksum functions, tests/suite/e2e_opendbc.rs)
 # imports opendbc.car, which needs pycapnp and numpy.
 if ! python3 -c 'import capnp, numpy' 2>/dev/null; then
   echo "setup: installing pycapnp and numpy (for opendbc's CANPacker) from PyPI" >&2

@@ -2,7 +2,7 @@
 //! equal to `sideslip replay`'s, reloads on a real SIGHUP (new IDs reopen the bus with
 //! new filters; the output counter goes on; an unchanged pipeline keeps its state), a
 //! real SIGTERM, stale inputs, dropouts, clock steps, bus events, and the interface
-//! waited for or refused. The VM tests (tests/vm.rs) run the same loop on real vcan0.
+//! waited for or refused. The VM tests (tests/vm/main.rs) run the same loop on real vcan0.
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;

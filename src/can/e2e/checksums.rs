@@ -1,7 +1,7 @@
 //! The checksum algorithms of the end-to-end profiles, each over a payload whose own
 //! checksum field reads zero (how opendbc's `CANPacker` computes them). The OEM ones
 //! follow opendbc 0.3.1 (`opendbc/car/*/…can.py`), the open reference for production
-//! cars; tests/e2e_opendbc.rs checks each against opendbc's packer and against frames
+//! cars; tests/suite/e2e_opendbc.rs checks each against opendbc's packer and against frames
 //! captured from real cars.
 
 use crate::can::CanId;

@@ -296,7 +296,8 @@ pub fn quoted(doc: &str, pattern: &str) -> Vec<f64> {
         if matched {
             return values;
         }
-        from = start + pieces[0].len().max(1);
+        // Past this match's first character (a pattern may start with a number).
+        from = start + text[start..].chars().next().map_or(1, char::len_utf8);
     }
     panic!("{doc} quotes nothing like `{pattern}`")
 }
@@ -307,12 +308,13 @@ fn quoted_finds_the_numbers_of_a_pattern() {
     let doc = dir.path().join("d.md");
     std::fs::write(
         &doc,
-        "x 1 files; read 13 files / 1,533\nframes, and −0.25°.",
+        "x → 1 files; read 13 files / 1,533\nframes, and −0.25°.",
     )
     .unwrap();
     let doc = doc.to_str().unwrap();
     assert_eq!(quoted(doc, "read {} files / {} frames"), [13.0, 1533.0]);
     assert_eq!(quoted(doc, "and {}°"), [-0.25]);
+    assert_eq!(quoted(doc, "{} files /"), [13.0]);
     let missing = std::panic::catch_unwind(|| quoted(doc, "{} cars"));
     assert!(missing.is_err());
 }

@@ -10,7 +10,7 @@ use std::sync::OnceLock;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::{ESTIMATORS, Trace};
+use super::trace::{ESTIMATORS, Trace};
 
 /// Fonts tried for PNG text, in order ($SIDESLIP_FONT first).
 const FONT_PATHS: [&str; 3] = [

@@ -2,9 +2,8 @@
 
 use std::fmt::Write;
 
-use super::ESTIMATORS;
 use super::rows::{Row, grip_target_text};
-use super::{BASELINES, FUSED};
+use super::trace::{BASELINES, ESTIMATORS, FUSED};
 
 /// The table: one row per case, per estimator the median and 90th-percentile RMSE and
 /// the 90th-percentile max |error| over the sensor seeds.
@@ -145,7 +144,7 @@ pub fn recorded_targets(rows: &[Row]) -> Vec<Target> {
 /// the 90th percentile over the sensor seeds.
 pub fn targets(rows: &[Row]) -> Vec<Target> {
     let mut out = Vec::new();
-    let select = |f: &dyn Fn(&super::Case) -> bool| -> Vec<&Row> {
+    let select = |f: &dyn Fn(&super::cases::Case) -> bool| -> Vec<&Row> {
         rows.iter()
             .filter(|r| r.case.as_ref().is_some_and(f))
             .collect()

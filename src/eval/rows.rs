@@ -4,7 +4,7 @@
 
 use serde::Serialize;
 
-use super::{CaseResult, GRIP_FLAG_FROM_DEG, GRIP_LOST_DEG};
+use super::score::{CaseResult, GRIP_FLAG_FROM_DEG, GRIP_LOST_DEG};
 
 /// A figure over the runs of a row.
 #[derive(Copy, Clone, Debug, PartialEq, Serialize)]
@@ -67,7 +67,7 @@ pub struct Row {
     pub label: String,
     /// The simulated case (None: a recorded drive).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub case: Option<super::Case>,
+    pub case: Option<super::cases::Case>,
     /// Sensor seeds of the runs (empty: a recorded drive).
     pub seeds: Vec<u64>,
     /// Largest |β| of the truth, deg.

@@ -1,0 +1,128 @@
+//! Scoring a [`Trace`]: RMSE, max |error| and jitter per estimator, the ±2σ coverage,
+//! VALID, and how the estimate behaved where the car lost its grip.
+
+use serde::Serialize;
+
+use super::cases::Case;
+use super::trace::{FUSED, NNLI, Trace};
+
+/// |β| above which a run counts as a loss of grip, deg; and where the flag must have
+/// come by 200 ms after |β| passed [`GRIP_FLAG_FROM_DEG`].
+pub const GRIP_LOST_DEG: f64 = 15.0;
+/// See [`GRIP_LOST_DEG`].
+pub const GRIP_FLAG_FROM_DEG: f64 = 12.0;
+
+/// How the estimate behaved where the car lost its grip (|β| above [`GRIP_LOST_DEG`]).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct GripLoss {
+    /// Scored instants with |β| above [`GRIP_LOST_DEG`].
+    pub instants: usize,
+    /// Share of them with VALID clear.
+    pub valid_clear_fraction: f64,
+    /// From |β| first passing [`GRIP_FLAG_FROM_DEG`] to the first VALID clear at or
+    /// after it, s (None: never cleared).
+    pub flag_delay_s: Option<f64>,
+}
+
+/// Scores of one run.
+#[derive(Clone, Debug, Serialize)]
+pub struct CaseResult {
+    /// Table label.
+    pub label: String,
+    /// The simulated run (None: a recorded drive).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub case: Option<Case>,
+    /// Sensor seed (None: a recorded drive).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+    /// Largest |β| of the truth, deg.
+    pub peak_beta_deg: f64,
+    /// RMSE per estimator, deg (NaN, JSON null: not run).
+    pub rmse_deg: [f64; 5],
+    /// Max |error| per estimator, deg.
+    pub max_error_deg: [f64; 5],
+    /// Jitter of the fused estimate and the network's: RMS of the change of the error
+    /// from one estimate to the next, deg.
+    pub jitter_deg: [f64; 2],
+    /// Fraction of scored instants with the truth within ±2σ of the fused estimate.
+    pub within_2_sigma: f64,
+    /// The same for the network's β and spread.
+    pub nnli_within_2_sigma: f64,
+    /// Fraction of scored instants with VALID set.
+    pub valid_fraction: f64,
+    /// Scored instants.
+    pub samples: usize,
+    /// Where the car lost its grip (None: it did not).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub grip_loss: Option<GripLoss>,
+}
+
+/// The scores of `tr` over its scored instants, labelled `label`.
+pub(super) fn score(label: String, case: Option<Case>, tr: &Trace) -> CaseResult {
+    let idx: Vec<usize> = (0..tr.t.len()).filter(|&i| tr.scored[i]).collect();
+    let n = idx.len().max(1) as f64;
+    let mut rmse = [0.0; 5];
+    let mut max = [0.0f64; 5];
+    for k in 0..5 {
+        let mut s2 = 0.0;
+        for &i in &idx {
+            let e = tr.estimates[k][i] - tr.truth[i];
+            s2 += e * e;
+            max[k] = max[k].max(e.abs());
+        }
+        rmse[k] = (s2 / n).sqrt();
+    }
+    let jitter = [FUSED, NNLI].map(|k| {
+        let err = |i: usize| tr.estimates[k][i] - tr.truth[i];
+        let d: Vec<f64> = idx
+            .windows(2)
+            .filter(|w| w[1] == w[0] + 1)
+            .map(|w| err(w[1]) - err(w[0]))
+            .collect();
+        (d.iter().map(|x| x * x).sum::<f64>() / d.len().max(1) as f64).sqrt()
+    });
+    let within = |k: usize, sigma: &[f64]| {
+        idx.iter()
+            .filter(|&&i| (tr.estimates[k][i] - tr.truth[i]).abs() <= 2.0 * sigma[i])
+            .count() as f64
+            / n
+    };
+    CaseResult {
+        label,
+        case,
+        seed: None,
+        peak_beta_deg: idx.iter().map(|&i| tr.truth[i].abs()).fold(0.0, f64::max),
+        rmse_deg: rmse,
+        max_error_deg: max,
+        jitter_deg: jitter,
+        within_2_sigma: within(FUSED, &tr.sigma),
+        nnli_within_2_sigma: within(NNLI, &tr.nnli_sigma),
+        valid_fraction: idx.iter().filter(|&&i| tr.valid[i]).count() as f64 / n,
+        samples: idx.len(),
+        grip_loss: grip_loss(tr, &idx),
+    }
+}
+
+fn grip_loss(tr: &Trace, idx: &[usize]) -> Option<GripLoss> {
+    let lost: Vec<usize> = idx
+        .iter()
+        .copied()
+        .filter(|&i| tr.truth[i].abs() > GRIP_LOST_DEG)
+        .collect();
+    if lost.is_empty() {
+        return None;
+    }
+    let cleared = lost.iter().filter(|&&i| !tr.valid[i]).count();
+    let from = idx
+        .iter()
+        .copied()
+        .find(|&i| tr.truth[i].abs() > GRIP_FLAG_FROM_DEG)?;
+    let flag_delay_s = (from..tr.t.len())
+        .find(|&i| !tr.valid[i])
+        .map(|i| tr.t[i] - tr.t[from]);
+    Some(GripLoss {
+        instants: lost.len(),
+        valid_clear_fraction: cleared as f64 / lost.len() as f64,
+        flag_delay_s,
+    })
+}

@@ -1,0 +1,66 @@
+//! The time series of one run at its reference frames ([`Trace`]), and the estimators'
+//! columns in it ([`ESTIMATORS`], in table order).
+
+use serde::Serialize;
+
+use crate::estimator::Estimate;
+
+/// Seconds at the start of a run that are not scored.
+pub const WARM_UP_S: f64 = 0.5;
+
+/// Estimators in table order: the published (fused) estimate, the network alone, the
+/// three baselines.
+pub const ESTIMATORS: [&str; 5] = ["fused", "NNLI", "integrator", "linear KF", "two-track EKF"];
+/// Index of the fused estimate and of the network alone in [`ESTIMATORS`].
+pub const FUSED: usize = 0;
+/// See [`FUSED`].
+pub const NNLI: usize = 1;
+/// Index of the first baseline.
+pub const BASELINES: usize = 2;
+
+/// Time series of one run, at the reference frames.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Trace {
+    /// What the truth is, for the plot's legend.
+    pub reference_label: String,
+    /// Scored instants (after the warm-up; for recorded drives also: reference fresh,
+    /// above the minimum speed).
+    pub scored: Vec<bool>,
+    /// Time since the first frame, s.
+    pub t: Vec<f64>,
+    /// True β, deg.
+    pub truth: Vec<f64>,
+    /// Estimates, deg, in [`ESTIMATORS`] order.
+    pub estimates: [Vec<f64>; 5],
+    /// The fused estimate's σ, deg.
+    pub sigma: Vec<f64>,
+    /// The ensemble's spread, deg.
+    pub nnli_sigma: Vec<f64>,
+    /// VALID bit.
+    pub valid: Vec<bool>,
+    /// Steering-wheel angle (truth), deg.
+    pub steering_wheel_deg: Vec<f64>,
+}
+
+impl Trace {
+    pub(super) fn push(
+        &mut self,
+        scored: bool,
+        t: f64,
+        truth: f64,
+        est: [f64; 5],
+        e: &Estimate,
+        sw_deg: f64,
+    ) {
+        self.scored.push(scored);
+        self.t.push(t);
+        self.truth.push(truth);
+        for (v, x) in self.estimates.iter_mut().zip(est) {
+            v.push(x);
+        }
+        self.sigma.push(e.fused_sigma_deg);
+        self.nnli_sigma.push(e.nnli_sigma_deg);
+        self.valid.push(e.valid);
+        self.steering_wheel_deg.push(sw_deg);
+    }
+}

@@ -10,6 +10,7 @@
 //! needs an instant to be for, and a consumer detects the silence by its own timeout
 //! as it does for any CAN signal.
 
+use std::ops::ControlFlow;
 use std::time::Duration;
 
 use sd_notify::NotifyState;
@@ -19,8 +20,8 @@ use super::config::Loaded;
 use super::control::Control;
 use super::metrics::Metrics;
 use super::stats::{FaultEpisode, Latency, RunStats};
-use crate::bus::{Bus, BusEvent, Connect, OpenError, SendError};
-use crate::can::CanId;
+use crate::bus::{Bus, BusEvent, BusFault, Connect, OpenError, SendError};
+use crate::can::{CanId, Frame, Timestamp};
 use crate::estimator::frame_step::FrameStep;
 
 /// How often a missing interface is looked for at start.
@@ -55,8 +56,46 @@ pub async fn serve<C: Connect>(
     Ok(run(loaded, bus, connect, control).await)
 }
 
-/// What the loop keeps across reloads.
-struct State<C: Connect> {
+/// A reload being loaded off the loop: the new config, or its problems.
+type PendingLoad = tokio::task::JoinHandle<Result<Loaded, Vec<String>>>;
+
+/// The loop's timers: the stats lines, the systemd watchdog and the metrics.
+struct Ticks {
+    /// Between stats lines (zero: none).
+    stats_every: Duration,
+    stats: tokio::time::Interval,
+    /// The watchdog's interval if systemd asks for one.
+    watchdog: Option<Duration>,
+    watchdog_tick: tokio::time::Interval,
+    metrics: tokio::time::Interval,
+}
+
+impl Ticks {
+    /// The timers of `loaded`'s config; the first stats tick (at once) already taken.
+    async fn start(loaded: &Loaded) -> Ticks {
+        let stats_every = Duration::from_secs_f64(loaded.config.stats_interval_s.max(0.0));
+        let mut stats = tokio::time::interval(if stats_every.is_zero() {
+            Duration::from_secs(3600 * 24)
+        } else {
+            stats_every
+        });
+        stats.tick().await;
+        let watchdog = sd_notify::watchdog_enabled();
+        let watchdog_tick =
+            tokio::time::interval(watchdog.map_or(Duration::from_secs(3600), |d| d / 2));
+        let metrics = tokio::time::interval(Duration::from_secs(1));
+        Ticks {
+            stats_every,
+            stats,
+            watchdog,
+            watchdog_tick,
+            metrics,
+        }
+    }
+}
+
+/// What the loop keeps, across reloads too; one handler per event.
+struct Daemon<C: Connect> {
     loaded: Loaded,
     ids: Vec<CanId>,
     bus: C::Bus,
@@ -64,6 +103,10 @@ struct State<C: Connect> {
     step: FrameStep,
     metrics: Option<Metrics>,
     stats: RunStats,
+    /// Frame-in to frame-out latencies since the last stats line, µs.
+    latency: Latency,
+    /// The bus fault episode going on, if any.
+    episode: Option<FaultEpisode>,
 }
 
 /// Runs on `bus` (opened by `connect` for `loaded`'s interface and filter IDs) until
@@ -75,160 +118,219 @@ pub async fn run<C: Connect>(
     mut control: Control,
 ) -> RunStats {
     let (pipeline, encoder) = loaded.pipeline();
-    let mut latency = Latency::default();
-    let mut episode: Option<FaultEpisode> = None;
-    let stats_every = Duration::from_secs_f64(loaded.config.stats_interval_s.max(0.0));
-    let mut stats_tick = tokio::time::interval(if stats_every.is_zero() {
-        Duration::from_secs(3600 * 24)
-    } else {
-        stats_every
-    });
-    stats_tick.tick().await;
-    let watchdog = sd_notify::watchdog_enabled();
-    let mut watchdog_tick =
-        tokio::time::interval(watchdog.map_or(Duration::from_secs(3600), |d| d / 2));
-    let mut metrics_tick = tokio::time::interval(Duration::from_secs(1));
-    let mut s = State {
-        ids: loaded.filter_ids(),
-        metrics: start_metrics(&loaded),
-        loaded,
-        bus,
-        connect,
-        step: FrameStep::new(pipeline, encoder),
-        stats: RunStats::default(),
-    };
-    let mut pending: Option<tokio::task::JoinHandle<Result<Loaded, Vec<String>>>> = None;
-    let _ = sd_notify::notify(&[NotifyState::Ready]);
-    tracing::info!(interface = %s.loaded.config.interface, model = %s.loaded.config.model.display(), inputs = ?s.loaded.model.input_names(), "running");
+    let mut ticks = Ticks::start(&loaded).await;
+    let mut d = Daemon::new(loaded, bus, connect, FrameStep::new(pipeline, encoder));
+    let mut pending: Option<PendingLoad> = None;
+    d.on_start();
     loop {
         tokio::select! {
             _ = control.shutdown.cancelled() => break,
             Some(()) = control.reload.recv(), if pending.is_none() => {
-                let _ = sd_notify::notify(&[NotifyState::Reloading]);
-                // File reads, SHA-256 and the DBC parse take milliseconds: off the loop,
-                // so frames keep flowing meanwhile.
-                let path = s.loaded.path.clone();
-                pending = Some(tokio::task::spawn_blocking(move || Loaded::load(&path)));
+                pending = Some(d.on_reload());
             }
             done = async { pending.as_mut().expect("guarded").await }, if pending.is_some() => {
                 pending = None;
-                match done {
-                    Ok(Ok(new)) => s.apply(new),
-                    Ok(Err(problems)) => {
-                        s.stats.reloads.rejected += 1;
-                        for p in &problems {
-                            tracing::error!(problem = %p, "reload rejected; keeping the running config");
-                        }
-                    }
-                    Err(e) => {
-                        s.stats.reloads.rejected += 1;
-                        tracing::error!(error = %e, "reload rejected: loading failed; keeping the running config");
-                    }
-                }
-                control.reloads.send_replace(s.stats.reloads);
-                let _ = sd_notify::notify(&[NotifyState::Ready]);
+                d.on_reloaded(done, &control);
             }
-            _ = watchdog_tick.tick(), if watchdog.is_some() => {
-                let _ = sd_notify::notify(&[NotifyState::Watchdog]);
-            }
-            _ = metrics_tick.tick(), if s.metrics.is_some() => {
-                if let Some(m) = &s.metrics {
-                    m.publish(&s.stats, &s.step.pipeline().stage().assembler().counts());
-                }
-            }
-            _ = stats_tick.tick(), if !stats_every.is_zero() => {
-                let l = latency.take();
-                let c = s.step.pipeline().stage().assembler().counts();
-                let st = &s.stats;
-                tracing::info!(
-                    frames = %per_id(st), estimates = st.estimates, valid = st.valid,
-                    sent = st.sent, unsent = st.unsent, ignored = c.ignored, wrong_length = c.wrong_length,
-                    crc_errors = c.crc_errors, counter_errors = c.counter_errors, not_finite = c.not_finite,
-                    source_invalid = c.source_invalid, not_available = c.not_available,
-                    latency_p50_us = l.p50, latency_p99_us = l.p99, clock_steps = st.clock_steps, "stats"
-                );
-            }
-            event = s.bus.recv() => match event {
-                BusEvent::Frame(ts, frame) => {
-                    let received = Instant::now();
-                    *s.stats.frames.entry(frame.id()).or_default() += 1;
-                    if let Some(ep) = episode.take() {
-                        tracing::info!(interface = %s.loaded.config.interface, error_frames = ep.frames, faults = ?ep.faults, "bus fault episode over: frames flow again");
-                    }
-                    let stamps = s.bus.stamps();
-                    let out = s.step.step(stamps, ts, received.into_std(), &frame);
-                    s.stats.clock_steps = s.step.clock_steps();
-                    if let Some(out) = out {
-                        s.stats.estimates += 1;
-                        s.stats.valid += u64::from(out.estimate.valid);
-                        match s.bus.try_send(&out.frame) {
-                            Ok(()) => {
-                                s.stats.sent += 1;
-                                let us = received.elapsed().as_secs_f64() * 1e6;
-                                latency.record(us);
-                                if let Some(m) = &s.metrics {
-                                    m.latency(us);
-                                }
-                            }
-                            Err(SendError::Unavailable { source, .. }) => {
-                                s.stats.unsent += 1;
-                                tracing::debug!(error = %source, "output frame not sent");
-                            }
-                            Err(e) => tracing::error!(error = %e, "output frame not encodable"),
-                        }
-                    }
-                }
-                BusEvent::Fault(_, faults) => match &mut episode {
-                    Some(ep) => ep.add(faults),
-                    None => {
-                        s.stats.faults += 1;
-                        tracing::warn!(interface = %s.loaded.config.interface, faults = ?faults, "bus fault");
-                        let mut ep = FaultEpisode::default();
-                        ep.add(faults);
-                        episode = Some(ep);
-                    }
-                },
-                BusEvent::Lost(why) => {
-                    s.stats.outages += 1;
-                    tracing::warn!(interface = %s.loaded.config.interface, reason = %why, "interface lost; waiting for it to come back");
-                }
-                BusEvent::Restored => {
-                    tracing::info!(interface = %s.loaded.config.interface, "interface back");
-                }
-                BusEvent::End => {
-                    tracing::info!(interface = %s.loaded.config.interface, "end of input");
+            _ = ticks.watchdog_tick.tick(), if ticks.watchdog.is_some() => on_watchdog(),
+            _ = ticks.metrics.tick(), if d.metrics.is_some() => d.on_metrics(),
+            _ = ticks.stats.tick(), if !ticks.stats_every.is_zero() => d.on_stats(),
+            event = d.bus.recv() => {
+                if d.on_bus(event).is_break() {
                     break;
                 }
             }
         }
     }
-    let _ = sd_notify::notify(&[NotifyState::Stopping]);
-    let c = s.step.pipeline().stage().assembler().counts();
-    let st = &s.stats;
-    tracing::info!(
-        frames = %per_id(st),
-        estimates = st.estimates,
-        valid = st.valid,
-        sent = st.sent,
-        unsent = st.unsent,
-        accepted = c.accepted,
-        ignored = c.ignored,
-        wrong_length = c.wrong_length,
-        crc_errors = c.crc_errors,
-        counter_errors = c.counter_errors,
-        not_finite = c.not_finite,
-        source_invalid = c.source_invalid,
-        not_available = c.not_available,
-        outages = st.outages,
-        faults = st.faults,
-        clock_steps = st.clock_steps,
-        reloads = st.reloads.applied,
-        "stopped"
-    );
-    s.stats
+    d.stop()
 }
 
-impl<C: Connect> State<C> {
+/// Tells systemd's watchdog the loop is alive.
+fn on_watchdog() {
+    let _ = sd_notify::notify(&[NotifyState::Watchdog]);
+}
+
+impl<C: Connect> Daemon<C> {
+    fn new(loaded: Loaded, bus: C::Bus, connect: C, step: FrameStep) -> Daemon<C> {
+        Daemon {
+            ids: loaded.filter_ids(),
+            metrics: start_metrics(&loaded),
+            loaded,
+            bus,
+            connect,
+            step,
+            stats: RunStats::default(),
+            latency: Latency::default(),
+            episode: None,
+        }
+    }
+
+    /// Ready: tells systemd and logs what runs.
+    fn on_start(&self) {
+        let _ = sd_notify::notify(&[NotifyState::Ready]);
+        tracing::info!(interface = %self.loaded.config.interface, model = %self.loaded.config.model.display(), inputs = ?self.loaded.model.input_names(), "running");
+    }
+
+    /// A reload request: the config is loaded off the loop (file reads, SHA-256 and the
+    /// DBC parse take milliseconds), so frames keep flowing meanwhile.
+    fn on_reload(&self) -> PendingLoad {
+        let _ = sd_notify::notify(&[NotifyState::Reloading]);
+        let path = self.loaded.path.clone();
+        tokio::task::spawn_blocking(move || Loaded::load(&path))
+    }
+
+    /// The reload's load is done: applied, or rejected keeping the running config.
+    fn on_reloaded(
+        &mut self,
+        done: Result<Result<Loaded, Vec<String>>, tokio::task::JoinError>,
+        control: &Control,
+    ) {
+        match done {
+            Ok(Ok(new)) => self.apply(new),
+            Ok(Err(problems)) => {
+                self.stats.reloads.rejected += 1;
+                for p in &problems {
+                    tracing::error!(problem = %p, "reload rejected; keeping the running config");
+                }
+            }
+            Err(e) => {
+                self.stats.reloads.rejected += 1;
+                tracing::error!(error = %e, "reload rejected: loading failed; keeping the running config");
+            }
+        }
+        control.reloads.send_replace(self.stats.reloads);
+        let _ = sd_notify::notify(&[NotifyState::Ready]);
+    }
+
+    /// Publishes the counts to the metrics endpoint.
+    fn on_metrics(&self) {
+        if let Some(m) = &self.metrics {
+            m.publish(
+                &self.stats,
+                &self.step.pipeline().stage().assembler().counts(),
+            );
+        }
+    }
+
+    /// The stats line (the latency percentiles are since the last one).
+    fn on_stats(&mut self) {
+        let l = self.latency.take();
+        let c = self.step.pipeline().stage().assembler().counts();
+        let st = &self.stats;
+        tracing::info!(
+            frames = %per_id(st), estimates = st.estimates, valid = st.valid,
+            sent = st.sent, unsent = st.unsent, ignored = c.ignored, wrong_length = c.wrong_length,
+            crc_errors = c.crc_errors, counter_errors = c.counter_errors, not_finite = c.not_finite,
+            source_invalid = c.source_invalid, not_available = c.not_available,
+            latency_p50_us = l.p50, latency_p99_us = l.p99, clock_steps = st.clock_steps, "stats"
+        );
+    }
+
+    /// One event of the bus; `Break` at the end of a finite bus.
+    fn on_bus(&mut self, event: BusEvent) -> ControlFlow<()> {
+        match event {
+            BusEvent::Frame(ts, frame) => self.on_frame(ts, &frame),
+            BusEvent::Fault(_, faults) => self.on_fault(faults),
+            BusEvent::Lost(why) => self.on_lost(&why),
+            BusEvent::Restored => self.on_restored(),
+            BusEvent::End => {
+                tracing::info!(interface = %self.loaded.config.interface, "end of input");
+                return ControlFlow::Break(());
+            }
+        }
+        ControlFlow::Continue(())
+    }
+
+    /// A frame: counted, through the frame step, and its estimate's frame sent at once.
+    /// The first frame after bus faults ends their episode.
+    fn on_frame(&mut self, ts: Timestamp, frame: &Frame) {
+        let received = Instant::now();
+        *self.stats.frames.entry(frame.id()).or_default() += 1;
+        if let Some(ep) = self.episode.take() {
+            tracing::info!(interface = %self.loaded.config.interface, error_frames = ep.frames, faults = ?ep.faults, "bus fault episode over: frames flow again");
+        }
+        let stamps = self.bus.stamps();
+        let out = self.step.step(stamps, ts, received.into_std(), frame);
+        self.stats.clock_steps = self.step.clock_steps();
+        if let Some(out) = out {
+            self.stats.estimates += 1;
+            self.stats.valid += u64::from(out.estimate.valid);
+            self.send(&out.frame, received);
+        }
+    }
+
+    /// Writes an output frame; the latency from `received` is recorded when it went.
+    fn send(&mut self, frame: &Frame, received: Instant) {
+        match self.bus.try_send(frame) {
+            Ok(()) => {
+                self.stats.sent += 1;
+                let us = received.elapsed().as_secs_f64() * 1e6;
+                self.latency.record(us);
+                if let Some(m) = &self.metrics {
+                    m.latency(us);
+                }
+            }
+            Err(SendError::Unavailable { source, .. }) => {
+                self.stats.unsent += 1;
+                tracing::debug!(error = %source, "output frame not sent");
+            }
+            Err(e) => tracing::error!(error = %e, "output frame not encodable"),
+        }
+    }
+
+    /// Bus faults: the first of an episode is counted and logged, the rest collected.
+    fn on_fault(&mut self, faults: Vec<BusFault>) {
+        match &mut self.episode {
+            Some(ep) => ep.add(faults),
+            None => {
+                self.stats.faults += 1;
+                tracing::warn!(interface = %self.loaded.config.interface, faults = ?faults, "bus fault");
+                let mut ep = FaultEpisode::default();
+                ep.add(faults);
+                self.episode = Some(ep);
+            }
+        }
+    }
+
+    /// The interface went away (the bus reopens it by itself).
+    fn on_lost(&mut self, why: &str) {
+        self.stats.outages += 1;
+        tracing::warn!(interface = %self.loaded.config.interface, reason = %why, "interface lost; waiting for it to come back");
+    }
+
+    /// The interface is back.
+    fn on_restored(&self) {
+        tracing::info!(interface = %self.loaded.config.interface, "interface back");
+    }
+
+    /// Stopping: tells systemd, logs the totals and returns the counts.
+    fn stop(self) -> RunStats {
+        let _ = sd_notify::notify(&[NotifyState::Stopping]);
+        let c = self.step.pipeline().stage().assembler().counts();
+        let st = &self.stats;
+        tracing::info!(
+            frames = %per_id(st),
+            estimates = st.estimates,
+            valid = st.valid,
+            sent = st.sent,
+            unsent = st.unsent,
+            accepted = c.accepted,
+            ignored = c.ignored,
+            wrong_length = c.wrong_length,
+            crc_errors = c.crc_errors,
+            counter_errors = c.counter_errors,
+            not_finite = c.not_finite,
+            source_invalid = c.source_invalid,
+            not_available = c.not_available,
+            outages = st.outages,
+            faults = st.faults,
+            clock_steps = st.clock_steps,
+            reloads = st.reloads.applied,
+            "stopped"
+        );
+        self.stats
+    }
+
     /// Applies a loaded new config: a new bus when the interface or the filter IDs
     /// changed (else a reference frame with a new ID would never pass the old filters),
     /// a fresh pipeline only when the model, the DBC or the signal map changed (else

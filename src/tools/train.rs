@@ -234,7 +234,7 @@ pub fn train(
     if let Some(s) = overrides.seed {
         cfg.seed = s;
     }
-    crate::train::lm::set_threads(overrides.threads.unwrap_or(0));
+    cfg.lm.threads = overrides.threads.unwrap_or(0);
     let t = Instant::now();
     let (d, what) = match data {
         Some(p) => (Dataset::read_csv(p)?, format!("CSV {}", p.display())),

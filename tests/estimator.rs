@@ -44,13 +44,12 @@ fn a_short_training_run_is_bit_identical_on_any_number_of_threads() {
     let cfg = small_config();
     let d = simulate_dataset(&cfg, &map(), &db()).unwrap();
     let run = |threads: usize| {
-        sideslip::train::lm::set_threads(threads);
-        let m = ensemble::train(&cfg, &d, "test", |_, _, _, _| {})
+        let mut cfg = cfg.clone();
+        cfg.lm.threads = threads;
+        ensemble::train(&cfg, &d, "test", |_, _, _, _| {})
             .unwrap()
             .model
-            .to_json();
-        sideslip::train::lm::set_threads(0);
-        m
+            .to_json()
     };
     let one = run(1);
     assert!(one.len() > 1000);

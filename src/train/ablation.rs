@@ -3,8 +3,9 @@
 //! a car without motor torques), each round trains one member per candidate set (same data,
 //! seed and fold) and keeps the derivative that lowers the validation RMSE most.
 
+use super::config::TrainConfig;
 use super::dataset::Dataset;
-use super::ensemble::{self, TrainConfig};
+use super::ensemble;
 use crate::estimator::features::InputName;
 
 /// One trained candidate.

@@ -7,6 +7,7 @@ use std::path::Path;
 
 use anyhow::{Context, bail};
 
+use super::config::TrainConfig;
 use crate::can::{Database, Frame, Timestamp};
 use crate::estimator::FeatureStage;
 use crate::estimator::features::{InputName, InputSpec};
@@ -228,4 +229,35 @@ pub fn from_scenario(
     };
     sim.run(&mut sink)?;
     Ok(out)
+}
+
+/// Simulates the configured training drives on the bus of the config's car profile
+/// (their frames read with `map` on `db`) and collects the dataset.
+pub fn simulate_dataset(
+    cfg: &TrainConfig,
+    map: &SignalMap,
+    db: &Database,
+) -> anyhow::Result<Dataset> {
+    let specs = cfg.specs();
+    let mut all = Dataset::new(cfg.inputs.clone());
+    for k in 0..cfg.data.drives {
+        let mut sc = Scenario::named("training");
+        sc.seed = cfg.data.first_seed + k as u64;
+        sc.duration_s = Some(cfg.data.drive_duration_s);
+        sc.tire = cfg.data.tires[k % cfg.data.tires.len()];
+        sc.vehicle = cfg.vehicle.clone();
+        // The drives speak the car profile's bus (sideslip-sim --config), so a car's
+        // model trains on its own DBC's quantisation.
+        sc.car = cfg.car.clone();
+        let d = from_scenario(&sc, &specs, map, db, cfg.data.every)
+            .with_context(|| format!("training drive {k} (seed {})", sc.seed))?;
+        if d.is_empty() {
+            anyhow::bail!(
+                "training drive {k} (seed {}) gave no rows: the car profile's signal map reads none of the simulated frames; set data.drives = 0 for a car known only from recorded drives",
+                sc.seed
+            );
+        }
+        all.extend(&d);
+    }
+    Ok(all)
 }

@@ -44,6 +44,7 @@ const COLORS: [RGBColor; 5] = [
     RGBColor(255, 127, 14),
 ];
 
+/// One plot of `tr` on `root`: β above, the steering-wheel angle below.
 fn draw<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     tr: &Trace,
@@ -52,22 +53,57 @@ fn draw<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
-    root.fill(&WHITE).map_err(e)?;
+    root.fill(&WHITE).map_err(err::<DB>)?;
     let (top, bottom) = root.split_vertically((root.dim_in_pixel().1 as f64 * 0.65) as u32);
     let t_start = tr.t.first().copied().unwrap_or(0.0);
     let t_end = tr.t.last().copied().unwrap_or(1.0).max(t_start + 1e-3);
-    let range = |vs: &[&[f64]]| {
-        let (lo, hi) = vs
-            .iter()
-            .flat_map(|v| v.iter())
-            .filter(|x| x.is_finite())
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
-                (a.min(x), b.max(x))
-            });
-        let pad = ((hi - lo) * 0.1).max(0.1);
-        (lo - pad)..(hi + pad)
-    };
+    draw_beta(&top, tr, title, t_start..t_end)?;
+    draw_steering(&bottom, tr, t_start..t_end)?;
+    root.present().map_err(err::<DB>)?;
+    Ok(())
+}
+
+/// A drawing error as text.
+fn err<DB: DrawingBackend>(x: DrawingAreaErrorKind<DB::ErrorType>) -> String
+where
+    DB::ErrorType: 'static,
+{
+    x.to_string()
+}
+
+/// The finite values' range, padded by 10 % (at least 0.1) on each side.
+fn padded_range(vs: &[&[f64]]) -> std::ops::Range<f64> {
+    let (lo, hi) = vs
+        .iter()
+        .flat_map(|v| v.iter())
+        .filter(|x| x.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+            (a.min(x), b.max(x))
+        });
+    let pad = ((hi - lo) * 0.1).max(0.1);
+    (lo - pad)..(hi + pad)
+}
+
+/// (t, v) points of a series of `tr`.
+fn points(tr: &Trace, v: &[f64]) -> Vec<(f64, f64)> {
+    tr.t.iter()
+        .copied()
+        .zip(v.iter().copied())
+        .collect::<Vec<_>>()
+}
+
+/// The upper chart: the truth, the estimates and the fused estimate's ±2σ band, with
+/// the legend.
+fn draw_beta<DB: DrawingBackend>(
+    top: &DrawingArea<DB, Shift>,
+    tr: &Trace,
+    title: &str,
+    t: std::ops::Range<f64>,
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let e = err::<DB>;
     let upper: Vec<f64> = tr.estimates[0]
         .iter()
         .zip(&tr.sigma)
@@ -81,24 +117,19 @@ where
     // The y range follows the truth and the fused estimate's band: a baseline that drifts away is
     // cut at the edge rather than flattening everything else.
     let series: Vec<&[f64]> = vec![&tr.truth, &upper, &lower];
-    let yr = range(&series);
-    let mut c = ChartBuilder::on(&top)
+    let yr = padded_range(&series);
+    let mut c = ChartBuilder::on(top)
         .caption(title, ("sans-serif", 20))
         .margin(10)
         .x_label_area_size(30)
         .y_label_area_size(50)
-        .build_cartesian_2d(t_start..t_end, yr.clone())
+        .build_cartesian_2d(t, yr.clone())
         .map_err(e)?;
     c.configure_mesh()
         .y_desc("sideslip angle beta (deg)")
         .draw()
         .map_err(e)?;
-    let pts = |v: &[f64]| {
-        tr.t.iter()
-            .copied()
-            .zip(v.iter().copied())
-            .collect::<Vec<_>>()
-    };
+    let pts = |v: &[f64]| points(tr, v);
     let band: Vec<(f64, f64)> = pts(&upper)
         .into_iter()
         .chain(pts(&lower).into_iter().rev())
@@ -135,11 +166,24 @@ where
         .border_style(BLACK)
         .draw()
         .map_err(e)?;
-    let mut s = ChartBuilder::on(&bottom)
+    Ok(())
+}
+
+/// The lower chart: the steering-wheel angle.
+fn draw_steering<DB: DrawingBackend>(
+    bottom: &DrawingArea<DB, Shift>,
+    tr: &Trace,
+    t: std::ops::Range<f64>,
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let e = err::<DB>;
+    let mut s = ChartBuilder::on(bottom)
         .margin(10)
         .x_label_area_size(30)
         .y_label_area_size(50)
-        .build_cartesian_2d(t_start..t_end, range(&[&tr.steering_wheel_deg]))
+        .build_cartesian_2d(t, padded_range(&[&tr.steering_wheel_deg]))
         .map_err(e)?;
     s.configure_mesh()
         .x_desc("time (s)")
@@ -147,11 +191,10 @@ where
         .draw()
         .map_err(e)?;
     s.draw_series(LineSeries::new(
-        pts(&tr.steering_wheel_deg),
+        points(tr, &tr.steering_wheel_deg),
         BLUE.stroke_width(2),
     ))
     .map_err(e)?;
-    root.present().map_err(e)?;
     Ok(())
 }
 

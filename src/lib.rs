@@ -11,6 +11,7 @@ pub mod assets;
 pub mod bus;
 pub mod can;
 pub mod car;
+pub mod cli;
 pub mod config_file;
 pub mod daemon;
 pub mod estimator;

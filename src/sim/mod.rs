@@ -7,6 +7,7 @@
 
 pub mod bus_encoder;
 pub mod car_frames;
+pub mod command;
 pub mod encode_error;
 pub mod files;
 pub mod frames;

@@ -2,10 +2,15 @@
 //! same bus type the daemon uses (kernel receive timestamps, kernel-side ID filters,
 //! error frames reported, and the interface survived going down or being re-created).
 
-use std::io::{Seek, Write};
+use std::io::{BufWriter, Seek, Write};
 use std::time::Duration;
 
-use crate::bus::{Bus, BusEvent};
+use anyhow::Context;
+
+use crate::bus::{Bus, BusEvent, SocketCanBus};
+use crate::cli::Summary;
+use crate::cli::sideslip::CaptureArgs;
+use crate::logs::Stream;
 use crate::logs::any::{LogFileWriter, LogFormat};
 
 /// What a capture saw.
@@ -92,4 +97,34 @@ impl std::fmt::Display for CaptureStats {
             self.frames, self.interface, self.faults, self.restored
         )
     }
+}
+
+/// `sideslip capture`: the interface `args` name (with its kernel-side filters), for
+/// their duration or frame count, to the file `out` or standard output in their format
+/// (default: from `out`'s extension, else candump).
+pub fn run(args: &CaptureArgs) -> anyhow::Result<Summary> {
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    let format = args.format.unwrap_or_else(|| {
+        args.out
+            .as_deref()
+            .map_or(LogFormat::Candump, LogFormat::for_output)
+    });
+    let (d, count) = (args.duration.map(Duration::from_secs_f64), args.count);
+    // The socket registers with the runtime's reactor, so it is opened inside it.
+    let bus = || SocketCanBus::open_filtered(&args.interface, &args.ids);
+    let stats = match args.out.as_deref() {
+        Some(p) => {
+            let f = std::fs::File::create(p)
+                .with_context(|| format!("{}: cannot create", p.display()))?;
+            let w = BufWriter::with_capacity(1 << 16, f);
+            rt.block_on(async { capture(bus()?, d, count, w, format).await })?
+        }
+        None => {
+            let w = Stream(BufWriter::new(std::io::stdout().lock()));
+            rt.block_on(async { capture(bus()?, d, count, w, format).await })?
+        }
+    };
+    Ok(Summary::Stderr(stats.to_string()))
 }

@@ -6,6 +6,8 @@ use std::path::Path;
 
 use anyhow::Context;
 
+use crate::cli::Summary;
+use crate::cli::sideslip::ConvertArgs;
 use crate::logs::any::{LogFileReader, LogFileWriter, LogFormat};
 use crate::output::{AtomicFile, flush};
 
@@ -40,4 +42,14 @@ pub fn convert(input: &Path, output: &Path) -> anyhow::Result<u64> {
     drop(inner);
     file.commit()?;
     Ok(n)
+}
+
+/// `sideslip convert`: [`convert`] of the two files `args` name.
+pub fn run(args: &ConvertArgs) -> anyhow::Result<Summary> {
+    let n = convert(&args.input, &args.output)?;
+    Ok(Summary::Stderr(format!(
+        "{n} frames from {} to {}",
+        args.input.display(),
+        args.output.display()
+    )))
 }

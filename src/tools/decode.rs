@@ -1,10 +1,16 @@
 //! `sideslip decode`: a bus log (candump, ASC, BLF, MDF 4) decoded with a DBC, one JSON object per frame.
 
-use std::io::Write;
+use std::io::{BufWriter, Write};
+
+use anyhow::Context;
 
 use crate::can::dbc::{Database, Raw};
 use crate::can::frame::{FrameKind, Timestamp};
+use crate::cli::Summary;
+use crate::cli::sideslip::DecodeArgs;
 use crate::logs::FrameSource;
+use crate::logs::any::LogFileReader;
+use crate::logs::candump::LogReader;
 use crate::logs::error::LogError;
 
 /// What a decode run saw.
@@ -137,4 +143,18 @@ impl DecodeStats {
             self.too_short
         )
     }
+}
+
+/// `sideslip decode`: the DBC `args` name, their log (a file, or for `-` or none a
+/// candump log on standard input) decoded to standard output.
+pub fn run(args: &DecodeArgs) -> anyhow::Result<Summary> {
+    let db = Database::load(&args.dbc)?;
+    let stdout = std::io::stdout();
+    let mut out = BufWriter::with_capacity(1 << 16, stdout.lock());
+    let stats = match args.log.as_deref() {
+        Some(p) if p.as_os_str() != "-" => decode_log(&db, LogFileReader::open(p)?, &mut out)?,
+        _ => decode_log(&db, LogReader::new(std::io::stdin().lock(), "-"), &mut out)?,
+    };
+    out.flush().context("cannot write output")?;
+    Ok(Summary::Stderr(stats.summary(&args.dbc)))
 }

@@ -5,6 +5,8 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use crate::car::Car;
+use crate::cli::Summary;
+use crate::cli::sideslip::EvalArgs;
 use crate::estimator::{FusionConfig, Model};
 use crate::eval::report::{self, Target};
 use crate::eval::rows::Row;
@@ -51,6 +53,27 @@ pub struct EvalReport {
     pub plot_files: Vec<PathBuf>,
     #[serde(skip)]
     plots: PathBuf,
+}
+
+/// `sideslip eval`: [`evaluate`] with the options `args` give, the report as a table
+/// or JSON.
+pub fn run(args: &EvalArgs) -> anyhow::Result<Summary> {
+    let report = evaluate(&EvalOptions {
+        model: args.model.clone(),
+        config: args.config.clone(),
+        vehicle: args.vehicle.clone(),
+        window: args.drives.window()?,
+        drives: args.drives.files(),
+        min_speed_mps: args.min_speed,
+        paper: args.paper,
+        plots: args.plots.clone(),
+        seeds: (args.first_seed..args.first_seed.saturating_add(args.seeds)).collect(),
+    })?;
+    if args.json {
+        Summary::json(&report)
+    } else {
+        Ok(Summary::Stdout(report.to_string()))
+    }
 }
 
 /// Runs the evaluation and writes the plots.

@@ -16,6 +16,8 @@ use anyhow::bail;
 use nalgebra::{Matrix3, Vector3};
 
 use crate::car::Car;
+use crate::cli::Summary;
+use crate::cli::sideslip::IdentifyArgs;
 use crate::estimator::FeatureStage;
 use crate::estimator::differentiator::DifferentiatorSpec;
 use crate::estimator::features::{Channel, InputName, InputSpec};
@@ -193,4 +195,30 @@ pub fn write_vehicle(report: &IdentifyReport, base: &Path, out: &Path) -> anyhow
         w.flush()?;
     }
     file.commit()
+}
+
+/// `sideslip identify`: the car profile, base vehicle and drives `args` name, the fit
+/// written as a vehicle file to `out`, reported as text or JSON.
+pub fn run(args: &IdentifyArgs) -> anyhow::Result<Summary> {
+    let car = Car::load(&args.config)?;
+    let base = VehicleParams::load(&args.vehicle)?;
+    let files = args.drives.files();
+    if files.is_empty() {
+        bail!("identify: give at least one --log or --csv drive");
+    }
+    let opts = IdentifyOptions {
+        max_ay_mps2: args.max_ay,
+        min_speed_mps: recorded::MIN_SPEED_MPS,
+        window: args.drives.window()?,
+    };
+    let report = identify(&car, &files, &base, &opts)?;
+    write_vehicle(&report, &args.vehicle, &args.out)?;
+    if args.json {
+        Summary::json(&report)
+    } else {
+        Ok(Summary::Stderr(format!(
+            "{report}\nwrote {}",
+            args.out.display()
+        )))
+    }
 }

@@ -1,5 +1,9 @@
 //! The offline tools behind the `sideslip` binary: each takes its options and returns a
 //! report (printable), so the binary only parses arguments and maps errors.
+//!
+//! [`run`] runs a parsed subcommand ([`crate::cli::sideslip`]): each tool's `run` loads
+//! what its arguments name (car profiles, models, logs), picks the writers, and says
+//! what it did in a [`Summary`].
 
 pub mod capture;
 pub mod convert;
@@ -8,3 +12,21 @@ pub mod eval;
 pub mod identify;
 pub mod replay;
 pub mod train;
+
+use crate::cli::Summary;
+use crate::cli::sideslip::Command;
+
+/// Runs `command`: what it prints when done.
+pub fn run(command: Command) -> anyhow::Result<Summary> {
+    match command {
+        Command::Capture(a) => capture::run(&a),
+        Command::Convert(a) => convert::run(&a),
+        Command::Decode(a) => decode::run(&a),
+        Command::Dataset(a) => train::run_dataset(&a),
+        Command::Train(a) => train::run_train(&a),
+        Command::Eval(a) => eval::run(&a),
+        Command::Replay(a) => replay::run(&a),
+        Command::Identify(a) => identify::run(&a),
+        Command::Ablation(a) => train::run_ablation(&a),
+    }
+}

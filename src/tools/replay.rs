@@ -3,17 +3,23 @@
 //! interface, as a bus log of any format. The same step as the daemon, so the output is what the
 //! daemon publishes for the same input frames, byte for byte.
 
-use std::io::{Seek, Write};
+use std::io::{BufWriter, Seek, Write};
 use std::time::Instant;
+
+use anyhow::Context;
 
 use crate::bus::log::LogBus;
 use crate::bus::{Bus, BusEvent};
 use crate::can::Database;
-use crate::estimator::Pipeline;
+use crate::car::Car;
+use crate::cli::Summary;
+use crate::cli::sideslip::ReplayArgs;
 use crate::estimator::frame_step::FrameStep;
 use crate::estimator::output_frame::OutputEncoder;
-use crate::logs::FrameSource;
-use crate::logs::any::LogFormat;
+use crate::estimator::{Model, Pipeline};
+use crate::logs::any::{LogFileReader, LogFormat};
+use crate::logs::{FrameSource, Stream};
+use crate::output::AtomicFile;
 
 /// What a replay saw.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -81,4 +87,31 @@ impl std::fmt::Display for ReplayStats {
             c.not_available
         )
     }
+}
+
+/// `sideslip replay`: the car profile and model `args` name, the log through them, the
+/// output frames to the file `out` (its format from its extension) or, for `-`, as a
+/// candump log on standard output.
+pub fn run(args: &ReplayArgs) -> anyhow::Result<Summary> {
+    let car = Car::load(&args.config)?;
+    let m = Model::load(args.model.as_deref().unwrap_or(&car.profile.model))?;
+    let (db, output) = (&car.db, &car.profile.output_message);
+    let pipeline = car.profile.pipeline(m, db)?;
+    let reader = LogFileReader::open(&args.log)?;
+    let stats = if args.out.as_os_str() == "-" {
+        let stdout = std::io::stdout();
+        let w = BufWriter::with_capacity(1 << 16, stdout.lock());
+        let (stats, w) = replay(reader, pipeline, db, output, Stream(w), LogFormat::Candump)?;
+        w.into_inner()
+            .flush()
+            .context("cannot write standard output")?;
+        stats
+    } else {
+        let file = AtomicFile::create(&args.out)?;
+        let format = LogFormat::for_output(&args.out);
+        let (stats, _) = replay(reader, pipeline, db, output, file.writer()?, format)?;
+        file.commit()?;
+        stats
+    };
+    Ok(Summary::Stderr(stats.to_string()))
 }

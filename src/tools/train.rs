@@ -9,6 +9,8 @@ use anyhow::Context;
 
 use crate::can::Database;
 use crate::car::Car;
+use crate::cli::Summary;
+use crate::cli::sideslip::{AblationArgs, DatasetArgs, TrainArgs};
 use crate::estimator::Model;
 use crate::estimator::features::InputName;
 use crate::signals::SignalMap;
@@ -299,4 +301,70 @@ pub fn ablation(
     let (all, _) = training_data(&cfg)?;
     ablation::forward_selection(&cfg, &start, &all, rounds, on_round)?;
     Ok(all.len())
+}
+
+/// `sideslip dataset`: [`dataset`] of the files `args` name.
+pub fn run_dataset(args: &DatasetArgs) -> anyhow::Result<Summary> {
+    let report = dataset(&args.config, args.vehicle.as_deref(), &args.out)?;
+    Ok(Summary::Stderr(report.to_string()))
+}
+
+/// `sideslip train`: [`train`] with `args`' overrides and a progress bar of the
+/// members' epochs on standard error, the model written to `out`.
+pub fn run_train(args: &TrainArgs) -> anyhow::Result<Summary> {
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} epochs {msg}",
+        )?
+        .progress_chars("=> "),
+    );
+    let overrides = TrainOverrides {
+        epochs: args.epochs,
+        hidden: args.hidden,
+        nets: args.nets,
+        seed: args.seed,
+        threads: args.threads,
+        vehicle: args.vehicle.clone(),
+    };
+    let report = train(&args.config, args.data.as_deref(), &overrides, |p| {
+        bar.set_length((p.nets * p.max_epochs) as u64);
+        bar.set_position((p.net * p.max_epochs + p.epoch) as u64);
+        bar.set_message(format!(
+            "net {}/{}: epoch {}, mse {:.3e}, mu {:.0e}",
+            p.net + 1,
+            p.nets,
+            p.epoch,
+            p.mse,
+            p.mu
+        ));
+    })?;
+    bar.finish_and_clear();
+    report.model.save(&args.out)?;
+    Ok(Summary::Stderr(format!(
+        "{report}\nwrote {}",
+        args.out.display()
+    )))
+}
+
+/// `sideslip ablation`: [`ablation`] with each round printed on standard output as it
+/// is chosen.
+pub fn run_ablation(args: &AblationArgs) -> anyhow::Result<Summary> {
+    let samples = ablation(
+        &args.config,
+        args.vehicle.as_deref(),
+        args.epochs,
+        args.rounds,
+        |t| {
+            println!(
+                "round {}: val RMSE {:.4} deg with +{}",
+                t.round,
+                t.val_rmse_deg,
+                t.inputs.last().map(String::as_str).unwrap_or("")
+            );
+        },
+    )?;
+    Ok(Summary::Stderr(format!(
+        "{samples} samples; one member per candidate, fold 0 validation"
+    )))
 }

@@ -4,6 +4,7 @@
 use std::process::ExitCode;
 
 use clap::Parser;
+use sideslip::cli::error_text;
 use sideslip::cli::sim::Args;
 use sideslip::sim::command::run;
 
@@ -20,7 +21,7 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Err(e) => {
-            eprintln!("sideslip-sim: error: {e:#}");
+            eprintln!("sideslip-sim: error: {}", error_text(&e));
             ExitCode::FAILURE
         }
     }

@@ -4,8 +4,8 @@
 use std::process::ExitCode;
 
 use clap::Parser;
-use sideslip::cli::is_broken_pipe;
 use sideslip::cli::sideslip::Args;
+use sideslip::cli::{error_text, is_broken_pipe};
 use sideslip::tools::run;
 
 fn main() -> ExitCode {
@@ -17,7 +17,7 @@ fn main() -> ExitCode {
         // A closed pipe (`| head`) is the reader's choice, not an error.
         Err(e) if is_broken_pipe(&e) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("sideslip: error: {e:#}");
+            eprintln!("sideslip: error: {}", error_text(&e));
             ExitCode::FAILURE
         }
     }

@@ -71,13 +71,14 @@ impl fmt::Display for IdentifyReport {
     }
 }
 
-/// Fits the drives `files` of `car` with the mass and geometry of `base`.
-pub fn identify(
+/// The instants of the drives `files` of `car` in the tyres' linear range, each as
+/// [αf, αr, m·ay, γ̇] with the mass and geometry of `base`; an error if too few.
+fn linear_range_rows(
     car: &Car,
     files: &[DriveFile],
     base: &VehicleParams,
     opts: &IdentifyOptions,
-) -> anyhow::Result<IdentifyReport> {
+) -> anyhow::Result<Vec<[f64; 4]>> {
     let (m, lf, lr) = (base.mass_kg, base.lf_m, base.lr_m);
     let specs = [
         InputSpec {
@@ -129,6 +130,18 @@ pub fn identify(
             opts.min_speed_mps
         );
     }
+    Ok(rows)
+}
+
+/// Fits the drives `files` of `car` with the mass and geometry of `base`.
+pub fn identify(
+    car: &Car,
+    files: &[DriveFile],
+    base: &VehicleParams,
+    opts: &IdentifyOptions,
+) -> anyhow::Result<IdentifyReport> {
+    let (m, lf, lr) = (base.mass_kg, base.lf_m, base.lr_m);
+    let rows = linear_range_rows(car, files, base, opts)?;
     // One least-squares problem in (Cf, Cr, Iz) over both equations: the lateral one
     // alone cannot tell Cf from Cr (αf − αr = δ − L·γ/vx stays near zero in steady
     // cornering, so the two columns are nearly collinear); the yaw moment separates

@@ -16,6 +16,8 @@ use anyhow::bail;
 use nalgebra::{Matrix3, Vector3};
 
 use crate::car::Car;
+use crate::cli::Summary;
+use crate::cli::sideslip::IdentifyArgs;
 use crate::estimator::FeatureStage;
 use crate::estimator::differentiator::DifferentiatorSpec;
 use crate::estimator::features::{Channel, InputName, InputSpec};
@@ -69,13 +71,14 @@ impl fmt::Display for IdentifyReport {
     }
 }
 
-/// Fits the drives `files` of `car` with the mass and geometry of `base`.
-pub fn identify(
+/// The instants of the drives `files` of `car` in the tyres' linear range, each as
+/// [αf, αr, m·ay, γ̇] with the mass and geometry of `base`; an error if too few.
+fn linear_range_rows(
     car: &Car,
     files: &[DriveFile],
     base: &VehicleParams,
     opts: &IdentifyOptions,
-) -> anyhow::Result<IdentifyReport> {
+) -> anyhow::Result<Vec<[f64; 4]>> {
     let (m, lf, lr) = (base.mass_kg, base.lf_m, base.lr_m);
     let specs = [
         InputSpec {
@@ -127,6 +130,18 @@ pub fn identify(
             opts.min_speed_mps
         );
     }
+    Ok(rows)
+}
+
+/// Fits the drives `files` of `car` with the mass and geometry of `base`.
+pub fn identify(
+    car: &Car,
+    files: &[DriveFile],
+    base: &VehicleParams,
+    opts: &IdentifyOptions,
+) -> anyhow::Result<IdentifyReport> {
+    let (m, lf, lr) = (base.mass_kg, base.lf_m, base.lr_m);
+    let rows = linear_range_rows(car, files, base, opts)?;
     // One least-squares problem in (Cf, Cr, Iz) over both equations: the lateral one
     // alone cannot tell Cf from Cr (αf − αr = δ − L·γ/vx stays near zero in steady
     // cornering, so the two columns are nearly collinear); the yaw moment separates
@@ -193,4 +208,30 @@ pub fn write_vehicle(report: &IdentifyReport, base: &Path, out: &Path) -> anyhow
         w.flush()?;
     }
     file.commit()
+}
+
+/// `sideslip identify`: the car profile, base vehicle and drives `args` name, the fit
+/// written as a vehicle file to `out`, reported as text or JSON.
+pub fn run(args: &IdentifyArgs) -> anyhow::Result<Summary> {
+    let car = Car::load(&args.config)?;
+    let base = VehicleParams::load(&args.vehicle)?;
+    let files = args.drives.files();
+    if files.is_empty() {
+        bail!("identify: give at least one --log or --csv drive");
+    }
+    let opts = IdentifyOptions {
+        max_ay_mps2: args.max_ay,
+        min_speed_mps: recorded::MIN_SPEED_MPS,
+        window: args.drives.window()?,
+    };
+    let report = identify(&car, &files, &base, &opts)?;
+    write_vehicle(&report, &args.vehicle, &args.out)?;
+    if args.json {
+        Summary::json(&report)
+    } else {
+        Ok(Summary::Stderr(format!(
+            "{report}\nwrote {}",
+            args.out.display()
+        )))
+    }
 }

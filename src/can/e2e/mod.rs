@@ -152,88 +152,85 @@ fn footprint(layout: BitLayout, len: usize) -> Vec<u8> {
     probe
 }
 
-impl Protection {
-    /// The protection a signal map's e2e entry asks for (None for profile `none`).
-    pub fn from_spec(
-        message: &Message,
-        spec: &E2eSpec,
-    ) -> Result<Option<Protection>, ProtectionError> {
-        let problem = |p: String| ProtectionError::Spec {
-            message: message.name.clone(),
+/// Checks one message's e2e entry against its profile; errors name the message.
+struct SpecCheck<'a> {
+    message: &'a Message,
+    /// The profile's name.
+    name: &'static str,
+}
+
+impl SpecCheck<'_> {
+    fn problem(&self, p: String) -> ProtectionError {
+        ProtectionError::Spec {
+            message: self.message.name.clone(),
             problem: p,
-        };
-        let name = spec.profile.name();
-        if spec.data_ids.is_some() && spec.profile != E2eProfile::VwMqbMeb {
-            return Err(problem(format!(
-                "profile \"{name}\" takes no data_ids (only \"vw-mqb-meb\" does)"
-            )));
         }
-        let find = |s: &str| {
-            message
-                .signal_index(s)
-                .ok_or_else(|| ProtectionError::Missing {
-                    message: message.name.clone(),
-                    signal: s.to_owned(),
-                })
-        };
-        let counter = spec.counter.as_deref().map(find).transpose()?;
-        let crc = spec.crc.as_deref().map(find).transpose()?;
-        let needs = |what: &str| problem(format!("profile \"{name}\" needs {what}"));
-        // The checksum field must cover exactly these bits (by byte, over the payload).
-        let at = |ki: usize, expected: &[(usize, u8)], where_: &str| {
-            let got = footprint(message.signals[ki].layout, message.size);
-            let mut want = vec![0u8; got.len()];
-            for &(i, m) in expected {
-                if let Some(b) = want.get_mut(i) {
-                    *b = m;
-                }
+    }
+
+    fn needs(&self, what: &str) -> ProtectionError {
+        self.problem(format!("profile \"{}\" needs {what}", self.name))
+    }
+
+    /// Index of a named signal.
+    fn find(&self, s: &str) -> Result<usize, ProtectionError> {
+        self.message
+            .signal_index(s)
+            .ok_or_else(|| ProtectionError::Missing {
+                message: self.message.name.clone(),
+                signal: s.to_owned(),
+            })
+    }
+
+    /// The checksum field must cover exactly these bits (by byte, over the payload).
+    fn at(&self, ki: usize, expected: &[(usize, u8)], where_: &str) -> Result<(), ProtectionError> {
+        let message = self.message;
+        let got = footprint(message.signals[ki].layout, message.size);
+        let mut want = vec![0u8; got.len()];
+        for &(i, m) in expected {
+            if let Some(b) = want.get_mut(i) {
+                *b = m;
             }
-            if got == want && expected.iter().all(|(i, _)| *i < message.size) {
-                Ok(())
-            } else {
-                Err(problem(format!(
-                    "profile \"{name}\": checksum signal {} must be {where_}",
-                    message.signals[ki].name
-                )))
-            }
-        };
-        let last = message.size.saturating_sub(1);
-        let algorithm = match spec.profile {
-            E2eProfile::None => {
-                if counter.is_some() || crc.is_some() {
-                    return Err(problem(
-                        "profile \"none\" takes no counter or crc (did you mean \"counter\" or a checksum profile?)".into(),
-                    ));
-                }
-                return Ok(None);
-            }
+        }
+        if got == want && expected.iter().all(|(i, _)| *i < message.size) {
+            Ok(())
+        } else {
+            Err(self.problem(format!(
+                "profile \"{}\": checksum signal {} must be {where_}",
+                self.name, message.signals[ki].name
+            )))
+        }
+    }
+
+    /// The checksum signal and algorithm of a profile other than `none` (checked by
+    /// the caller), its signals where the algorithm expects them.
+    fn checksum(
+        &self,
+        spec: &E2eSpec,
+        counter: Option<usize>,
+        crc: Option<usize>,
+    ) -> Result<Option<(usize, Algorithm)>, ProtectionError> {
+        let last = self.message.size.saturating_sub(1);
+        let crc_signal = || crc.ok_or_else(|| self.needs("crc = \"SIGNAL\""));
+        Ok(match spec.profile {
+            E2eProfile::None => None,
             E2eProfile::Counter => {
                 if crc.is_some() {
-                    return Err(problem("profile \"counter\" takes no crc".into()));
+                    return Err(self.problem("profile \"counter\" takes no crc".into()));
                 }
                 if counter.is_none() {
-                    return Err(needs("counter = \"SIGNAL\""));
+                    return Err(self.needs("counter = \"SIGNAL\""));
                 }
                 None
             }
             E2eProfile::Crc8SaeJ1850 => {
                 let (Some(_), Some(ki)) = (counter, crc) else {
-                    return Err(needs("counter = \"SIGNAL\" and crc = \"SIGNAL\""));
+                    return Err(self.needs("counter = \"SIGNAL\" and crc = \"SIGNAL\""));
                 };
-                let probe = footprint(message.signals[ki].layout, message.size);
-                let set: Vec<usize> = (0..probe.len()).filter(|i| probe[*i] != 0).collect();
-                if message.signals[ki].layout.size() != 8 || set.len() != 1 || probe[set[0]] != 0xFF
-                {
-                    return Err(ProtectionError::CrcNotByte {
-                        message: message.name.clone(),
-                        signal: message.signals[ki].name.clone(),
-                    });
-                }
-                Some((ki, Algorithm::Crc8SaeJ1850 { crc_byte: set[0] }))
+                Some((ki, self.crc8_byte(ki)?))
             }
             E2eProfile::HyundaiCanfdCrc16 => {
-                let ki = crc.ok_or_else(|| needs("crc = \"SIGNAL\""))?;
-                at(
+                let ki = crc_signal()?;
+                self.at(
                     ki,
                     &[(0, 0xFF), (1, 0xFF)],
                     "16 bits in bytes 0-1 (0|16@1+)",
@@ -241,43 +238,96 @@ impl Protection {
                 Some((ki, Algorithm::HyundaiCanfdCrc16))
             }
             E2eProfile::VwMqbMeb => {
-                let ki = crc.ok_or_else(|| needs("crc = \"SIGNAL\""))?;
-                at(ki, &[(0, 0xFF)], "byte 0 (0|8@1+)")?;
-                // The data ID follows the low half of byte 1 whether or not a counter
-                // signal is named there (VW's Getriebe_11 keeps a fixed one).
-                if let Some(ci) = counter
-                    && footprint(message.signals[ci].layout, message.size).get(..2)
-                        != Some(&[0, 0x0F][..])
-                {
-                    return Err(problem(format!(
-                        "profile \"vw-mqb-meb\": counter signal {} must be the low 4 bits of byte 1 (8|4@1+)",
-                        message.signals[ci].name
-                    )));
-                }
-                let ids = match spec.data_ids.as_deref() {
-                    Some([one]) => [*one; 16],
-                    Some(ids) if ids.len() == 16 => ids.try_into().expect("16 values"),
-                    Some(ids) => {
-                        return Err(problem(format!(
-                            "data_ids: expected 16 values (one per counter value) or one, got {}",
-                            ids.len()
-                        )));
-                    }
-                    None => return Err(needs("data_ids = [...] (the message's 16 data IDs)")),
-                };
-                Some((ki, Algorithm::VwMqbMeb { data_ids: ids }))
+                let ki = crc_signal()?;
+                self.at(ki, &[(0, 0xFF)], "byte 0 (0|8@1+)")?;
+                Some((ki, self.vw_mqb_meb(spec, counter)?))
             }
             E2eProfile::Toyota => {
-                let ki = crc.ok_or_else(|| needs("crc = \"SIGNAL\""))?;
-                at(ki, &[(last, 0xFF)], "the last byte")?;
+                let ki = crc_signal()?;
+                self.at(ki, &[(last, 0xFF)], "the last byte")?;
                 Some((ki, Algorithm::Toyota))
             }
             E2eProfile::Honda => {
-                let ki = crc.ok_or_else(|| needs("crc = \"SIGNAL\""))?;
-                at(ki, &[(last, 0x0F)], "the low 4 bits of the last byte")?;
+                let ki = crc_signal()?;
+                self.at(ki, &[(last, 0x0F)], "the low 4 bits of the last byte")?;
                 Some((ki, Algorithm::Honda))
             }
+        })
+    }
+
+    /// Our CRC-8: the CRC signal must be one whole byte.
+    fn crc8_byte(&self, ki: usize) -> Result<Algorithm, ProtectionError> {
+        let message = self.message;
+        let probe = footprint(message.signals[ki].layout, message.size);
+        let set: Vec<usize> = (0..probe.len()).filter(|i| probe[*i] != 0).collect();
+        if message.signals[ki].layout.size() != 8 || set.len() != 1 || probe[set[0]] != 0xFF {
+            return Err(ProtectionError::CrcNotByte {
+                message: message.name.clone(),
+                signal: message.signals[ki].name.clone(),
+            });
+        }
+        Ok(Algorithm::Crc8SaeJ1850 { crc_byte: set[0] })
+    }
+
+    /// VW MQB/MEB: the counter's place and the data IDs.
+    fn vw_mqb_meb(
+        &self,
+        spec: &E2eSpec,
+        counter: Option<usize>,
+    ) -> Result<Algorithm, ProtectionError> {
+        let message = self.message;
+        // The data ID follows the low half of byte 1 whether or not a counter
+        // signal is named there (VW's Getriebe_11 keeps a fixed one).
+        if let Some(ci) = counter
+            && footprint(message.signals[ci].layout, message.size).get(..2) != Some(&[0, 0x0F][..])
+        {
+            return Err(self.problem(format!(
+                "profile \"vw-mqb-meb\": counter signal {} must be the low 4 bits of byte 1 (8|4@1+)",
+                message.signals[ci].name
+            )));
+        }
+        let ids = match spec.data_ids.as_deref() {
+            Some([one]) => [*one; 16],
+            Some(ids) if ids.len() == 16 => ids.try_into().expect("16 values"),
+            Some(ids) => {
+                return Err(self.problem(format!(
+                    "data_ids: expected 16 values (one per counter value) or one, got {}",
+                    ids.len()
+                )));
+            }
+            None => return Err(self.needs("data_ids = [...] (the message's 16 data IDs)")),
         };
+        Ok(Algorithm::VwMqbMeb { data_ids: ids })
+    }
+}
+
+impl Protection {
+    /// The protection a signal map's e2e entry asks for (None for profile `none`).
+    pub fn from_spec(
+        message: &Message,
+        spec: &E2eSpec,
+    ) -> Result<Option<Protection>, ProtectionError> {
+        let check = SpecCheck {
+            message,
+            name: spec.profile.name(),
+        };
+        let name = check.name;
+        if spec.data_ids.is_some() && spec.profile != E2eProfile::VwMqbMeb {
+            return Err(check.problem(format!(
+                "profile \"{name}\" takes no data_ids (only \"vw-mqb-meb\" does)"
+            )));
+        }
+        let counter = spec.counter.as_deref().map(|s| check.find(s)).transpose()?;
+        let crc = spec.crc.as_deref().map(|s| check.find(s)).transpose()?;
+        if spec.profile == E2eProfile::None {
+            if counter.is_some() || crc.is_some() {
+                return Err(check.problem(
+                    "profile \"none\" takes no counter or crc (did you mean \"counter\" or a checksum profile?)".into(),
+                ));
+            }
+            return Ok(None);
+        }
+        let algorithm = check.checksum(spec, counter, crc)?;
         Ok(Some(Protection {
             counter,
             checksum: algorithm,

@@ -258,6 +258,37 @@ impl<R: Read> BlfReader<R> {
     /// The next inner object: Some(Some(frame)), Some(None) for an object that is not a
     /// frame, None when the container holds no whole object more.
     fn inner(&mut self) -> Result<Option<Option<TimedFrame>>, LogError> {
+        let Some(head) = self.object_header()? else {
+            return Ok(None);
+        };
+        let obj = &self.data[head.at..head.at + head.size];
+        self.pos = head.at + head.size;
+        let Some((t, body_at)) = self.object_time(&head, obj)? else {
+            return Ok(Some(None));
+        };
+        let body = obj.get(body_at..).unwrap_or(&[]);
+        if head.kind == APP_TEXT {
+            note_channel_name(&mut self.names, body);
+            return Ok(Some(None));
+        }
+        let Some((channel, frame)) = self.object_frame(&head, body)? else {
+            return Ok(Some(None));
+        };
+        let channel = u32::from(channel);
+        Ok(Some(Some(TimedFrame {
+            timestamp: Timestamp(t),
+            interface: self
+                .names
+                .get(&channel)
+                .cloned()
+                .unwrap_or_else(|| channels::default_name(channel)),
+            frame,
+        })))
+    }
+
+    /// The next inner object's header, None when the container holds no whole object
+    /// more (one that continues in the next container is left at `pos`).
+    fn object_header(&mut self) -> Result<Option<ObjectHeader>, LogError> {
         let d = &self.data;
         // Padding: the next object starts within 8 bytes.
         let Some(skip) = (0..8).find(|k| d.get(self.pos + k..self.pos + k + 4) == Some(b"LOBJ"))
@@ -271,10 +302,14 @@ impl<R: Read> BlfReader<R> {
         if at + OBJ_BASE > d.len() {
             return Ok(None);
         }
-        let header_size = usize::from(u16_at(d, at + 4).unwrap_or(0));
-        let version = u16_at(d, at + 6).unwrap_or(0);
-        let size = u32_at(d, at + 8).unwrap_or(0) as usize;
-        let kind = u32_at(d, at + 12).unwrap_or(0);
+        let head = ObjectHeader {
+            at,
+            header_size: usize::from(u16_at(d, at + 4).unwrap_or(0)),
+            version: u16_at(d, at + 6).unwrap_or(0),
+            size: u32_at(d, at + 8).unwrap_or(0) as usize,
+            kind: u32_at(d, at + 12).unwrap_or(0),
+        };
+        let size = head.size;
         if !(OBJ_BASE..=MAX_OBJECT).contains(&size) {
             return Err(
                 self.bad_inner(at + 8, format!("object size {size}: expected 16 to 64 MiB"))
@@ -285,18 +320,26 @@ impl<R: Read> BlfReader<R> {
             self.pos = at;
             return Ok(None);
         }
-        let obj = &d[at..at + size];
-        self.pos = at + size;
-        let (flags, ts, body_at) = match version {
+        Ok(Some(head))
+    }
+
+    /// An object's time (ns since 1970) and where its body starts; None for an object
+    /// header version we do not read.
+    fn object_time(
+        &self,
+        head: &ObjectHeader,
+        obj: &[u8],
+    ) -> Result<Option<(i64, usize)>, LogError> {
+        let (flags, ts, body_at) = match head.version {
             1 => (u32_at(obj, 16), u64_at(obj, 24), 32),
             2 => (u32_at(obj, 16), u64_at(obj, 24), 40),
-            _ => return Ok(Some(None)),
+            _ => return Ok(None),
         };
-        let body_at = body_at.max(header_size);
+        let body_at = body_at.max(head.header_size);
         let (Some(flags), Some(ts)) = (flags, ts) else {
             return Err(self.bad_inner(
-                at,
-                format!("object of {size} bytes is shorter than its header"),
+                head.at,
+                format!("object of {} bytes is shorter than its header", head.size),
             ));
         };
         let unit: i64 = if flags == 1 { 10_000 } else { 1 };
@@ -304,133 +347,171 @@ impl<R: Read> BlfReader<R> {
             .ok()
             .and_then(|ts| ts.checked_mul(unit))
             .and_then(|ns| ns.checked_add(self.start_ns))
-            .ok_or_else(|| self.bad_inner(at + 24, "time beyond year 2262".into()))?;
-        let body = obj.get(body_at..).unwrap_or(&[]);
-        let short = |need: usize| {
-            self.bad_inner(at, format!("object type {kind} of {size} bytes: its frame needs {need} bytes after the header"))
-        };
-        let frame_err = |e: crate::can::frame::FrameError| self.bad_inner(at, e.to_string());
-        let id = |raw: u32| {
-            let ext = raw & CAN_MSG_EXT != 0;
-            let v = raw & 0x1FFF_FFFF;
-            if ext {
-                CanId::extended(v)
+            .ok_or_else(|| self.bad_inner(head.at + 24, "time beyond year 2262".into()))?;
+        Ok(Some((t, body_at)))
+    }
+
+    /// The (channel, frame) of a frame object, None for any other type.
+    fn object_frame(
+        &self,
+        head: &ObjectHeader,
+        body: &[u8],
+    ) -> Result<Option<(u16, Frame)>, LogError> {
+        Ok(Some(match head.kind {
+            CAN_MESSAGE | CAN_MESSAGE2 => self.can_message(head, body)?,
+            CAN_ERROR_EXT => self.can_error(head, body)?,
+            CAN_FD_MESSAGE => self.can_fd_message(head, body)?,
+            CAN_FD_MESSAGE_64 => self.can_fd_message_64(head, body)?,
+            _ => return Ok(None),
+        }))
+    }
+
+    /// Types 1 and 86: a classic CAN message.
+    fn can_message(&self, head: &ObjectHeader, body: &[u8]) -> Result<(u16, Frame), LogError> {
+        if body.len() < 16 {
+            return Err(self.short(head, 16));
+        }
+        let frame_err = |e| self.frame_err(head, e);
+        let channel = u16_at(body, 0).unwrap_or(0);
+        let (fl, dlc) = (body[2], body[3]);
+        let id = self.can_id(head, u32_at(body, 4).unwrap_or(0))?;
+        let frame = if fl & REMOTE_FLAG != 0 {
+            Frame::new_remote(id, dlc.min(8)).map_err(frame_err)?
+        } else {
+            let n = usize::from(dlc.min(8));
+            let f = Frame::new(id, &body[8..8 + n]).map_err(frame_err)?;
+            if dlc > 8 {
+                f.with_raw_dlc(dlc.min(15)).map_err(frame_err)?
             } else {
-                CanId::standard(v)
+                f
             }
-            .ok_or_else(|| self.bad_inner(at, format!("ID {v:X} is not a standard ID")))
         };
-        let (channel, frame) = match kind {
-            CAN_MESSAGE | CAN_MESSAGE2 => {
-                if body.len() < 16 {
-                    return Err(short(16));
-                }
-                let channel = u16_at(body, 0).unwrap_or(0);
-                let (fl, dlc) = (body[2], body[3]);
-                let id = id(u32_at(body, 4).unwrap_or(0))?;
-                let frame = if fl & REMOTE_FLAG != 0 {
-                    Frame::new_remote(id, dlc.min(8)).map_err(frame_err)?
-                } else {
-                    let n = usize::from(dlc.min(8));
-                    let f = Frame::new(id, &body[8..8 + n]).map_err(frame_err)?;
-                    if dlc > 8 {
-                        f.with_raw_dlc(dlc.min(15)).map_err(frame_err)?
-                    } else {
-                        f
-                    }
-                };
-                (channel, frame)
+        Ok((channel, frame))
+    }
+
+    /// Type 73: a CAN error frame.
+    fn can_error(&self, head: &ObjectHeader, body: &[u8]) -> Result<(u16, Frame), LogError> {
+        if body.len() < 32 {
+            return Err(self.short(head, 32));
+        }
+        let channel = u16_at(body, 0).unwrap_or(0);
+        let dlc = usize::from(body[10].min(8));
+        Ok((
+            channel,
+            Frame::new_error(0, &body[24..24 + dlc]).map_err(|e| self.frame_err(head, e))?,
+        ))
+    }
+
+    /// Type 100: a CAN FD message (or a classic one logged as FD).
+    fn can_fd_message(&self, head: &ObjectHeader, body: &[u8]) -> Result<(u16, Frame), LogError> {
+        if body.len() < 84 {
+            return Err(self.short(head, 84));
+        }
+        let frame_err = |e| self.frame_err(head, e);
+        let channel = u16_at(body, 0).unwrap_or(0);
+        let (fl, dlc) = (body[2], body[3]);
+        let id = self.can_id(head, u32_at(body, 4).unwrap_or(0))?;
+        let fd = body[13];
+        let n = usize::from(body[14]).min(64);
+        let frame = if fd & 1 == 0 {
+            // A classic frame logged as an FD object.
+            if fl & REMOTE_FLAG != 0 {
+                Frame::new_remote(id, dlc.min(8)).map_err(frame_err)?
+            } else {
+                Frame::new(id, &body[20..20 + n.min(8)]).map_err(frame_err)?
             }
-            CAN_ERROR_EXT => {
-                if body.len() < 32 {
-                    return Err(short(32));
-                }
-                let channel = u16_at(body, 0).unwrap_or(0);
-                let dlc = usize::from(body[10].min(8));
-                (
-                    channel,
-                    Frame::new_error(0, &body[24..24 + dlc]).map_err(frame_err)?,
-                )
-            }
-            CAN_FD_MESSAGE => {
-                if body.len() < 84 {
-                    return Err(short(84));
-                }
-                let channel = u16_at(body, 0).unwrap_or(0);
-                let (fl, dlc) = (body[2], body[3]);
-                let id = id(u32_at(body, 4).unwrap_or(0))?;
-                let fd = body[13];
-                let n = usize::from(body[14]).min(64);
-                let frame = if fd & 1 == 0 {
-                    // A classic frame logged as an FD object.
-                    if fl & REMOTE_FLAG != 0 {
-                        Frame::new_remote(id, dlc.min(8)).map_err(frame_err)?
-                    } else {
-                        Frame::new(id, &body[20..20 + n.min(8)]).map_err(frame_err)?
-                    }
-                } else {
-                    // The valid bytes, else the DLC's length (both at most the 64 stored).
-                    let len = if FD_LENGTHS.contains(&n) {
-                        n
-                    } else {
-                        FD_LENGTHS[usize::from(dlc.min(15))]
-                    };
-                    let flags = u8::from(fd & 2 != 0) | (u8::from(fd & 4 != 0) << 1);
-                    Frame::new_fd(id, flags, &body[20..20 + len]).map_err(frame_err)?
-                };
-                (channel, frame)
-            }
-            CAN_FD_MESSAGE_64 => {
-                if body.len() < 40 {
-                    return Err(short(40));
-                }
-                let channel = u16::from(body[0]);
-                let n = usize::from(body[2]).min(64);
-                let id = id(u32_at(body, 4).unwrap_or(0))?;
-                let fd = u32_at(body, 12).unwrap_or(0);
-                // CANoe leaves out data bytes at the end of the object (python-can's
-                // issue 1905: 48 of 64 bytes stored); they read as 0, as python-can
-                // reads them.
-                let stored = body.get(40..).unwrap_or(&[]);
-                let mut padded = [0u8; 64];
-                padded[..n.min(stored.len())].copy_from_slice(&stored[..n.min(stored.len())]);
-                let data = &padded[..n];
-                let frame = if fd & 0x1000 == 0 {
-                    if fd & 0x10 != 0 {
-                        Frame::new_remote(id, body[1].min(8)).map_err(frame_err)?
-                    } else {
-                        Frame::new(id, &data[..n.min(8)]).map_err(frame_err)?
-                    }
-                } else {
-                    let flags = u8::from(fd & 0x2000 != 0) | (u8::from(fd & 0x4000 != 0) << 1);
-                    Frame::new_fd(id, flags, data).map_err(frame_err)?
-                };
-                (channel, frame)
-            }
-            APP_TEXT => {
-                // A comment may name a channel (ours: `sideslip channel N = NAME`).
-                let len = u32_at(body, 8).unwrap_or(0) as usize;
-                if u32_at(body, 0) == Some(0)
-                    && let Some(text) = body.get(16..16 + len)
-                    && let Some(Ok((n, name))) =
-                        channels::parse_comment(&String::from_utf8_lossy(text))
-                {
-                    self.names.insert(n, name);
-                }
-                return Ok(Some(None));
-            }
-            _ => return Ok(Some(None)),
+        } else {
+            // The valid bytes, else the DLC's length (both at most the 64 stored).
+            let len = if FD_LENGTHS.contains(&n) {
+                n
+            } else {
+                FD_LENGTHS[usize::from(dlc.min(15))]
+            };
+            let flags = u8::from(fd & 2 != 0) | (u8::from(fd & 4 != 0) << 1);
+            Frame::new_fd(id, flags, &body[20..20 + len]).map_err(frame_err)?
         };
-        let channel = u32::from(channel);
-        Ok(Some(Some(TimedFrame {
-            timestamp: Timestamp(t),
-            interface: self
-                .names
-                .get(&channel)
-                .cloned()
-                .unwrap_or_else(|| channels::default_name(channel)),
-            frame,
-        })))
+        Ok((channel, frame))
+    }
+
+    /// Type 101: a CAN FD message, 64-byte layout.
+    fn can_fd_message_64(
+        &self,
+        head: &ObjectHeader,
+        body: &[u8],
+    ) -> Result<(u16, Frame), LogError> {
+        if body.len() < 40 {
+            return Err(self.short(head, 40));
+        }
+        let frame_err = |e| self.frame_err(head, e);
+        let channel = u16::from(body[0]);
+        let n = usize::from(body[2]).min(64);
+        let id = self.can_id(head, u32_at(body, 4).unwrap_or(0))?;
+        let fd = u32_at(body, 12).unwrap_or(0);
+        // CANoe leaves out data bytes at the end of the object (python-can's
+        // issue 1905: 48 of 64 bytes stored); they read as 0, as python-can
+        // reads them.
+        let stored = body.get(40..).unwrap_or(&[]);
+        let mut padded = [0u8; 64];
+        padded[..n.min(stored.len())].copy_from_slice(&stored[..n.min(stored.len())]);
+        let data = &padded[..n];
+        let frame = if fd & 0x1000 == 0 {
+            if fd & 0x10 != 0 {
+                Frame::new_remote(id, body[1].min(8)).map_err(frame_err)?
+            } else {
+                Frame::new(id, &data[..n.min(8)]).map_err(frame_err)?
+            }
+        } else {
+            let flags = u8::from(fd & 0x2000 != 0) | (u8::from(fd & 0x4000 != 0) << 1);
+            Frame::new_fd(id, flags, data).map_err(frame_err)?
+        };
+        Ok((channel, frame))
+    }
+
+    /// A frame object too short for its frame.
+    fn short(&self, head: &ObjectHeader, need: usize) -> LogError {
+        let (kind, size) = (head.kind, head.size);
+        self.bad_inner(
+            head.at,
+            format!(
+                "object type {kind} of {size} bytes: its frame needs {need} bytes after the header"
+            ),
+        )
+    }
+
+    fn frame_err(&self, head: &ObjectHeader, e: crate::can::frame::FrameError) -> LogError {
+        self.bad_inner(head.at, e.to_string())
+    }
+
+    /// A frame object's identifier: bit 31 flags an extended one.
+    fn can_id(&self, head: &ObjectHeader, raw: u32) -> Result<CanId, LogError> {
+        let ext = raw & CAN_MSG_EXT != 0;
+        let v = raw & 0x1FFF_FFFF;
+        if ext {
+            CanId::extended(v)
+        } else {
+            CanId::standard(v)
+        }
+        .ok_or_else(|| self.bad_inner(head.at, format!("ID {v:X} is not a standard ID")))
+    }
+}
+
+/// The base header of an inner object, and where it starts in the container's data.
+struct ObjectHeader {
+    at: usize,
+    header_size: usize,
+    version: u16,
+    size: usize,
+    kind: u32,
+}
+
+/// An application text may name a channel (ours: `sideslip channel N = NAME`).
+fn note_channel_name(names: &mut HashMap<u32, String>, body: &[u8]) {
+    let len = u32_at(body, 8).unwrap_or(0) as usize;
+    if u32_at(body, 0) == Some(0)
+        && let Some(text) = body.get(16..16 + len)
+        && let Some(Ok((n, name))) = channels::parse_comment(&String::from_utf8_lossy(text))
+    {
+        names.insert(n, name);
     }
 }
 

@@ -109,6 +109,59 @@ impl CsvManeuver {
             .headers()
             .map_err(|e| err(1, format!("cannot read header: {e}")))?
             .clone();
+        let cols = Columns::find(&headers, &err)?;
+        let mut rows = Rows::default();
+        for rec in rdr.records() {
+            let rec = rec.map_err(|e| {
+                let line = e.position().map(|p| p.line()).unwrap_or(0);
+                err(line, format!("malformed row: {e}"))
+            })?;
+            rows.push(&rec, &cols, &err)?;
+        }
+        if rows.t.is_empty() {
+            return Err(err(1, "no data rows".into()));
+        }
+        let initial_speed_mps = if cols.torque_mode {
+            initial_speed_kmh / 3.6
+        } else {
+            rows.a[0]
+        };
+        Ok(CsvManeuver {
+            path,
+            mode: if cols.torque_mode {
+                Mode::Torque(rows.a, rows.b)
+            } else {
+                Mode::Speed(rows.a)
+            },
+            t: rows.t,
+            steer_deg: rows.steer,
+            mu: cols.mu.map(|_| rows.mu),
+            bank: cols.bank.map(|_| rows.bank),
+            grade: cols.grade.map(|_| rows.grade),
+            default_mu,
+            initial_speed_mps,
+        })
+    }
+}
+
+/// The columns a CSV header names, checked.
+struct Columns {
+    t: usize,
+    steer: usize,
+    speed: Option<usize>,
+    torques: (Option<usize>, Option<usize>),
+    /// Rear torques given rather than a target speed.
+    torque_mode: bool,
+    mu: Option<usize>,
+    bank: Option<usize>,
+    grade: Option<usize>,
+}
+
+impl Columns {
+    fn find(
+        headers: &csv::StringRecord,
+        err: &impl Fn(u64, String) -> CsvManeuverError,
+    ) -> Result<Columns, CsvManeuverError> {
         let col = |name: &str| headers.iter().position(|h| h == name);
         let known = [
             "t_s",
@@ -143,95 +196,96 @@ impl CsvManeuver {
                 return Err(err(1, "header must have either speed_kmh or both torque_rl_nm and torque_rr_nm (not both kinds)".into()));
             }
         };
-        let cmu = col("mu");
-        let (cbank, cgrade) = (col("bank_deg"), col("grade_deg"));
-        let (mut t, mut steer, mut a, mut b, mut mu) = (vec![], vec![], vec![], vec![], vec![]);
-        let (mut bank, mut grade) = (vec![], vec![]);
-        for rec in rdr.records() {
-            let rec = rec.map_err(|e| {
-                let line = e.position().map(|p| p.line()).unwrap_or(0);
-                err(line, format!("malformed row: {e}"))
-            })?;
-            let line = rec.position().map(|p| p.line()).unwrap_or(0);
-            let get = |c: usize, name: &str| -> Result<f64, CsvManeuverError> {
-                let s = rec.get(c).unwrap_or("");
-                s.parse::<f64>()
-                    .ok()
-                    .filter(|v| v.is_finite())
-                    .ok_or_else(|| {
-                        err(line, format!("column {name}: `{s}` is not a finite number"))
-                    })
-            };
-            let ti = get(ct, "t_s")?;
-            if ti < 0.0 {
-                return Err(err(line, format!("t_s = {ti} is negative")));
-            }
-            if let Some(&prev) = t.last()
-                && ti < prev
-            {
-                return Err(err(
-                    line,
-                    format!("t_s = {ti} goes back in time (previous row {prev})"),
-                ));
-            }
-            t.push(ti);
-            steer.push(get(cs, "steering_wheel_deg")?);
-            if torque_mode {
-                a.push(get(torques.0.unwrap_or(0), "torque_rl_nm")?);
-                b.push(get(torques.1.unwrap_or(0), "torque_rr_nm")?);
-            } else {
-                let v = get(speed.unwrap_or(0), "speed_kmh")?;
-                if v <= 0.0 {
-                    return Err(err(line, format!("speed_kmh = {v} must be above 0")));
-                }
-                a.push(v / 3.6);
-            }
-            if let Some(c) = cmu {
-                let m = get(c, "mu")?;
-                if !(0.0..=2.0).contains(&m) || m == 0.0 {
-                    return Err(err(line, format!("mu = {m} must be in (0, 2]")));
-                }
-                mu.push(m);
-            }
-            for (c, name, out) in [
-                (cbank, "bank_deg", &mut bank),
-                (cgrade, "grade_deg", &mut grade),
-            ] {
-                if let Some(c) = c {
-                    let v = get(c, name)?;
-                    if v.abs() > MAX_SLOPE_DEG {
-                        return Err(err(
-                            line,
-                            format!("{name} = {v} must be within ±{MAX_SLOPE_DEG} deg"),
-                        ));
-                    }
-                    out.push(v.to_radians());
-                }
-            }
-        }
-        if t.is_empty() {
-            return Err(err(1, "no data rows".into()));
-        }
-        let initial_speed_mps = if torque_mode {
-            initial_speed_kmh / 3.6
-        } else {
-            a[0]
-        };
-        Ok(CsvManeuver {
-            path,
-            mode: if torque_mode {
-                Mode::Torque(a, b)
-            } else {
-                Mode::Speed(a)
-            },
-            t,
-            steer_deg: steer,
-            mu: cmu.map(|_| mu),
-            bank: cbank.map(|_| bank),
-            grade: cgrade.map(|_| grade),
-            default_mu,
-            initial_speed_mps,
+        Ok(Columns {
+            t: ct,
+            steer: cs,
+            speed,
+            torques,
+            torque_mode,
+            mu: col("mu"),
+            bank: col("bank_deg"),
+            grade: col("grade_deg"),
         })
+    }
+}
+
+/// The values read so far, by column; `a` is the speed (m/s) or the left torque.
+#[derive(Default)]
+struct Rows {
+    t: Vec<f64>,
+    steer: Vec<f64>,
+    a: Vec<f64>,
+    b: Vec<f64>,
+    mu: Vec<f64>,
+    bank: Vec<f64>,
+    grade: Vec<f64>,
+}
+
+impl Rows {
+    /// Checks and appends one row.
+    fn push(
+        &mut self,
+        rec: &csv::StringRecord,
+        cols: &Columns,
+        err: &impl Fn(u64, String) -> CsvManeuverError,
+    ) -> Result<(), CsvManeuverError> {
+        let line = rec.position().map(|p| p.line()).unwrap_or(0);
+        let get = |c: usize, name: &str| -> Result<f64, CsvManeuverError> {
+            let s = rec.get(c).unwrap_or("");
+            s.parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| err(line, format!("column {name}: `{s}` is not a finite number")))
+        };
+        let ti = get(cols.t, "t_s")?;
+        if ti < 0.0 {
+            return Err(err(line, format!("t_s = {ti} is negative")));
+        }
+        if let Some(&prev) = self.t.last()
+            && ti < prev
+        {
+            return Err(err(
+                line,
+                format!("t_s = {ti} goes back in time (previous row {prev})"),
+            ));
+        }
+        self.t.push(ti);
+        self.steer.push(get(cols.steer, "steering_wheel_deg")?);
+        if cols.torque_mode {
+            self.a
+                .push(get(cols.torques.0.unwrap_or(0), "torque_rl_nm")?);
+            self.b
+                .push(get(cols.torques.1.unwrap_or(0), "torque_rr_nm")?);
+        } else {
+            let v = get(cols.speed.unwrap_or(0), "speed_kmh")?;
+            if v <= 0.0 {
+                return Err(err(line, format!("speed_kmh = {v} must be above 0")));
+            }
+            self.a.push(v / 3.6);
+        }
+        if let Some(c) = cols.mu {
+            let m = get(c, "mu")?;
+            if !(0.0..=2.0).contains(&m) || m == 0.0 {
+                return Err(err(line, format!("mu = {m} must be in (0, 2]")));
+            }
+            self.mu.push(m);
+        }
+        for (c, name, out) in [
+            (cols.bank, "bank_deg", &mut self.bank),
+            (cols.grade, "grade_deg", &mut self.grade),
+        ] {
+            if let Some(c) = c {
+                let v = get(c, name)?;
+                if v.abs() > MAX_SLOPE_DEG {
+                    return Err(err(
+                        line,
+                        format!("{name} = {v} must be within ±{MAX_SLOPE_DEG} deg"),
+                    ));
+                }
+                out.push(v.to_radians());
+            }
+        }
+        Ok(())
     }
 }
 

@@ -216,13 +216,44 @@ impl<R: BufRead> AscReader<R> {
         let Some(first) = words.next() else {
             return Ok(None);
         };
+        if self.header_line(first, line, &mut words)? {
+            return Ok(None);
+        }
+        if let Some(comment) = line.strip_prefix("//") {
+            // `// sideslip channel N = NAME`
+            if let Some(named) = channels::parse_comment(comment) {
+                let (n, name) = named.map_err(bad)?;
+                self.names.insert(n, name);
+            }
+            return Ok(None);
+        }
+        let Some(t_ns) = parse_seconds(first) else {
+            // Header lines, `End TriggerBlock`, anything that is not an event.
+            return Ok(None);
+        };
+        let Some(second) = words.next() else {
+            return Ok(None);
+        };
+        let Some((frame, channel)) = self.event(second, words)? else {
+            return Ok(None);
+        };
+        self.timed(t_ns, channel, frame).map(Some)
+    }
+
+    /// `date …`, `base …` and `Begin Triggerblock …`: true when `line` is one of them,
+    /// its setting taken.
+    fn header_line(
+        &mut self,
+        first: &str,
+        line: &str,
+        words: &mut std::str::SplitWhitespace<'_>,
+    ) -> Result<bool, LineError> {
         let lower = first.to_ascii_lowercase();
         match lower.as_str() {
             "date" => {
                 let rest = line[4..].trim();
                 self.start_ns = parse_date(rest)
                     .ok_or_else(|| bad(format!("date `{rest}` is not a Vector ASC date")))?;
-                return Ok(None);
             }
             "base" => {
                 self.base = match words.next().map(str::to_ascii_lowercase).as_deref() {
@@ -238,7 +269,6 @@ impl<R: BufRead> AscReader<R> {
                         .next()
                         .is_some_and(|w| w.eq_ignore_ascii_case("relative"));
                 }
-                return Ok(None);
             }
             "begin" => {
                 // `Begin Triggerblock <date>`: times count from this date.
@@ -257,26 +287,20 @@ impl<R: BufRead> AscReader<R> {
                     }
                     self.last_ns = 0;
                 }
-                return Ok(None);
             }
-            _ => {}
+            _ => return Ok(false),
         }
-        if let Some(comment) = line.strip_prefix("//") {
-            // `// sideslip channel N = NAME`
-            if let Some(named) = channels::parse_comment(comment) {
-                let (n, name) = named.map_err(bad)?;
-                self.names.insert(n, name);
-            }
-            return Ok(None);
-        }
-        let Some(t_ns) = parse_seconds(first) else {
-            // Header lines, `End TriggerBlock`, anything that is not an event.
-            return Ok(None);
-        };
-        let Some(second) = words.next() else {
-            return Ok(None);
-        };
-        let (frame, channel) = if second.eq_ignore_ascii_case("CANFD") {
+        Ok(true)
+    }
+
+    /// The frame and channel of an event line after its time (`second` its next word);
+    /// None for an event that is not a frame.
+    fn event(
+        &self,
+        second: &str,
+        mut words: std::str::SplitWhitespace<'_>,
+    ) -> Result<Option<(Frame, u32)>, LineError> {
+        Ok(Some(if second.eq_ignore_ascii_case("CANFD") {
             let mut w = words;
             let channel = channel_number(w.next())?;
             direction(w.next())?;
@@ -308,7 +332,12 @@ impl<R: BufRead> AscReader<R> {
             }
         } else {
             return Ok(None);
-        };
+        }))
+    }
+
+    /// The frame at its absolute time (a relative time adds to the last one), on its
+    /// channel's interface.
+    fn timed(&mut self, t_ns: i64, channel: u32, frame: Frame) -> Result<TimedFrame, LineError> {
         let at = if self.relative {
             self.last_ns = self
                 .last_ns
@@ -327,11 +356,11 @@ impl<R: BufRead> AscReader<R> {
             .get(&channel)
             .cloned()
             .unwrap_or_else(|| channels::default_name(channel));
-        Ok(Some(TimedFrame {
+        Ok(TimedFrame {
             timestamp: Timestamp(timestamp),
             interface,
             frame,
-        }))
+        })
     }
 
     fn id(&self, word: &str) -> Result<CanId, LineError> {

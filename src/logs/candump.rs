@@ -82,30 +82,8 @@ pub fn parse_frame(s: &str) -> Result<Frame, LineError> {
         .position(|&c| c == b'#')
         .ok_or_else(|| bad(format!("frame `{s}` has no `#`")))?;
     let id_str = &s[..hash];
-    let mut id: u32 = 0;
-    for c in id_str.bytes() {
-        id = (id << 4)
-            | u32::from(hex_val(c).ok_or_else(|| bad(format!("CAN ID `{id_str}` is not hex")))?);
-    }
+    let (id, can_id, is_error) = parse_id(id_str)?;
     let rest = &b[hash + 1..];
-    let (can_id, is_error) = match id_str.len() {
-        3 => (
-            CanId::standard(id)
-                .ok_or_else(|| bad(format!("standard ID {id_str} exceeds 0x7FF")))?,
-            false,
-        ),
-        8 if id & CAN_ERR_FLAG != 0 => (CanId::Extended(id & CanId::MAX_EXTENDED), true),
-        8 => (
-            CanId::extended(id & CanId::MAX_EXTENDED)
-                .ok_or_else(|| bad(format!("extended ID {id_str} exceeds 29 bits")))?,
-            false,
-        ),
-        n => {
-            return Err(bad(format!(
-                "CAN ID `{id_str}` has {n} hex digits; expected 3 (standard) or 8 (extended)"
-            )));
-        }
-    };
     // Remote frame: `R`, optional DLC digit, optional `_<raw dlc>`.
     if let [b'R' | b'r', tail @ ..] = rest {
         let dlc = match tail {
@@ -126,6 +104,56 @@ pub fn parse_frame(s: &str) -> Result<Frame, LineError> {
         [b'#'] => return Err(bad(format!("CAN FD frame `{s}` lacks its flags digit"))),
         _ => (None, rest),
     };
+    let (data, len, raw_dlc) = parse_data(s, data_part, fd_flags.is_none())?;
+    let frame = if is_error {
+        Frame::new_error(id & CanId::MAX_EXTENDED, &data[..len])
+    } else {
+        Frame::from_buffer(can_id, fd_flags, data, len)
+    }
+    .map_err(|e| bad(format!("frame `{s}`: {e}")))?;
+    match raw_dlc {
+        Some(d) if d >= 9 => frame.with_raw_dlc(d).map_err(|e| bad(e.to_string())),
+        _ => Ok(frame),
+    }
+}
+
+/// The ID before the `#`: its raw value, the identifier, and whether the error flag is set.
+#[inline]
+fn parse_id(id_str: &str) -> Result<(u32, CanId, bool), LineError> {
+    let mut id: u32 = 0;
+    for c in id_str.bytes() {
+        id = (id << 4)
+            | u32::from(hex_val(c).ok_or_else(|| bad(format!("CAN ID `{id_str}` is not hex")))?);
+    }
+    let (can_id, is_error) = match id_str.len() {
+        3 => (
+            CanId::standard(id)
+                .ok_or_else(|| bad(format!("standard ID {id_str} exceeds 0x7FF")))?,
+            false,
+        ),
+        8 if id & CAN_ERR_FLAG != 0 => (CanId::Extended(id & CanId::MAX_EXTENDED), true),
+        8 => (
+            CanId::extended(id & CanId::MAX_EXTENDED)
+                .ok_or_else(|| bad(format!("extended ID {id_str} exceeds 29 bits")))?,
+            false,
+        ),
+        n => {
+            return Err(bad(format!(
+                "CAN ID `{id_str}` has {n} hex digits; expected 3 (standard) or 8 (extended)"
+            )));
+        }
+    };
+    Ok((id, can_id, is_error))
+}
+
+/// The data bytes of frame `s` (`.` separators skipped) and, for a classic frame, its
+/// raw DLC suffix `_<hex>`.
+#[inline]
+fn parse_data(
+    s: &str,
+    data_part: &[u8],
+    classic: bool,
+) -> Result<([u8; 64], usize, Option<u8>), LineError> {
     let mut data = [0u8; 64];
     let mut len = 0usize;
     let mut raw_dlc = None;
@@ -136,7 +164,7 @@ pub fn parse_frame(s: &str) -> Result<Frame, LineError> {
             i += 1;
             continue;
         }
-        if c == b'_' && fd_flags.is_none() {
+        if c == b'_' && classic {
             // `_<hex>`: raw DLC 9..F of an 8-byte classic frame.
             let d = data_part
                 .get(i + 1)
@@ -165,16 +193,7 @@ pub fn parse_frame(s: &str) -> Result<Frame, LineError> {
         len += 1;
         i += 2;
     }
-    let frame = if is_error {
-        Frame::new_error(id & CanId::MAX_EXTENDED, &data[..len])
-    } else {
-        Frame::from_buffer(can_id, fd_flags, data, len)
-    }
-    .map_err(|e| bad(format!("frame `{s}`: {e}")))?;
-    match raw_dlc {
-        Some(d) if d >= 9 => frame.with_raw_dlc(d).map_err(|e| bad(e.to_string())),
-        _ => Ok(frame),
-    }
+    Ok((data, len, raw_dlc))
 }
 
 /// Splits off the next run of non-blank bytes, skipping blanks before it.

@@ -6,7 +6,7 @@
 //! quantities (the others: no sample), rows of different groups at the same instant
 //! merged; times are the groups' master channels after the header's start.
 //!
-//! The file is streamed like a bus log ([`crate::logs::mf4::blocks`]): a measurement of
+//! The file is streamed like a bus log ([`crate::logs::mf4::merge`]): a measurement of
 //! any length reads in a few MB.
 
 use std::collections::HashMap;
@@ -16,9 +16,8 @@ use anyhow::{Context, bail};
 
 use crate::can::Timestamp;
 use crate::logs::error::LogError;
-use crate::logs::mf4::blocks::{
-    Block, Ctx, Field, Input, Layout, Merged, ReadSeek, Time, chain, linear,
-};
+use crate::logs::mf4::merge::{Layout, Merged};
+use crate::logs::mf4::tree::{Block, Ctx, Field, Input, ReadSeek, Time, chain, linear};
 use crate::signals::SignalMap;
 use crate::signals::map::QUANTITIES;
 use crate::signals::quantity::Values;
@@ -165,13 +164,13 @@ impl Mf4Measurement {
     pub fn next_row(&mut self) -> anyhow::Result<Option<(Timestamp, Values)>> {
         let mut row = match self.held.take() {
             Some(r) => r,
-            None => match self.merged.next()? {
+            None => match self.merged.next_record()? {
                 Some(r) => r,
                 None => return Ok(None),
             },
         };
         // Rows of other groups at the same instant join this one.
-        while let Some(next) = self.merged.next()? {
+        while let Some(next) = self.merged.next_record()? {
             if next.0 != row.0 {
                 self.held = Some(next);
                 break;

@@ -11,7 +11,10 @@
 //! in DT blocks, zlib-compressed DZ blocks, or lists of them (DL, HL).
 //!
 //! [`read`] streams: one data block at a time per data group, the groups' frames
-//! merged by time. [`write`] writes one data group of three channel groups (data,
+//! merged by time. What it shares with the reader of measurement files
+//! ([`crate::recorded::mf4_measurement`]) is public: [`tree`] reads the block tree
+//! (blocks, links, channels, the chain walk), `data` a data group's data blocks as one
+//! stream, and [`merge`] the records of all data groups merged by time. [`write`] writes one data group of three channel groups (data,
 //! remote and error frames, told apart by a 1-byte record ID), as Vector's loggers do,
 //! and completes the counts and lengths when the log ends.
 //!
@@ -20,8 +23,10 @@
 //! without the component channels other tools look for, and has no remote or error
 //! frames or per-frame channel.
 
-pub(crate) mod blocks;
+mod data;
+pub mod merge;
 pub mod read;
+pub mod tree;
 pub mod write;
 
 pub use read::Mf4Reader;

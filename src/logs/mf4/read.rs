@@ -1,4 +1,4 @@
-//! Reads MDF 4 bus logs as a stream of frames ([`super::blocks`] reads the file).
+//! Reads MDF 4 bus logs as a stream of frames ([`super::merge`] reads the file).
 //!
 //! A frame structure's components are found by name (`CAN_DataFrame.ID`, …; a prefix
 //! such as `CAN1.` before the structure's name is allowed) and read as bit fields of
@@ -14,9 +14,9 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use super::blocks::{
-    Block, Channel, Ctx, DataStream, Field, Input, Layout, Merged, ReadSeek, Time, chain,
-};
+use super::data::DataStream;
+use super::merge::{Layout, Merged};
+use super::tree::{Block, Channel, Ctx, Field, Input, ReadSeek, Time, chain};
 use super::{
     DATA_FRAME, DT_BYTES, DT_UINT_BE, DT_UINT_LE, ERROR_FRAME, REMOTE_FRAME, SOCKETCAN_CLASS,
 };
@@ -220,7 +220,7 @@ impl Mf4Reader {
 
     /// The next frame in time order, `Ok(None)` at the end.
     pub fn next_frame(&mut self) -> Result<Option<TimedFrame>, LogError> {
-        self.merged.next()
+        self.merged.next_record()
     }
 }
 

@@ -109,48 +109,12 @@ impl Layout for Frames {
                     (None, Some(d)) => usize::from(d.min(8)),
                     (None, None) => 0,
                 };
-                let mut buf = [0u8; 64];
                 let n = if f.kind == Kind::Error {
                     len.min(8)
                 } else {
                     len.min(64)
                 };
-                match f.data {
-                    Some(Bytes::Fixed(byte, size)) => {
-                        if n > size {
-                            return Err(bad(format!("{n} data bytes, DataBytes holds {size}")));
-                        }
-                        buf[..n].copy_from_slice(&rec[byte..byte + n]);
-                    }
-                    Some(Bytes::Signal(field)) => {
-                        let offset = field.uint(rec);
-                        let s = f.signal.as_mut().expect("signal data for a signal field");
-                        if offset < s.pos || !s.skip(offset - s.pos)? {
-                            return Err(bad(format!(
-                                "signal data offset {offset}: not after the last one read ({})",
-                                s.pos
-                            )));
-                        }
-                        let mut l = [0u8; 4];
-                        if s.read(&mut l)? < 4 {
-                            return Err(bad("the signal data ends".into()));
-                        }
-                        let size = u32::from_le_bytes(l) as usize;
-                        if n > size {
-                            return Err(bad(format!(
-                                "{n} data bytes, the signal data holds {size}"
-                            )));
-                        }
-                        // The frame's bytes; the rest of the value (none, normally) skipped.
-                        if s.read(&mut buf[..n])? < n || !s.skip((size - n) as u64)? {
-                            return Err(bad("the signal data ends inside a value".into()));
-                        }
-                    }
-                    None if n > 0 => {
-                        return Err(bad("data bytes without a DataBytes component".into()));
-                    }
-                    None => {}
-                }
+                let buf = f.data_bytes(rec, n, bad)?;
                 if f.kind == Kind::Error {
                     // Another tool's error frame has no SocketCAN class or details.
                     match get(f.class) {
@@ -177,6 +141,55 @@ impl Layout for Frames {
             interface,
             frame,
         })
+    }
+}
+
+impl Frames {
+    /// The first `n` data bytes of record `rec` (from the record, or its signal data).
+    #[inline]
+    fn data_bytes(
+        &mut self,
+        rec: &[u8],
+        n: usize,
+        bad: &dyn Fn(String) -> LogError,
+    ) -> Result<[u8; 64], LogError> {
+        let f = self;
+        let mut buf = [0u8; 64];
+        match f.data {
+            Some(Bytes::Fixed(byte, size)) => {
+                if n > size {
+                    return Err(bad(format!("{n} data bytes, DataBytes holds {size}")));
+                }
+                buf[..n].copy_from_slice(&rec[byte..byte + n]);
+            }
+            Some(Bytes::Signal(field)) => {
+                let offset = field.uint(rec);
+                let s = f.signal.as_mut().expect("signal data for a signal field");
+                if offset < s.pos || !s.skip(offset - s.pos)? {
+                    return Err(bad(format!(
+                        "signal data offset {offset}: not after the last one read ({})",
+                        s.pos
+                    )));
+                }
+                let mut l = [0u8; 4];
+                if s.read(&mut l)? < 4 {
+                    return Err(bad("the signal data ends".into()));
+                }
+                let size = u32::from_le_bytes(l) as usize;
+                if n > size {
+                    return Err(bad(format!("{n} data bytes, the signal data holds {size}")));
+                }
+                // The frame's bytes; the rest of the value (none, normally) skipped.
+                if s.read(&mut buf[..n])? < n || !s.skip((size - n) as u64)? {
+                    return Err(bad("the signal data ends inside a value".into()));
+                }
+            }
+            None if n > 0 => {
+                return Err(bad("data bytes without a DataBytes component".into()));
+            }
+            None => {}
+        }
+        Ok(buf)
     }
 }
 
@@ -246,16 +259,6 @@ fn frame_layout(
         return Ok(None);
     };
     let group = structure.name.clone();
-    let in_record = |c: &Channel| -> Result<Field, LogError> {
-        let f = c.in_record(ctx, len)?;
-        if f.dtype != DT_BYTES && f.bits > 64 {
-            return Err(ctx.bad(
-                c.at,
-                format!("{}: {} bits: a number has at most 64", c.name, f.bits),
-            ));
-        }
-        Ok(f)
-    };
     let time = Time::of(ctx, r, &channels, len, &group, cg.at)?;
     let parts = chain(ctx, r, structure.links[1])?;
     if parts.is_empty() {
@@ -282,42 +285,52 @@ fn frame_layout(
         names: HashMap::new(),
     };
     for p in &parts {
+        f.component(ctx, r, input, p, len)?;
+    }
+    if kind != Kind::Error && f.id.is_none() {
+        return Err(ctx.bad(structure.at, format!("{group} has no ID component")));
+    }
+    Ok(Some(f))
+}
+
+/// A component's field, checked to lie in a record of `len` bytes and, unless it is a
+/// byte array, to be a number of at most 64 bits.
+fn in_record(ctx: &Ctx, c: &Channel, len: usize) -> Result<Field, LogError> {
+    let f = c.in_record(ctx, len)?;
+    if f.dtype != DT_BYTES && f.bits > 64 {
+        return Err(ctx.bad(
+            c.at,
+            format!("{}: {} bits: a number has at most 64", c.name, f.bits),
+        ));
+    }
+    Ok(f)
+}
+
+impl Frames {
+    /// Takes one component of the frame structure; unknown ones are skipped.
+    fn component(
+        &mut self,
+        ctx: &Ctx,
+        r: &mut dyn ReadSeek,
+        input: &Input,
+        p: &Channel,
+        len: usize,
+    ) -> Result<(), LogError> {
         let short = p.name.rsplit('.').next().unwrap_or(&p.name);
         let slot = match short {
-            "BusChannel" => &mut f.bus,
-            "ID" => &mut f.id,
-            "IDE" => &mut f.ide,
-            "DLC" => &mut f.dlc,
-            "DataLength" => &mut f.len,
-            "EDL" => &mut f.edl,
-            "BRS" => &mut f.brs,
-            "ESI" => &mut f.esi,
-            s if s == SOCKETCAN_CLASS => &mut f.class,
-            "DataBytes" => {
-                if p.kind == 1 {
-                    // Variable length: the record holds an offset into the signal data.
-                    let field = in_record(p)?;
-                    let sd = p.links[5];
-                    if sd != 0 {
-                        let (id, _, _) = ctx.header(r, sd)?;
-                        if &id == b"##CG" {
-                            return Err(ctx.bad(sd, format!("{}: signal data in a channel group (MDF 4.2 VLSD groups) is not read", p.name)));
-                        }
-                    }
-                    f.data = Some(Bytes::Signal(field));
-                    f.signal = Some(DataStream::new(input, ctx, sd, false)?);
-                } else {
-                    let field = in_record(p)?;
-                    if field.dtype != DT_BYTES || field.bit != 0 || !field.bits.is_multiple_of(8) {
-                        return Err(ctx.bad(p.at, format!("{}: expected a byte array", p.name)));
-                    }
-                    f.data = Some(Bytes::Fixed(field.byte, field.bits as usize / 8));
-                }
-                continue;
-            }
-            _ => continue,
+            "BusChannel" => &mut self.bus,
+            "ID" => &mut self.id,
+            "IDE" => &mut self.ide,
+            "DLC" => &mut self.dlc,
+            "DataLength" => &mut self.len,
+            "EDL" => &mut self.edl,
+            "BRS" => &mut self.brs,
+            "ESI" => &mut self.esi,
+            s if s == SOCKETCAN_CLASS => &mut self.class,
+            "DataBytes" => return self.data_bytes_component(ctx, r, input, p, len),
+            _ => return Ok(()),
         };
-        let field = in_record(p)?;
+        let field = in_record(ctx, p, len)?;
         if !matches!(field.dtype, DT_UINT_LE | DT_UINT_BE) {
             return Err(ctx.bad(
                 p.at,
@@ -333,15 +346,50 @@ fn frame_layout(
         if short == "BusChannel" && p.links[7] < ctx.len {
             for line in ctx.text(r, p.links[7])?.lines() {
                 if let Some(Ok((n, name))) = channels::parse_comment(line) {
-                    f.names.insert(n, name);
+                    self.names.insert(n, name);
                 }
             }
         }
+        Ok(())
     }
-    if kind != Kind::Error && f.id.is_none() {
-        return Err(ctx.bad(structure.at, format!("{group} has no ID component")));
+
+    /// The DataBytes component: a byte array in the record, or (variable length) an
+    /// offset into the signal data.
+    fn data_bytes_component(
+        &mut self,
+        ctx: &Ctx,
+        r: &mut dyn ReadSeek,
+        input: &Input,
+        p: &Channel,
+        len: usize,
+    ) -> Result<(), LogError> {
+        if p.kind == 1 {
+            // Variable length: the record holds an offset into the signal data.
+            let field = in_record(ctx, p, len)?;
+            let sd = p.links[5];
+            if sd != 0 {
+                let (id, _, _) = ctx.header(r, sd)?;
+                if &id == b"##CG" {
+                    return Err(ctx.bad(
+                        sd,
+                        format!(
+                            "{}: signal data in a channel group (MDF 4.2 VLSD groups) is not read",
+                            p.name
+                        ),
+                    ));
+                }
+            }
+            self.data = Some(Bytes::Signal(field));
+            self.signal = Some(DataStream::new(input, ctx, sd, false)?);
+        } else {
+            let field = in_record(ctx, p, len)?;
+            if field.dtype != DT_BYTES || field.bit != 0 || !field.bits.is_multiple_of(8) {
+                return Err(ctx.bad(p.at, format!("{}: expected a byte array", p.name)));
+            }
+            self.data = Some(Bytes::Fixed(field.byte, field.bits as usize / 8));
+        }
+        Ok(())
     }
-    Ok(Some(f))
 }
 
 impl Iterator for Mf4Reader {

@@ -36,9 +36,9 @@ use std::collections::HashMap;
 use std::io::{self, BufRead, Write};
 use std::path::{Path, PathBuf};
 
-use super::FrameSource;
 use super::channels::{self, ChannelNumbers};
 use super::error::{LineError, LogError};
+use super::{FrameSink, FrameSource};
 use crate::can::frame::{CanId, Frame, FrameKind, TimedFrame, Timestamp};
 
 fn bad(what: impl Into<String>) -> LineError {
@@ -650,6 +650,16 @@ impl<W: Write> AscWriter<W> {
 impl<R: BufRead> FrameSource for AscReader<R> {
     fn next_frame(&mut self) -> Result<Option<TimedFrame>, LogError> {
         AscReader::next_frame(self)
+    }
+}
+
+impl<W: Write> FrameSink<W> for AscWriter<W> {
+    fn write(&mut self, timestamp: Timestamp, interface: &str, frame: &Frame) -> io::Result<()> {
+        AscWriter::write(self, timestamp, interface, frame)
+    }
+
+    fn finish(self: Box<Self>) -> io::Result<W> {
+        AscWriter::finish(*self)
     }
 }
 

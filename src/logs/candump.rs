@@ -12,8 +12,8 @@
 use std::io::{self, BufRead, Write};
 use std::path::{Path, PathBuf};
 
-use super::FrameSource;
 use super::error::{LineError, LogError};
+use super::{FrameSink, FrameSource};
 use crate::can::frame::{CanId, Frame, FrameKind, TimedFrame, Timestamp};
 
 /// SocketCAN's error-frame flag in the 32-bit ID word.
@@ -398,6 +398,16 @@ impl<W: Write> LogWriter<W> {
 impl<R: BufRead> FrameSource for LogReader<R> {
     fn next_frame(&mut self) -> Result<Option<TimedFrame>, LogError> {
         LogReader::next_frame(self)
+    }
+}
+
+impl<W: Write> FrameSink<W> for LogWriter<W> {
+    fn write(&mut self, timestamp: Timestamp, interface: &str, frame: &Frame) -> io::Result<()> {
+        LogWriter::write(self, timestamp, interface, frame)
+    }
+
+    fn finish(self: Box<Self>) -> io::Result<W> {
+        LogWriter::finish(*self)
     }
 }
 

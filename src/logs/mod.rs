@@ -14,13 +14,23 @@ pub mod mf4;
 use std::io::{self, Seek, Write};
 use std::path::Path;
 
-use crate::can::frame::TimedFrame;
+use crate::can::frame::{Frame, TimedFrame, Timestamp};
 use error::LogError;
 
 /// Anything frames are read from, one at a time.
 pub trait FrameSource {
     /// The next frame, `Ok(None)` at the end.
     fn next_frame(&mut self) -> Result<Option<TimedFrame>, LogError>;
+}
+
+/// Anything frames are written to, one at a time, and then ended (the writer of a log
+/// format); ending gives back the output `W`. Boxed, so a writer of any format can be
+/// chosen at run time.
+pub trait FrameSink<W> {
+    /// Writes one frame.
+    fn write(&mut self, timestamp: Timestamp, interface: &str, frame: &Frame) -> io::Result<()>;
+    /// Ends the log, flushes and returns the output.
+    fn finish(self: Box<Self>) -> io::Result<W>;
 }
 
 /// A log file opened for buffered reading (64 KiB), an error naming it otherwise.

@@ -20,6 +20,7 @@ use super::read::{
     LOG_CONTAINER, REMOTE_FLAG,
 };
 use crate::can::frame::{CanId, FD_LENGTHS, Frame, FrameKind, Timestamp};
+use crate::logs::FrameSink;
 use crate::logs::channels::ChannelNumbers;
 
 const CONTAINER_BYTES: usize = 128 * 1024;
@@ -246,6 +247,16 @@ fn systemtime(ns: Option<i64>) -> [u8; 16] {
         out[2 * k..2 * k + 2].copy_from_slice(&v.to_le_bytes());
     }
     out
+}
+
+impl<W: Write + Seek> FrameSink<W> for BlfWriter<W> {
+    fn write(&mut self, timestamp: Timestamp, interface: &str, frame: &Frame) -> io::Result<()> {
+        BlfWriter::write(self, timestamp, interface, frame)
+    }
+
+    fn finish(self: Box<Self>) -> io::Result<W> {
+        BlfWriter::finish(*self)
+    }
 }
 
 #[cfg(test)]

@@ -20,6 +20,7 @@ use super::{
     ERROR_FRAME, HEADER, ID_BLOCK, REMOTE_FRAME, SI_BUS, SI_CAN, SOCKETCAN_CLASS,
 };
 use crate::can::frame::{CanId, FD_LENGTHS, Frame, FrameKind, Timestamp};
+use crate::logs::FrameSink;
 use crate::logs::channels::ChannelNumbers;
 
 /// A component: name, byte offset in the record (after the record ID), bits, type.
@@ -346,5 +347,15 @@ impl<W: Write + Seek> Mf4Writer<W> {
         self.out.seek(SeekFrom::Start(file_end))?;
         self.out.flush()?;
         Ok(self.out)
+    }
+}
+
+impl<W: Write + Seek> FrameSink<W> for Mf4Writer<W> {
+    fn write(&mut self, timestamp: Timestamp, interface: &str, frame: &Frame) -> io::Result<()> {
+        Mf4Writer::write(self, timestamp, interface, frame)
+    }
+
+    fn finish(self: Box<Self>) -> io::Result<W> {
+        Mf4Writer::finish(*self)
     }
 }

@@ -8,13 +8,13 @@ use std::fs::File;
 use std::io::{self, BufReader, Read, Seek, Write};
 use std::path::Path;
 
-use super::FrameSource;
 use super::asc::{AscReader, AscWriter};
 use super::blf::BlfReader;
 use super::blf::BlfWriter;
 use super::candump::{LogReader, LogWriter};
 use super::error::LogError;
 use super::mf4::{Mf4Reader, Mf4Writer};
+use super::{FrameSink, FrameSource};
 use crate::can::frame::{Frame, TimedFrame, Timestamp};
 
 /// A log format.
@@ -162,29 +162,25 @@ impl Iterator for LogFileReader {
 }
 
 /// Writes frames in a chosen format. The output must be able to seek (BLF completes
-/// its header at the end); a pipe or terminal goes in a [`Stream`].
-pub enum LogFileWriter<W: Write + Seek> {
-    /// candump.
-    Candump(LogWriter<W>),
-    /// ASC.
-    Asc(AscWriter<W>),
-    /// BLF.
-    Blf(BlfWriter<W>),
-    /// MDF 4.
-    Mf4(Mf4Writer<W>),
+/// its header at the end); a pipe or terminal goes in a [`Stream`](super::Stream).
+pub struct LogFileWriter<W: Write + Seek> {
+    sink: Box<dyn FrameSink<W>>,
+}
+
+impl<W: Write + Seek + 'static> LogFileWriter<W> {
+    /// A writer of `format` on `out`.
+    pub fn new(format: LogFormat, out: W) -> io::Result<LogFileWriter<W>> {
+        let sink: Box<dyn FrameSink<W>> = match format {
+            LogFormat::Candump => Box::new(LogWriter::new(out)),
+            LogFormat::Asc => Box::new(AscWriter::new(out)),
+            LogFormat::Blf => Box::new(BlfWriter::new(out)?),
+            LogFormat::Mf4 => Box::new(Mf4Writer::new(out)?),
+        };
+        Ok(LogFileWriter { sink })
+    }
 }
 
 impl<W: Write + Seek> LogFileWriter<W> {
-    /// A writer of `format` on `out`.
-    pub fn new(format: LogFormat, out: W) -> io::Result<LogFileWriter<W>> {
-        match format {
-            LogFormat::Candump => Ok(LogFileWriter::Candump(LogWriter::new(out))),
-            LogFormat::Asc => Ok(LogFileWriter::Asc(AscWriter::new(out))),
-            LogFormat::Blf => Ok(LogFileWriter::Blf(BlfWriter::new(out)?)),
-            LogFormat::Mf4 => Ok(LogFileWriter::Mf4(Mf4Writer::new(out)?)),
-        }
-    }
-
     /// Writes one frame.
     pub fn write(
         &mut self,
@@ -192,22 +188,12 @@ impl<W: Write + Seek> LogFileWriter<W> {
         interface: &str,
         frame: &Frame,
     ) -> io::Result<()> {
-        match self {
-            LogFileWriter::Candump(w) => w.write(timestamp, interface, frame),
-            LogFileWriter::Asc(w) => w.write(timestamp, interface, frame),
-            LogFileWriter::Blf(w) => w.write(timestamp, interface, frame),
-            LogFileWriter::Mf4(w) => w.write(timestamp, interface, frame),
-        }
+        self.sink.write(timestamp, interface, frame)
     }
 
     /// Ends the log, flushes and returns the output.
     pub fn finish(self) -> io::Result<W> {
-        match self {
-            LogFileWriter::Candump(w) => w.finish(),
-            LogFileWriter::Asc(w) => w.finish(),
-            LogFileWriter::Blf(w) => w.finish(),
-            LogFileWriter::Mf4(w) => w.finish(),
-        }
+        self.sink.finish()
     }
 }
 

@@ -25,7 +25,7 @@ pub struct LogBus<R, W: Write + Seek> {
     pub frames_read: u64,
 }
 
-impl<R: FrameSource, W: Write + Seek> LogBus<R, W> {
+impl<R: FrameSource, W: Write + Seek + 'static> LogBus<R, W> {
     /// Reads `reader`, writes a candump log to `out`.
     pub fn new(reader: R, out: W) -> Self {
         Self::with_format(reader, out, LogFormat::Candump).expect("candump is written")

@@ -27,7 +27,7 @@ pub async fn capture(
     mut bus: impl Bus,
     duration: Option<Duration>,
     max_frames: Option<u64>,
-    out: impl Write + Seek,
+    out: impl Write + Seek + 'static,
     format: LogFormat,
 ) -> anyhow::Result<CaptureStats> {
     let name = bus.name().to_owned();

@@ -30,7 +30,7 @@ pub struct ReplayStats {
 
 /// Replays the log `reader` through `pipeline` into `out` (a log of `format`),
 /// encoding message `output` of `db`.
-pub fn replay<R: FrameSource, W: Write + Seek>(
+pub fn replay<R: FrameSource, W: Write + Seek + 'static>(
     reader: R,
     pipeline: Pipeline,
     db: &Database,

@@ -542,3 +542,34 @@ fn replay_writes_to_standard_output_with_out_dash() {
         stderr(&c)
     );
 }
+
+/// An error's causes are printed once each: a missing file's OS error used to appear
+/// twice ("No such file or directory (os error 2): No such file or directory (os error 2)").
+#[test]
+fn a_missing_file_names_its_cause_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("missing.log");
+    for run in [
+        crate::util::sideslip(&[
+            "decode",
+            "--dbc",
+            "dbc/sideslip.dbc",
+            "--log",
+            log.to_str().unwrap(),
+        ]),
+        crate::util::sim(&[
+            "--maneuver-file",
+            log.to_str().unwrap(),
+            "--log",
+            "/dev/null",
+        ]),
+    ] {
+        let err = run.code(1).stderr();
+        assert_eq!(
+            err.matches("No such file or directory").count(),
+            1,
+            "the cause once:\n{err}"
+        );
+        assert!(err.contains("missing.log"), "{err}");
+    }
+}

@@ -11,6 +11,7 @@
 
 use std::collections::HashMap;
 use std::ffi::{OsStr, OsString};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::sync::Mutex;
@@ -114,7 +115,11 @@ pub fn ready(test: &str, needs: &[Need]) -> bool {
         std::env::var_os("SIDESLIP_REQUIRE_SETUP").is_none_or(|v| v != "1"),
         "{test}: missing {missing:?}, which tests/setup.sh installs (SIDESLIP_REQUIRE_SETUP=1 makes this a failure)"
     );
-    eprintln!("\nskipped: run tests/setup.sh ({test} needs {missing:?})");
+    // Straight to stderr, past the test harness's capture, so the skip shows in the run.
+    let _ = writeln!(
+        std::io::stderr(),
+        "\nskipped: run tests/setup.sh ({test} needs {missing:?})"
+    );
     false
 }
 

@@ -21,8 +21,10 @@ fn optimised() -> bool {
         std::env::var_os("SIDESLIP_REQUIRE_SETUP").is_none_or(|v| v != "1"),
         "the VM scenarios need release binaries: cargo test --release"
     );
-    eprintln!(
-        "\nskipped: the VM scenarios need release binaries (cargo test --release, tests/run.sh)"
+    // Straight to stderr, past the test harness's capture, so the skip shows in the run.
+    let _ = std::io::Write::write_all(
+        &mut std::io::stderr(),
+        b"\nskipped: the VM scenarios need release binaries (cargo test --release, tests/run.sh)\n",
     );
     false
 }

@@ -586,7 +586,12 @@ fn python_cans_own_test_logs_read_as_python_can_reads_them() {
         .filter(|p| matches!(p.extension().and_then(|e| e.to_str()), Some("asc" | "blf")))
         .collect();
     files.sort();
-    assert!(files.len() >= 17, "{} files", files.len());
+    let quoted = crate::util::quoted("docs/LOG_FORMATS.md", "own test logs ({} ASC and BLF files");
+    assert_eq!(
+        files.len() as f64,
+        quoted[0],
+        "files, as docs/LOG_FORMATS.md counts them"
+    );
     let (mut read, mut frames_read) = (0, 0);
     let mut refusals_met = Vec::new();
     for path in &files {

@@ -406,3 +406,37 @@ fn binaries_and_readme_stay_small() {
         .count();
     assert!(n <= 250, "README.md: {n} lines; the rest belongs in docs/");
 }
+
+/// The README's race-car table repeats docs/RESULTS.md's race-car row, which
+/// `recorded::race_car_test_part_meets_its_targets_and_is_what_the_readme_says` holds
+/// against the eval: the copy must say the same, cell for cell.
+#[test]
+fn the_readmes_race_car_table_is_the_results_row() {
+    let results = std::fs::read_to_string("docs/RESULTS.md").unwrap();
+    let row: Vec<String> = results
+        .lines()
+        .find(|l| l.starts_with("| race car, test part"))
+        .expect("docs/RESULTS.md has the race-car row")
+        .trim_matches('|')
+        .split('|')
+        .map(|c| c.trim().to_owned())
+        .collect();
+    let readme = std::fs::read_to_string("README.md").unwrap();
+    let cell = |label: &str| -> String {
+        let line = readme
+            .lines()
+            .find(|l| l.starts_with(&format!("| {label} |")))
+            .unwrap_or_else(|| panic!("README has no row `{label}`"));
+        line.trim_matches('|')
+            .split('|')
+            .nth(1)
+            .unwrap()
+            .trim()
+            .to_owned()
+    };
+    assert_eq!(cell("fused estimate (published)"), row[2]);
+    assert_eq!(cell("NNLI alone"), row[3]);
+    assert_eq!(cell("best classic observer (linear KF)"), row[5]);
+    assert_eq!(cell("truth within ±2σ of the fused estimate"), row[7]);
+    assert_eq!(cell("VALID"), row[8]);
+}

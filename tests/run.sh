@@ -9,8 +9,8 @@ bash tests/setup.sh
 # (plain `cargo test` on a fresh clone) fails instead.
 export SIDESLIP_REQUIRE_SETUP=1
 cargo fmt --check
-cargo clippy --release --all-targets -- -D warnings
+cargo clippy --profile suite --all-targets -- -D warnings
 # The fuzz targets still build (running them needs cargo-fuzz: fuzz/run.sh); their
 # corpora are replayed by tests/suite/fuzz_corpora.rs below.
 (cd fuzz && cargo check --quiet)
-cargo test --release
+cargo test --profile suite

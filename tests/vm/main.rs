@@ -108,20 +108,11 @@ fn decoded(path: &Path) -> Vec<serde_json::Value> {
         .collect()
 }
 
-fn build_release() {
-    let st = Command::new(env!("CARGO"))
-        .args(["build", "--release", "--bins"])
-        .status()
-        .unwrap();
-    assert!(st.success());
-}
-
 #[test]
 fn canplayer_replays_our_log_frame_for_frame() {
     if !optimised() {
         return;
     }
-    build_release();
     let (out, _, _keep) = run_vm("canplayer_roundtrip");
     let sent = frames(&out.join("sim.log"));
     let got = frames(&out.join("capture.log"));
@@ -138,7 +129,6 @@ fn live_simulator_matches_its_offline_log() {
     if !optimised() {
         return;
     }
-    build_release();
     let (out, text, _keep) = run_vm("live_vs_log");
     let capture = out.join("capture.log");
     assert_eq!(
@@ -169,7 +159,6 @@ fn live_simulator_survives_interface_down_and_deletion() {
     if !optimised() {
         return;
     }
-    build_release();
     let (out, text, _keep) = run_vm("interface_faults");
     assert!(text.contains("simulator exit 0"), "{text}");
     let warnings = text.matches("frames not sent").count();
@@ -208,7 +197,6 @@ fn capture_filters_in_the_kernel_stamps_frames_and_survives_the_interface() {
     if !optimised() {
         return;
     }
-    build_release();
     let (out, text, _keep) = run_vm("capture");
     let got = frames(&out.join("capture.log"));
     assert_eq!(
@@ -299,7 +287,6 @@ fn daemon_estimates_live_reloads_safely_and_its_output_replays_exactly() {
         return;
     }
     use sideslip::logs::candump::LogReader;
-    build_release();
     let (out, text, _keep) = run_vm("daemon_live");
     assert!(
         text.contains("daemon exit 0"),
@@ -485,7 +472,6 @@ fn daemon_survives_bus_trouble_silenced_and_corrupt_inputs_and_a_flood() {
     }
     use sideslip::estimator::pipeline::status;
     use sideslip::logs::candump::LogReader;
-    build_release();
     let (out, text, _keep) = run_vm("daemon_faults");
     assert!(text.contains("daemon exit 0"), "{text}");
     assert!(text.matches("interface lost").count() >= 2, "{text}");
@@ -728,7 +714,6 @@ fn a_can_fd_car_runs_end_to_end_on_vcan0() {
         return;
     }
     use sideslip::logs::candump::LogReader;
-    build_release();
     let (out, text, _keep) = run_vm("daemon_canfd");
     assert!(
         text.contains("mtu 72"),

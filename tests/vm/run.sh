@@ -133,7 +133,13 @@ for m in net/can/can.ko net/can/can-raw.ko drivers/net/can/dev/can-dev.ko driver
   cp "$mods/$m" "$root/lib/modules/"
 done
 copy_with_libs() { # binary
-  cp "$1" "$root/usr/bin/"
+  # Without debug info: the guest unpacks its initramfs under TCG, where the binaries'
+  # debug info made a boot take 11 s instead of 5.
+  if command -v strip >/dev/null; then
+    strip --strip-debug -o "$root/usr/bin/$(basename "$1")" "$1"
+  else
+    cp "$1" "$root/usr/bin/"
+  fi
   ldd "$1" 2>/dev/null | awk '{for (i=1;i<=NF;i++) if ($i ~ /^\//) print $i}' | while read -r lib; do
     mkdir -p "$root$(dirname "$lib")"
     [ -f "$root$lib" ] || cp -L "$lib" "$root$lib"

@@ -158,8 +158,13 @@ pub struct EvalArgs {
     #[arg(long, default_value_t = MIN_SPEED_MPS)]
     pub min_speed: f64,
     /// Only the paper's two maneuvers (90 km/h, mu 0.4), both tyre models.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "generalization")]
     pub paper: bool,
+    /// The generalization suite instead of the test maneuvers: other cars (mass, CG,
+    /// tyres), worse sensors, low-speed tight turns, braking in a turn; on sensor seeds
+    /// 201-220 unless --first-seed says otherwise.
+    #[arg(long)]
+    pub generalization: bool,
     /// Print JSON instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -170,9 +175,9 @@ pub struct EvalArgs {
     /// first-seed + seeds - 1 (training drives use seeds 1000 and up).
     #[arg(long, default_value_t = 20)]
     pub seeds: u64,
-    /// First sensor seed.
-    #[arg(long, default_value_t = 1)]
-    pub first_seed: u64,
+    /// First sensor seed (default: 1; with --generalization 201).
+    #[arg(long)]
+    pub first_seed: Option<u64>,
 }
 
 /// `sideslip replay`.

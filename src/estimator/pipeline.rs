@@ -174,6 +174,8 @@ pub struct Estimate {
     pub nnli_beta_deg: f64,
     /// Ensemble spread (sample standard deviation × the model's sigma_scale), deg.
     pub nnli_sigma_deg: f64,
+    /// The physical prior the network corrects, deg (NaN: the model has none).
+    pub prior_beta_deg: f64,
     /// The fused β, deg (the network's where the map lacks vx, ay or the yaw rate).
     pub fused_beta_deg: f64,
     /// Its standard deviation, deg.
@@ -288,6 +290,29 @@ impl Pipeline {
         self.estimate(&tick)
     }
 
+    /// The features as the network sees them (`seen`, clamped to the domain) and
+    /// normalised; false when any is outside the domain or not a number.
+    fn normalise_features(&mut self) -> bool {
+        let mut inside = true;
+        for (k, (x, &Domain { lo, hi })) in self.stage.features.iter().zip(&self.accept).enumerate()
+        {
+            if x.is_nan() {
+                // Flagged, and the network sees the middle of the domain.
+                inside = false;
+                self.seen[k] = 0.5 * (self.input_norm.min[k] + self.input_norm.max[k]);
+                self.normalised[k] = 0.0;
+            } else {
+                if !(*x >= lo && *x <= hi) {
+                    // Outside the domain: flagged, and the network sees the edge.
+                    inside = false;
+                }
+                self.seen[k] = x.clamp(lo, hi);
+                self.normalised[k] = self.input_norm.apply(k, self.seen[k]);
+            }
+        }
+        inside
+    }
+
     fn estimate(&mut self, tick: &Tick) -> Estimate {
         let mut st = 0u8;
         if tick.stale {
@@ -302,21 +327,8 @@ impl Pipeline {
         if tick.source_invalid {
             st |= status::SOURCE_INVALID;
         }
-        for (k, (x, &Domain { lo, hi })) in self.stage.features.iter().zip(&self.accept).enumerate()
-        {
-            if x.is_nan() {
-                // Flagged, and the network sees the middle of the domain.
-                st |= status::OUT_OF_DOMAIN;
-                self.seen[k] = 0.5 * (self.input_norm.min[k] + self.input_norm.max[k]);
-                self.normalised[k] = 0.0;
-            } else {
-                if !(*x >= lo && *x <= hi) {
-                    // Outside the domain: flagged, and the network sees the edge.
-                    st |= status::OUT_OF_DOMAIN;
-                }
-                self.seen[k] = x.clamp(lo, hi);
-                self.normalised[k] = self.input_norm.apply(k, self.seen[k]);
-            }
+        if !self.normalise_features() {
+            st |= status::OUT_OF_DOMAIN;
         }
         let out = &self.model.output;
         let n = self.model.nets.len() as f64;
@@ -343,14 +355,15 @@ impl Pipeline {
             st |= status::SATURATED;
         }
         // The network's output is β itself, or its correction of the prior.
-        let mean = match &self.prior {
-            None => residual,
+        let (mean, prior_beta_deg) = match &self.prior {
+            None => (residual, f64::NAN),
             Some((p, at)) => {
-                let beta = residual + p.of_row(&self.seen, at);
+                let prior = p.of_row(&self.seen, at);
+                let beta = residual + prior;
                 if saturated(beta, p.beta_min_deg, p.beta_max_deg) {
                     st |= status::SATURATED;
                 }
-                beta
+                (beta, prior)
             }
         };
         let (fused_beta_deg, fused_sigma_deg) = match &mut self.fusion {
@@ -368,7 +381,9 @@ impl Pipeline {
                     trusted: st & status::INVALIDATING == 0,
                 };
                 let fused = f.update(tick.t.0, &k, &nn);
-                if fused.lost_grip {
+                // Published alone, the network carries its own flags: the fusion's
+                // cannot clear its VALID.
+                if fused.lost_grip && self.publish == Publish::Fused {
                     st |= status::LOST_GRIP;
                 }
                 (fused.beta_deg, fused.sigma_deg)
@@ -386,6 +401,7 @@ impl Pipeline {
             valid: st & status::INVALIDATING == 0,
             nnli_beta_deg: mean,
             nnli_sigma_deg: sigma,
+            prior_beta_deg,
             fused_beta_deg,
             fused_sigma_deg,
         }

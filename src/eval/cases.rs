@@ -4,7 +4,7 @@
 
 use serde::Serialize;
 
-use crate::sim::Scenario;
+use crate::sim::{Scenario, Variation};
 use crate::vehicle::TireModel;
 
 /// Sensor seeds of every simulated row (`--seeds`): none is a training drive's (those
@@ -15,6 +15,12 @@ pub const DEFAULT_SEEDS: std::ops::RangeInclusive<u64> = 1..=20;
 pub const LONG_DRIVE_SEEDS: [u64; 3] = [90_001, 90_002, 90_003];
 /// Length of a long drive, s.
 pub const LONG_DRIVE_S: f64 = 600.0;
+/// Sensor seeds of the generalization suite (`--generalization`): neither the eval
+/// table's nor a training drive's.
+pub const GENERALIZATION_SEEDS: std::ops::RangeInclusive<u64> = 201..=220;
+/// Drive seed and length (s) of the generalization suite's random drive: a drive of the
+/// training generator that no training or eval run drives.
+pub const GENERALIZATION_DRIVE: (u64, f64) = (95_001, 120.0);
 
 /// One test run.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -32,6 +38,13 @@ pub struct Case {
     /// A long drive: its drive seed and length, s.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub long_drive: Option<(u64, f64)>,
+    /// A change of the simulated car or sensors (the generalization suite).
+    #[serde(skip_serializing_if = "is_nominal")]
+    pub variation: Variation,
+}
+
+fn is_nominal(v: &Variation) -> bool {
+    *v == Variation::Nominal
 }
 
 impl Case {
@@ -43,36 +56,62 @@ impl Case {
             tire,
             paper,
             long_drive: None,
+            variation: Variation::Nominal,
         }
     }
 
     /// A long drive: the random drive of `seed`, [`LONG_DRIVE_S`] long.
     pub fn long(seed: u64, tire: TireModel) -> Case {
+        Case::drive(seed, LONG_DRIVE_S, tire)
+    }
+
+    /// The random drive of `seed`, `len_s` long.
+    pub fn drive(seed: u64, len_s: f64, tire: TireModel) -> Case {
         Case {
-            long_drive: Some((seed, LONG_DRIVE_S)),
+            long_drive: Some((seed, len_s)),
             ..Case::new("training", 0.0, 0.0, tire, false)
         }
     }
 
-    /// e.g. `step-steer 90 km/h mu 0.4 dugoff`, `long drive 90001 600 s dugoff`.
+    /// The same case under `variation`.
+    pub fn varied(self, variation: Variation) -> Case {
+        Case { variation, ..self }
+    }
+
+    /// e.g. `step-steer 90 km/h mu 0.4 dugoff`, `long drive 90001 600 s dugoff`,
+    /// `drive 95001 120 s dugoff, mass +25 %`.
     pub fn label(&self) -> String {
-        match self.long_drive {
-            Some((seed, len)) => format!("long drive {seed} {len:.0} s {}", self.tire),
+        let base = match self.long_drive {
+            Some((seed, len)) if len == LONG_DRIVE_S => {
+                format!("long drive {seed} {len:.0} s {}", self.tire)
+            }
+            Some((seed, len)) => format!("drive {seed} {len:.0} s {}", self.tire),
             None => format!(
                 "{} {:.0} km/h mu {} {}",
                 self.maneuver, self.speed_kmh, self.mu, self.tire
             ),
+        };
+        match self.variation {
+            Variation::Nominal => base,
+            v => format!("{base}, {}", v.label()),
         }
     }
 
     /// File-name stem.
     pub fn stem(&self) -> String {
-        match self.long_drive {
-            Some((seed, _)) => format!("long-drive-{seed}-{}", self.tire),
+        let base = match self.long_drive {
+            Some((seed, len)) if len == LONG_DRIVE_S => {
+                format!("long-drive-{seed}-{}", self.tire)
+            }
+            Some((seed, len)) => format!("drive-{seed}-{len:.0}s-{}", self.tire),
             None => format!(
                 "{}-{:.0}kmh-mu{}-{}",
                 self.maneuver, self.speed_kmh, self.mu, self.tire
             ),
+        };
+        match self.variation {
+            Variation::Nominal => base,
+            v => format!("{base}-{}", v.stem()),
         }
     }
 
@@ -92,6 +131,7 @@ impl Case {
             }
         }
         sc.tire = self.tire;
+        sc.variation = self.variation;
         sc
     }
 }
@@ -134,4 +174,29 @@ pub fn all_cases() -> Vec<Case> {
         }
     }
     v
+}
+
+/// The generalization suite: cars, sensors and maneuvers that no training drive and no
+/// row of [`all_cases`] has. The random drive comes first as it is, then under each
+/// change of the car and its sensors (the estimators keep the nominal car's
+/// parameters); then low-speed tight turns (25–35 km/h, ay 5–6.7 m/s²) and braking in
+/// a turn.
+pub fn generalization_cases() -> Vec<Case> {
+    use TireModel::{Dugoff, MagicFormula};
+    let (seed, len) = GENERALIZATION_DRIVE;
+    let drive = |tire| Case::drive(seed, len, tire);
+    vec![
+        drive(Dugoff),
+        drive(Dugoff).varied(Variation::Mass { factor: 1.25 }),
+        drive(Dugoff).varied(Variation::CgForward { share: 0.10 }),
+        drive(Dugoff).varied(Variation::AxleStiffness { factor: 0.75 }),
+        drive(MagicFormula),
+        drive(MagicFormula).varied(Variation::OtherMagicFormula),
+        drive(Dugoff).varied(Variation::SensorErrors { factor: 2.0 }),
+        drive(Dugoff).varied(Variation::RawAccelerometer { rms_mps2: 2.0 }),
+        Case::new("circle", 25.0, 0.6, Dugoff, false),
+        Case::new("circle", 35.0, 0.8, MagicFormula, false),
+        Case::new("brake-in-turn", 80.0, 0.8, Dugoff, false),
+        Case::new("brake-in-turn", 60.0, 0.5, MagicFormula, false),
+    ]
 }

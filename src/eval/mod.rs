@@ -17,7 +17,10 @@ pub mod run;
 pub mod score;
 pub mod trace;
 
-pub use cases::{Case, DEFAULT_SEEDS, LONG_DRIVE_S, LONG_DRIVE_SEEDS, all_cases, paper_cases};
+pub use cases::{
+    Case, DEFAULT_SEEDS, GENERALIZATION_SEEDS, LONG_DRIVE_S, LONG_DRIVE_SEEDS, all_cases,
+    generalization_cases, paper_cases,
+};
 pub use run::{Estimator, run_case, run_recorded};
 pub use score::{CaseResult, GRIP_FLAG_FROM_DEG, GRIP_LOST_DEG, GripLoss};
 pub use trace::{BASELINES, ESTIMATORS, FUSED, NNLI, Trace, WARM_UP_S};

@@ -3,7 +3,8 @@
 use std::fmt::Write;
 
 use super::rows::{Row, grip_target_text};
-use super::trace::{BASELINES, ESTIMATORS, FUSED};
+use super::score::ENVELOPE_MARGIN_DEG;
+use super::trace::{BASELINES, ESTIMATORS, FUSED, NNLI};
 
 /// The table: one row per case, per estimator the median and 90th-percentile RMSE and
 /// the 90th-percentile max |error| over the sensor seeds.
@@ -111,10 +112,64 @@ fn grip(r: &Row) -> Option<String> {
     })
 }
 
+/// What VALID and the published β promise on every row, simulated or recorded (the
+/// 90th percentile over the seeds): VALID means the error is within 3σ (on ≥ 99 % of
+/// the VALID instants), the fused β stays within the physical envelope unless LOST_GRIP
+/// says the kinematics alone are followed, and the fusion never makes the network's
+/// estimate much worse.
+pub fn honesty_targets(rows: &[Row]) -> Vec<Target> {
+    let all: Vec<&Row> = rows.iter().collect();
+    vec![
+        Target::from_misses(
+            "VALID means it: fused |error| <= 3 sigma on >= 99 % of the VALID instants",
+            miss(&all, &|r| {
+                let v = r.valid_beyond_3_sigma.p90;
+                (v > 0.01).then(|| format!("{:.1} % beyond 3 sigma", 100.0 * v))
+            }),
+        ),
+        Target::from_misses(
+            &format!(
+                "physical envelope: fused |beta| <= max(|prior|, |NNLI|) + {ENVELOPE_MARGIN_DEG} deg unless LOST_GRIP"
+            ),
+            miss(&all, &|r| {
+                let v = r.outside_envelope.p90;
+                (v > 0.0).then(|| format!("outside on {:.2} %", 100.0 * v))
+            }),
+        ),
+        Target::from_misses(
+            "no run-away: fused RMSE <= 1.1 x the NNLI's",
+            miss(&all, &|r| {
+                let (f, n) = (r.rmse_deg[FUSED].p90, r.rmse_deg[NNLI].p90);
+                (f > 1.1 * n).then(|| format!("fused {f:.3} vs NNLI {n:.3}"))
+            }),
+        ),
+    ]
+}
+
+/// The targets of the generalization suite (`--generalization`).
+pub fn generalization_targets(rows: &[Row]) -> Vec<Target> {
+    let all: Vec<&Row> = rows.iter().collect();
+    let mut out = vec![
+        Target::from_misses(
+            "generalization: fused RMSE <= 0.40 deg on every row",
+            miss(&all, &|r| {
+                let v = r.rmse_deg[FUSED].p90;
+                (v > 0.40).then(|| format!("rmse {v:.3}"))
+            }),
+        ),
+        Target::from_misses(
+            "generalization: fused RMSE no worse than the best baseline",
+            miss(&all, &|r| above_best_baseline(r, 1.0)),
+        ),
+    ];
+    out.extend(honesty_targets(rows));
+    out
+}
+
 /// The targets of recorded drives (README, "Results on a real car").
 pub fn recorded_targets(rows: &[Row]) -> Vec<Target> {
     let all: Vec<&Row> = rows.iter().collect();
-    vec![
+    let mut out = vec![
         Target::from_misses(
             "recorded drives: fused RMSE <= 0.30 deg",
             miss(&all, &|r| {
@@ -137,7 +192,9 @@ pub fn recorded_targets(rows: &[Row]) -> Vec<Target> {
             "recorded drives: +-2 sigma covers the truth on 90-98 % of the instants",
             miss(&all, &coverage),
         ),
-    ]
+    ];
+    out.extend(honesty_targets(rows));
+    out
 }
 
 /// The accuracy targets (README, Results) against these rows; every RMSE and max is
@@ -186,5 +243,6 @@ pub fn targets(rows: &[Row]) -> Vec<Target> {
         miss(&all, &coverage),
     );
     push(&grip_target_text(), miss(&all, &grip));
+    out.extend(honesty_targets(rows));
     out
 }

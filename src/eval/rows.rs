@@ -84,6 +84,10 @@ pub struct Row {
     pub nnli_within_2_sigma: Spread,
     /// Share of instants with VALID set.
     pub valid_fraction: Spread,
+    /// Among VALID instants, the share with the fused error beyond 3σ.
+    pub valid_beyond_3_sigma: Spread,
+    /// Share of instants with the fused β outside the physical envelope.
+    pub outside_envelope: Spread,
     /// Loss of grip (None: no run lost it).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub grip_loss: Option<GripSummary>,
@@ -119,6 +123,8 @@ impl Row {
             within_2_sigma: per(&|r| r.within_2_sigma),
             nnli_within_2_sigma: per(&|r| r.nnli_within_2_sigma),
             valid_fraction: per(&|r| r.valid_fraction),
+            valid_beyond_3_sigma: per(&|r| r.valid_beyond_3_sigma),
+            outside_envelope: per(&|r| r.outside_envelope),
             grip_loss,
             runs,
         }

@@ -50,6 +50,13 @@ pub struct CaseResult {
     pub nnli_within_2_sigma: f64,
     /// Fraction of scored instants with VALID set.
     pub valid_fraction: f64,
+    /// Among the scored instants with VALID set, the share whose published (fused)
+    /// error is beyond 3σ (0 when VALID is never set). VALID promises ≤ 1 %.
+    pub valid_beyond_3_sigma: f64,
+    /// Share of scored instants whose fused β leaves the physical envelope,
+    /// max(|prior|, |network|) + 5°, without LOST_GRIP (which says the kinematics alone
+    /// are followed).
+    pub outside_envelope: f64,
     /// Scored instants.
     pub samples: usize,
     /// Where the car lost its grip (None: it did not).
@@ -98,9 +105,38 @@ pub(super) fn score(label: String, case: Option<Case>, tr: &Trace) -> CaseResult
         within_2_sigma: within(FUSED, &tr.sigma),
         nnli_within_2_sigma: within(NNLI, &tr.nnli_sigma),
         valid_fraction: idx.iter().filter(|&&i| tr.valid[i]).count() as f64 / n,
+        valid_beyond_3_sigma: valid_beyond_3_sigma(tr, &idx),
+        outside_envelope: outside_envelope(tr, &idx) as f64 / n,
         samples: idx.len(),
         grip_loss: grip_loss(tr, &idx),
     }
+}
+
+/// Margin of the physical envelope beyond max(|prior|, |network|), deg.
+pub const ENVELOPE_MARGIN_DEG: f64 = 5.0;
+
+fn valid_beyond_3_sigma(tr: &Trace, idx: &[usize]) -> f64 {
+    let valid: Vec<usize> = idx.iter().copied().filter(|&i| tr.valid[i]).collect();
+    let beyond = valid
+        .iter()
+        .filter(|&&i| (tr.estimates[FUSED][i] - tr.truth[i]).abs() > 3.0 * tr.sigma[i])
+        .count();
+    beyond as f64 / valid.len().max(1) as f64
+}
+
+fn outside_envelope(tr: &Trace, idx: &[usize]) -> usize {
+    use crate::estimator::pipeline::status::LOST_GRIP;
+    idx.iter()
+        .filter(|&&i| {
+            let prior = if tr.prior[i].is_nan() {
+                0.0
+            } else {
+                tr.prior[i]
+            };
+            let bound = prior.abs().max(tr.estimates[NNLI][i].abs()) + ENVELOPE_MARGIN_DEG;
+            tr.estimates[FUSED][i].abs() > bound && tr.status[i] & LOST_GRIP == 0
+        })
+        .count()
 }
 
 fn grip_loss(tr: &Trace, idx: &[usize]) -> Option<GripLoss> {

@@ -38,6 +38,10 @@ pub struct Trace {
     pub nnli_sigma: Vec<f64>,
     /// VALID bit.
     pub valid: Vec<bool>,
+    /// The STATUS byte.
+    pub status: Vec<u8>,
+    /// The physical prior the network corrects, deg (NaN: none).
+    pub prior: Vec<f64>,
     /// Steering-wheel angle (truth), deg.
     pub steering_wheel_deg: Vec<f64>,
 }
@@ -61,6 +65,8 @@ impl Trace {
         self.sigma.push(e.fused_sigma_deg);
         self.nnli_sigma.push(e.nnli_sigma_deg);
         self.valid.push(e.valid);
+        self.status.push(e.status);
+        self.prior.push(e.prior_beta_deg);
         self.steering_wheel_deg.push(sw_deg);
     }
 }

@@ -30,6 +30,8 @@ pub enum BuiltinKind {
     /// A steady turn, then the road's friction falls to [`MU_DROP_FACTOR`] of its value
     /// (wet paint, ice): the car spins.
     MuDrop,
+    /// A steady turn, then a braking at constant steer (ISO 7975).
+    BrakeInTurn,
     /// A steady turn, then a burst of torque on both rear motors: the rear breaks away.
     PowerOversteer,
 }
@@ -42,6 +44,9 @@ pub const GRIP_LOSS_T_S: f64 = 6.0;
 const POWER_ON_S: f64 = 1.0;
 /// Share of the motors' maximum torque `power-oversteer` applies.
 const POWER_ON_SHARE: f64 = 0.3;
+/// When `brake-in-turn` starts braking, s, and at what share of μ·g.
+const BRAKE_T_S: f64 = 5.0;
+const BRAKE_SHARE: f64 = 0.4;
 
 /// A named maneuver and its defaults.
 #[derive(Copy, Clone, Debug)]
@@ -143,6 +148,14 @@ pub const LIST: &[ManeuverInfo] = &[
         0.8,
         12.0,
         "steady turn at 85 % of mu*g (steering ramped in over 2 s), then at 6 s the friction falls to 0.44 of mu (0.8 to 0.35): loss of grip, a spin (not sized)",
+    ),
+    info(
+        "brake-in-turn",
+        Some(BuiltinKind::BrakeInTurn),
+        80.0,
+        0.8,
+        10.0,
+        "steady turn (steering ramped in over 2 s), then from 5 s the rear motors brake toward 0.4 mu*g (within the traction control's limit) with the steering held, toward half the speed (ISO 7975)",
     ),
     info(
         "power-oversteer",
@@ -327,9 +340,10 @@ impl BuiltinManeuver {
                 }
             }
             BuiltinKind::RampSteer => a * (s / 16.0).min(1.0),
-            BuiltinKind::Circle | BuiltinKind::MuDrop | BuiltinKind::PowerOversteer => {
-                a * (s / 2.0).min(1.0)
-            }
+            BuiltinKind::Circle
+            | BuiltinKind::MuDrop
+            | BuiltinKind::PowerOversteer
+            | BuiltinKind::BrakeInTurn => a * (s / 2.0).min(1.0),
             BuiltinKind::Sweep => {
                 let (f0, f1, len) = (0.1, 2.0, 20.0);
                 if s < len {
@@ -381,6 +395,12 @@ impl Maneuver for BuiltinManeuver {
             Drive::Torques {
                 rl: burst,
                 rr: burst,
+            }
+        } else if self.kind == BuiltinKind::BrakeInTurn {
+            let braking = (t - BRAKE_T_S).max(0.0) * BRAKE_SHARE * self.mu * G;
+            Drive::TargetSpeed {
+                speed_mps: (self.speed_mps - braking).max(0.5 * self.speed_mps),
+                yaw_torque_nm: 0.0,
             }
         } else if t < LEAD_IN_S
             || matches!(

@@ -65,6 +65,7 @@ fn scenario(args: &Args) -> Scenario {
         car: args.config.clone(),
         reference_sensor: args.reference_sensor,
         truth_rate_hz: 100.0,
+        variation: crate::sim::Variation::Nominal,
     }
 }
 

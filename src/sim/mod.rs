@@ -14,6 +14,7 @@ pub mod frames;
 pub mod live;
 pub mod scenario;
 pub mod truth;
+pub mod variation;
 
 use crate::can::frame::{Frame, Timestamp};
 use crate::maneuver::{Drive, Maneuver, SpeedController};
@@ -27,6 +28,7 @@ pub use files::FileSink;
 pub use frames::FrameEncoder;
 pub use scenario::{ManeuverSource, Scenario};
 pub use truth::TruthRow;
+pub use variation::Variation;
 
 /// Default start of the log clock: 2023-11-14 22:13:20 UTC, fixed so runs are reproducible.
 pub const DEFAULT_START: Timestamp = Timestamp(1_700_000_000_000_000_000);

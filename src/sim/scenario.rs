@@ -5,7 +5,9 @@ use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 
-use super::{BusEncoder, CarEncoder, FrameEncoder, SimConfig, SimSink, Simulation, TruthRow};
+use super::{
+    BusEncoder, CarEncoder, FrameEncoder, SimConfig, SimSink, Simulation, TruthRow, Variation,
+};
 use crate::can::{Database, Frame, Timestamp};
 use crate::maneuver::{BuiltinKind, BuiltinManeuver, CsvManeuver, LIST, Maneuver, TrainingDrive};
 use crate::sensors::{SensorConfig, SensorSuite};
@@ -108,6 +110,8 @@ pub struct Scenario {
     /// Truth rows per second (1000 gives one per simulator step, so truth exists at
     /// every frame's instant, as datasets need).
     pub truth_rate_hz: f64,
+    /// A change of the car or its sensors from what the files say.
+    pub variation: Variation,
 }
 
 impl Scenario {
@@ -127,15 +131,16 @@ impl Scenario {
             car: None,
             reference_sensor: false,
             truth_rate_hz: 100.0,
+            variation: Variation::Nominal,
         }
     }
 
     /// Builds the simulation, reporting which file or value is wrong.
     pub fn build(&self) -> anyhow::Result<Simulation> {
-        let params = match &self.vehicle {
+        let params = self.variation.vehicle(match &self.vehicle {
             Some(p) => VehicleParams::load(p)?,
             None => VehicleParams::default_sedan(),
-        };
+        });
         let config = SimConfig {
             duration_s: self.duration_s,
             truth_rate_hz: self.truth_rate_hz,
@@ -147,7 +152,7 @@ impl Scenario {
         };
         let sensors = SensorConfig {
             reference_sensor: sensors.reference_sensor || self.reference_sensor,
-            ..sensors
+            ..self.variation.sensors(sensors)
         };
         if let Some(mu) = self.mu
             && !(mu > 0.0 && mu <= 2.0)

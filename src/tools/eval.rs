@@ -33,6 +33,8 @@ pub struct EvalOptions {
     pub min_speed_mps: f64,
     /// Only the paper's two maneuvers, both tyre models.
     pub paper: bool,
+    /// The generalization suite instead of the test maneuvers.
+    pub generalization: bool,
     /// Folder for the plots.
     pub plots: PathBuf,
     /// Sensor seeds: every simulated case is run once per seed.
@@ -58,6 +60,11 @@ pub struct EvalReport {
 /// `sideslip eval`: [`evaluate`] with the options `args` give, the report as a table
 /// or JSON.
 pub fn run(args: &EvalArgs) -> anyhow::Result<Summary> {
+    let first_seed = args.first_seed.unwrap_or(if args.generalization {
+        *cases::GENERALIZATION_SEEDS.start()
+    } else {
+        *cases::DEFAULT_SEEDS.start()
+    });
     let report = evaluate(&EvalOptions {
         model: args.model.clone(),
         config: args.config.clone(),
@@ -66,8 +73,9 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Summary> {
         drives: args.drives.files(),
         min_speed_mps: args.min_speed,
         paper: args.paper,
+        generalization: args.generalization,
         plots: args.plots.clone(),
-        seeds: (args.first_seed..args.first_seed.saturating_add(args.seeds)).collect(),
+        seeds: (first_seed..first_seed.saturating_add(args.seeds)).collect(),
     })?;
     if args.json {
         Summary::json(&report)
@@ -108,37 +116,20 @@ pub fn evaluate(opts: &EvalOptions) -> anyhow::Result<EvalReport> {
         ),
     };
     if !opts.drives.is_empty() {
-        let mut results = Vec::new();
-        let mut plot_files = Vec::new();
-        for (k, file) in opts.drives.iter().enumerate() {
-            let est = Estimator {
-                car: car_path.as_deref(),
-                model: &m,
-                map: &map,
-                db: &db,
-                fusion: &fusion,
-            };
-            let (r, trace) =
-                cases::run_recorded(file, opts.window, est, params.as_ref(), opts.min_speed_mps)?;
-            plot_files.extend(crate::eval::plots::write(
-                &opts.plots,
-                &format!("recorded-{}", k + 1),
-                &trace,
-                &r.label,
-            )?);
-            results.push(Row::of(vec![r]));
-        }
-        return Ok(EvalReport {
-            model,
-            targets: report::recorded_targets(&results),
-            results,
-            plot_files,
-            plots: opts.plots.clone(),
-        });
+        let est = Estimator {
+            car: car_path.as_deref(),
+            model: &m,
+            map: &map,
+            db: &db,
+            fusion: &fusion,
+        };
+        return evaluate_recorded(opts, est, params.as_ref(), model);
     }
     let params = params.unwrap_or_else(VehicleParams::default_sedan);
     let list = if opts.paper {
         cases::paper_cases()
+    } else if opts.generalization {
+        cases::generalization_cases()
     } else {
         cases::all_cases()
     };
@@ -167,7 +158,39 @@ pub fn evaluate(opts: &EvalOptions) -> anyhow::Result<EvalReport> {
     }
     Ok(EvalReport {
         model,
-        targets: report::targets(&results),
+        targets: if opts.generalization {
+            report::generalization_targets(&results)
+        } else {
+            report::targets(&results)
+        },
+        results,
+        plot_files,
+        plots: opts.plots.clone(),
+    })
+}
+
+/// The recorded drives of `opts`, each against its reference β.
+fn evaluate_recorded(
+    opts: &EvalOptions,
+    est: Estimator<'_>,
+    params: Option<&VehicleParams>,
+    model: PathBuf,
+) -> anyhow::Result<EvalReport> {
+    let mut results = Vec::new();
+    let mut plot_files = Vec::new();
+    for (k, file) in opts.drives.iter().enumerate() {
+        let (r, trace) = cases::run_recorded(file, opts.window, est, params, opts.min_speed_mps)?;
+        plot_files.extend(crate::eval::plots::write(
+            &opts.plots,
+            &format!("recorded-{}", k + 1),
+            &trace,
+            &r.label,
+        )?);
+        results.push(Row::of(vec![r]));
+    }
+    Ok(EvalReport {
+        model,
+        targets: report::recorded_targets(&results),
         results,
         plot_files,
         plots: opts.plots.clone(),

@@ -379,6 +379,7 @@ fn the_readme_table_of_the_cars_buses_is_what_eval_computes() {
             window: Window::all(),
             min_speed_mps: MIN_SPEED_MPS,
             paper: true,
+            generalization: false,
             plots: plots.path().to_owned(),
             seeds: DEFAULT_SEEDS.collect(),
         })

@@ -511,3 +511,35 @@ fn a_residual_needs_the_inputs_of_its_prior() {
     let e = cfg.check().unwrap_err();
     assert!(e.contains("d_yaw_rate") && e.contains("residual"), "{e}");
 }
+
+/// Issue 23: with `estimate = "nnli"` the network's own flags are published. In a spin
+/// the fused estimate raises LOST_GRIP; the network published alone does not take the
+/// fusion's flag, and its VALID is what its own status bits say.
+#[test]
+fn published_alone_the_network_carries_its_own_flags() {
+    use sideslip::estimator::{FusionConfig, Publish};
+    let db = db();
+    let input = frames("mu-drop", 12.0);
+    let run = |publish| {
+        let mut p = Pipeline::new(shipped(), &map(), &db)
+            .unwrap()
+            .with_fusion(FusionConfig::default(), publish);
+        input
+            .iter()
+            .filter_map(|(t, f)| p.push(Timestamp(*t), f))
+            .collect::<Vec<_>>()
+    };
+    let (fused, nnli) = (run(Publish::Fused), run(Publish::Nnli));
+    assert_eq!(fused.len(), nnli.len());
+    let lost = fused
+        .iter()
+        .filter(|e| e.status & status::LOST_GRIP != 0)
+        .count();
+    assert!(lost > 100, "the spin raises LOST_GRIP: {lost} estimates");
+    for (f, n) in fused.iter().zip(&nnli) {
+        assert_eq!(n.status & status::LOST_GRIP, 0, "{n:?}");
+        assert_eq!(n.status, f.status & !status::LOST_GRIP);
+        assert_eq!(n.valid, n.status & status::INVALIDATING == 0);
+        assert_eq!(n.beta_deg, f.nnli_beta_deg);
+    }
+}

@@ -30,8 +30,13 @@ fn is_row(line: &str) -> bool {
 
 fn results_rows() -> HashMap<String, Row> {
     let text = std::fs::read_to_string("docs/RESULTS.md").unwrap();
+    // The eval table's section only: the generalization suite's table has rows too.
+    let section = text
+        .split("\n## ")
+        .find(|s| s.starts_with("Results on simulated maneuvers"))
+        .expect("docs/RESULTS.md has its eval section");
     let mut rows = HashMap::new();
-    for line in text.lines().filter(|l| is_row(l)) {
+    for line in section.lines().filter(|l| is_row(l)) {
         let cells: Vec<&str> = line.trim_matches('|').split('|').map(str::trim).collect();
         assert_eq!(cells.len(), 9, "docs/RESULTS.md row: {line}");
         let triple = |c: &str| -> [f64; 3] {
@@ -152,6 +157,7 @@ fn every_row_of_the_readme_table_is_what_eval_computes() {
         window: Window::all(),
         min_speed_mps: MIN_SPEED_MPS,
         paper: false,
+        generalization: false,
         plots: plots.path().to_owned(),
         seeds: DEFAULT_SEEDS.collect(),
     })
@@ -164,4 +170,77 @@ fn every_row_of_the_readme_table_is_what_eval_computes() {
         let v = serde_json::to_value(r).unwrap();
         check(&r.label, row, &from_json(&v));
     }
+}
+
+/// `sideslip eval --generalization`: its rows are none of the eval table's, it runs on
+/// its own sensor seeds (201 on), and it checks its own targets and what VALID promises.
+#[test]
+fn the_generalization_suite_runs_cases_and_seeds_no_eval_row_has() {
+    let table = results_rows();
+    let plots = tempfile::tempdir().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_sideslip"))
+        .args([
+            "eval",
+            "--generalization",
+            "--seeds",
+            "2",
+            "--json",
+            "--plots",
+        ])
+        .arg(plots.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let results = v["results"].as_array().unwrap();
+    let labels: Vec<&str> = results
+        .iter()
+        .map(|r| r["label"].as_str().unwrap())
+        .collect();
+    assert_eq!(labels.len(), sideslip::eval::generalization_cases().len());
+    for (r, label) in results.iter().zip(&labels) {
+        assert!(!table.contains_key(*label), "{label} is an eval table row");
+        assert_eq!(r["seeds"], serde_json::json!([201, 202]), "{label}");
+        for key in ["valid_beyond_3_sigma", "outside_envelope"] {
+            let p90 = r[key]["p90"].as_f64().unwrap();
+            assert!((0.0..=1.0).contains(&p90), "{label}: {key} {p90}");
+        }
+    }
+    for want in [
+        "drive 95001 120 s dugoff",
+        "drive 95001 120 s dugoff, mass +25 %",
+        "drive 95001 120 s dugoff, raw accelerometer 2 m/s2 RMS",
+        "circle 25 km/h mu 0.6 dugoff",
+        "brake-in-turn 80 km/h mu 0.8 dugoff",
+    ] {
+        assert!(labels.contains(&want), "no row {want}: {labels:?}");
+    }
+    let targets: Vec<&str> = v["targets"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["name"].as_str().unwrap())
+        .collect();
+    for want in [
+        "generalization: fused RMSE <= 0.40 deg on every row",
+        "VALID means it: fused |error| <= 3 sigma on >= 99 % of the VALID instants",
+        "no run-away: fused RMSE <= 1.1 x the NNLI's",
+    ] {
+        assert!(targets.contains(&want), "no target {want}: {targets:?}");
+    }
+    // The raw accelerometer row is where the fused filter runs away today (issue 23):
+    // the honesty targets must see it.
+    let run_away = v["targets"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["name"] == "no run-away: fused RMSE <= 1.1 x the NNLI's")
+        .unwrap();
+    assert!(
+        run_away["detail"]
+            .as_str()
+            .unwrap()
+            .contains("raw accelerometer"),
+        "{run_away}"
+    );
 }

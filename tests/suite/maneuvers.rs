@@ -147,3 +147,37 @@ fn sensor_defaults_are_esc_grade() {
     assert!((0.07..0.13).contains(&sd), "yaw-rate noise {sd} deg/s RMS");
     assert!(mean.abs() <= 0.2 + 0.04, "bias {mean}");
 }
+
+/// `brake-in-turn` (ISO 7975): a steady turn, then the car slows down with the steering
+/// held: a real deceleration (not coasting) while it still turns.
+#[test]
+fn brake_in_turn_brakes_in_the_turn() {
+    for tire in [TireModel::Dugoff, TireModel::MagicFormula] {
+        let mut sc = Scenario::named("brake-in-turn");
+        sc.tire = tire;
+        let sink = run(&sc);
+        let at = |t: f64| {
+            sink.truth
+                .iter()
+                .find(|r| r.t >= t)
+                .unwrap_or_else(|| panic!("no truth at {t} s"))
+        };
+        let (before, after) = (at(4.9), at(6.5));
+        let decel = (before.v_mps - after.v_mps) / 1.6;
+        // The rear motors brake within what the traction control leaves over by the turn
+        // (about 1.5 m/s² here, of the 3.1 m/s² asked); coasting loses under 0.4 m/s².
+        assert!(decel > 1.0, "{tire}: {decel} m/s²");
+        assert!(
+            before.steering_wheel_deg.abs() > 5.0
+                && (after.steering_wheel_deg - before.steering_wheel_deg).abs() < 1e-9,
+            "{tire}: steering held"
+        );
+        assert!(after.yaw_rate_dps.abs() > 5.0, "{tire}: still turning");
+        let end = sink.truth.last().unwrap();
+        assert!(
+            end.v_mps < 0.75 * 80.0 / 3.6 && end.v_mps >= 0.5 * 80.0 / 3.6 - 0.5,
+            "{tire}: slows toward half the speed, not below: {}",
+            end.v_mps
+        );
+    }
+}

@@ -162,6 +162,7 @@ fn eval_csv(
         window: Window::new(from, to).unwrap(),
         min_speed_mps: MIN_SPEED_MPS,
         paper: false,
+        generalization: false,
         plots: plots.path().to_owned(),
         seeds: Vec::new(),
     })
@@ -329,6 +330,7 @@ fn race_car_test_part_meets_its_targets_and_is_what_the_readme_says() {
         window: Window::new(Some(330.0), None).unwrap(),
         min_speed_mps: MIN_SPEED_MPS,
         paper: false,
+        generalization: false,
         plots: plots.path().to_owned(),
         seeds: Vec::new(),
     })

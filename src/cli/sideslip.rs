@@ -157,6 +157,11 @@ pub struct EvalArgs {
     /// Recorded drives: instants below this speed are not scored, m/s.
     #[arg(long, default_value_t = MIN_SPEED_MPS)]
     pub min_speed: f64,
+    /// Recorded drives (--csv): read the signals through worse sensors, e.g.
+    /// ay-noise=4,vx-lowpass=2,vx-delay=0.1,vx-scale=1.01 (keys: ay-noise m/s2 RMS,
+    /// vx-lowpass Hz, vx-delay s, vx-scale, seed).
+    #[arg(long, value_parser = clap::value_parser!(crate::recorded::degrade::Degrade))]
+    pub degrade: Option<crate::recorded::degrade::Degrade>,
     /// Only the paper's two maneuvers (90 km/h, mu 0.4), both tyre models.
     #[arg(long, conflicts_with = "generalization")]
     pub paper: bool,

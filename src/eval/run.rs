@@ -10,6 +10,7 @@ use crate::estimator::baselines::{
     KinematicIntegrator, LinearBicycleKf, Measurements, Observer, TwoTrackEkf, ekf,
 };
 use crate::estimator::{Estimate, FusionConfig, Model, Pipeline, Publish};
+use crate::recorded::degrade::Degrade;
 use crate::recorded::{self, DriveFile, Window};
 use crate::signals::SignalMap;
 use crate::sim::{SimSink, TruthRow};
@@ -128,6 +129,7 @@ pub fn run_recorded(
     est: Estimator<'_>,
     params: Option<&VehicleParams>,
     min_speed_mps: f64,
+    degrade: Option<Degrade>,
 ) -> anyhow::Result<(CaseResult, Trace)> {
     let map = est.map;
     let mut pipeline = est.pipeline()?;
@@ -140,31 +142,39 @@ pub fn run_recorded(
         ..Trace::default()
     };
     let ratio = map.steering_ratio;
-    recorded::walk(file, map, window, min_speed_mps, &mut pipeline, |i| {
-        let m = Measurements::from_stage(i.t, i.stage);
-        if i.scored && !started {
-            integrator.reset(i.beta_reference_deg);
-            started = true;
-        }
-        let est = [
-            i.out.fused_beta_deg,
-            i.out.nnli_beta_deg,
-            integrator.update(&m),
-            kf.as_mut().map_or(f64::NAN, |o| o.update(&m)),
-            ekf.as_mut().map_or(f64::NAN, |o| o.update(&m)),
-        ];
-        if i.t >= window.from_s {
-            tr.push(
-                i.scored,
-                i.t,
-                i.beta_reference_deg,
-                est,
-                &i.out,
-                (m.delta * ratio).to_degrees(),
-            );
-        }
-        Ok(())
-    })?;
+    recorded::walk(
+        file,
+        map,
+        window,
+        min_speed_mps,
+        degrade,
+        &mut pipeline,
+        |i| {
+            let m = Measurements::from_stage(i.t, i.stage);
+            if i.scored && !started {
+                integrator.reset(i.beta_reference_deg);
+                started = true;
+            }
+            let est = [
+                i.out.fused_beta_deg,
+                i.out.nnli_beta_deg,
+                integrator.update(&m),
+                kf.as_mut().map_or(f64::NAN, |o| o.update(&m)),
+                ekf.as_mut().map_or(f64::NAN, |o| o.update(&m)),
+            ];
+            if i.t >= window.from_s {
+                tr.push(
+                    i.scored,
+                    i.t,
+                    i.beta_reference_deg,
+                    est,
+                    &i.out,
+                    (m.delta * ratio).to_degrees(),
+                );
+            }
+            Ok(())
+        },
+    )?;
     let end = tr.t.last().copied().unwrap_or(window.from_s);
     let label = format!(
         "{} {:.0}-{:.0} s",

@@ -8,6 +8,7 @@
 //! only instants inside the window, with a fresh reference β and above the minimum
 //! speed (β is undefined near standstill), are scored or kept as rows.
 
+pub mod degrade;
 pub mod measurement;
 pub mod mf4_measurement;
 
@@ -195,16 +196,25 @@ pub struct WalkStats {
 }
 
 /// Walks `file` through `feed`, calling `f` at every reference instant (scored or not,
-/// so observers that integrate see every step). Errors name the file; a drive whose
-/// window holds no instant, or no reference β, is an error.
+/// so observers that integrate see every step), its signals through `degrade` when
+/// given (measurement files only). Errors name the file; a drive whose window holds no
+/// instant, or no reference β, is an error.
 pub fn walk<F: Feed>(
     file: &DriveFile,
     map: &SignalMap,
     window: Window,
     min_speed_mps: f64,
+    degrade: Option<degrade::Degrade>,
     feed: &mut F,
     mut f: impl FnMut(Instant<'_, F::Out>) -> anyhow::Result<()>,
 ) -> anyhow::Result<WalkStats> {
+    let mut degrader = degrade.map(degrade::Degrader::new);
+    if degrader.is_some() && matches!(file, DriveFile::Log(_)) {
+        bail!(
+            "{}: --degrade works on measurement files (--csv), not on bus logs",
+            file.path().display()
+        );
+    }
     if map.beta_reference.is_none() {
         bail!(
             "{}: the car profile has no signals.beta_reference: a recorded drive needs the reference sensor's beta as its target",
@@ -255,9 +265,12 @@ pub fn walk<F: Feed>(
         }
         DriveFile::Csv(p) => {
             let mut r = MeasurementReader::open(p, map)?;
-            while let Some((t, values)) = r.next_row()? {
+            while let Some((t, mut values)) = r.next_row()? {
                 if t0.get().is_none() {
                     t0.set(Some(t.0));
+                }
+                if let Some(d) = &mut degrader {
+                    d.apply(t, &mut values);
                 }
                 let out = feed.row(t, &values);
                 if !visit(t, out, feed.stage())? {

@@ -11,6 +11,7 @@ use crate::estimator::{FusionConfig, Model};
 use crate::eval::report::{self, Target};
 use crate::eval::rows::Row;
 use crate::eval::{self as cases, Case, CaseResult, Estimator, Trace};
+use crate::recorded::degrade::Degrade;
 use crate::recorded::{DriveFile, Window};
 use crate::signals::SignalMap;
 use crate::vehicle::VehicleParams;
@@ -31,6 +32,8 @@ pub struct EvalOptions {
     pub window: Window,
     /// Minimum speed of scored instants of recorded drives, m/s.
     pub min_speed_mps: f64,
+    /// Recorded drives: read through worse sensors.
+    pub degrade: Option<Degrade>,
     /// Only the paper's two maneuvers, both tyre models.
     pub paper: bool,
     /// The generalization suite instead of the test maneuvers.
@@ -72,6 +75,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Summary> {
         window: args.drives.window()?,
         drives: args.drives.files(),
         min_speed_mps: args.min_speed,
+        degrade: args.degrade,
         paper: args.paper,
         generalization: args.generalization,
         plots: args.plots.clone(),
@@ -126,6 +130,9 @@ pub fn evaluate(opts: &EvalOptions) -> anyhow::Result<EvalReport> {
         return evaluate_recorded(opts, est, params.as_ref(), model);
     }
     let params = params.unwrap_or_else(VehicleParams::default_sedan);
+    if opts.degrade.is_some() {
+        anyhow::bail!("--degrade applies to recorded drives (--csv)");
+    }
     let list = if opts.paper {
         cases::paper_cases()
     } else if opts.generalization {
@@ -179,7 +186,17 @@ fn evaluate_recorded(
     let mut results = Vec::new();
     let mut plot_files = Vec::new();
     for (k, file) in opts.drives.iter().enumerate() {
-        let (r, trace) = cases::run_recorded(file, opts.window, est, params, opts.min_speed_mps)?;
+        let (mut r, trace) = cases::run_recorded(
+            file,
+            opts.window,
+            est,
+            params,
+            opts.min_speed_mps,
+            opts.degrade,
+        )?;
+        if opts.degrade.is_some() {
+            r.label.push_str(", degraded");
+        }
         plot_files.extend(crate::eval::plots::write(
             &opts.plots,
             &format!("recorded-{}", k + 1),

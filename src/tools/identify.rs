@@ -99,6 +99,7 @@ fn linear_range_rows(
             car.map(),
             opts.window,
             opts.min_speed_mps,
+            None,
             &mut stage,
             |i| {
                 if !i.scored || i.out.stale {

@@ -188,7 +188,7 @@ pub fn from_recorded(
     let mut stage = FeatureStage::new(specs, map, db)?;
     let mut out = Dataset::new(specs.iter().map(|s| s.name).collect());
     let mut k = 0usize;
-    crate::recorded::walk(file, map, window, min_speed_mps, &mut stage, |i| {
+    crate::recorded::walk(file, map, window, min_speed_mps, None, &mut stage, |i| {
         if i.scored && !i.out.stale {
             if k.is_multiple_of(every.max(1)) {
                 out.rows.extend_from_slice(i.stage.features());

@@ -378,6 +378,7 @@ fn the_readme_table_of_the_cars_buses_is_what_eval_computes() {
             drives: Vec::new(),
             window: Window::all(),
             min_speed_mps: MIN_SPEED_MPS,
+            degrade: None,
             paper: true,
             generalization: false,
             plots: plots.path().to_owned(),

@@ -156,6 +156,7 @@ fn every_row_of_the_readme_table_is_what_eval_computes() {
         drives: Vec::new(),
         window: Window::all(),
         min_speed_mps: MIN_SPEED_MPS,
+        degrade: None,
         paper: false,
         generalization: false,
         plots: plots.path().to_owned(),

@@ -15,7 +15,7 @@ use sideslip::tools::eval::{EvalOptions, evaluate};
 use sideslip::train::dataset;
 use sideslip::train::ensemble::TrainConfig;
 
-use crate::util::root;
+use crate::util::{root, sideslip};
 
 /// The shipped car profile with its paths absolute, plus `extra` under [signals] and
 /// `e2e` entries, written to `dir/car.toml`.
@@ -161,6 +161,7 @@ fn eval_csv(
         drives: vec![DriveFile::Csv(csv.to_owned())],
         window: Window::new(from, to).unwrap(),
         min_speed_mps: MIN_SPEED_MPS,
+        degrade: None,
         paper: false,
         generalization: false,
         plots: plots.path().to_owned(),
@@ -329,6 +330,7 @@ fn race_car_test_part_meets_its_targets_and_is_what_the_readme_says() {
         drives: vec![DriveFile::Csv(root().join("data/race-car/drive.csv.gz"))],
         window: Window::new(Some(330.0), None).unwrap(),
         min_speed_mps: MIN_SPEED_MPS,
+        degrade: None,
         paper: false,
         generalization: false,
         plots: plots.path().to_owned(),
@@ -637,4 +639,65 @@ fn an_mf4_measurement_file_reads_as_its_csv() {
         e.contains("ok.mf4: no channel \"yaw_rate\" (signals.yaw_rate); the file has ax, ay, beta, delta, speed_kmh, time, yaw"),
         "{e}"
     );
+}
+
+/// `sideslip eval --degrade` (issue 23's degraded race car): the test part read through
+/// a raw accelerometer and a speed signal of other dynamics scores worse than the clean
+/// one, says so in its label, and a bad spec or a bus log is refused by name.
+#[test]
+fn the_race_car_degraded_scores_worse_and_bad_degrade_specs_are_refused() {
+    let eval = |degrade: Option<&str>| {
+        let plots = tempfile::tempdir().unwrap();
+        evaluate(&EvalOptions {
+            model: None,
+            config: Some(root().join("config/cars/race-car/profile.toml")),
+            vehicle: None,
+            drives: vec![DriveFile::Csv(root().join("data/race-car/drive.csv.gz"))],
+            window: Window::new(Some(330.0), None).unwrap(),
+            min_speed_mps: MIN_SPEED_MPS,
+            degrade: degrade.map(|s| s.parse().unwrap()),
+            paper: false,
+            generalization: false,
+            plots: plots.path().to_owned(),
+            seeds: Vec::new(),
+        })
+        .unwrap()
+    };
+    let clean = eval(None);
+    let noisy = eval(Some("ay-noise=4"));
+    let r = &noisy.results[0];
+    assert!(r.label.ends_with(", degraded"), "{}", r.label);
+    assert!(!clean.results[0].label.contains("degraded"));
+    // Both the network and the fused estimate see the noise.
+    for k in [0, 1] {
+        assert!(
+            r.rmse_deg[k].median > clean.results[0].rmse_deg[k].median + 0.03,
+            "estimator {k}: {} vs {}",
+            r.rmse_deg[k].median,
+            clean.results[0].rmse_deg[k].median
+        );
+    }
+    sideslip(&[
+        "eval",
+        "--csv",
+        "data/race-car/drive.csv.gz",
+        "--degrade",
+        "ay-nois=4",
+    ])
+    .code(2)
+    .stderr_has("`ay-nois`: unknown key");
+    let d = tempfile::tempdir().unwrap();
+    let log = d.path().join("x.log");
+    std::fs::write(&log, "(0.000000) vcan0 0A0#00\n").unwrap();
+    sideslip(&[
+        "eval",
+        "--config",
+        "config/cars/race-car/profile.toml",
+        "--log",
+        log.to_str().unwrap(),
+        "--degrade",
+        "ay-noise=1",
+    ])
+    .code(1)
+    .stderr_has("--degrade works on measurement files (--csv), not on bus logs");
 }

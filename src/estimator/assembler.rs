@@ -71,6 +71,8 @@ pub struct Assembler {
     values: [f64; QUANTITIES.len()],
     stamps: [Option<i64>; QUANTITIES.len()],
     timeouts_ns: [i64; QUANTITIES.len()],
+    /// Time constant of each quantity's low-pass, s (0: none).
+    lowpass_tau_s: [f64; QUANTITIES.len()],
     counts: InputCounts,
     flags: InputFlags,
     /// Quantities whose latest frame said "invalid" or "not available": stale until a
@@ -87,9 +89,13 @@ impl Assembler {
         }
         let mut slots: Vec<Slot> = Vec::new();
         let mut timeouts_ns = [0; QUANTITIES.len()];
+        let mut lowpass_tau_s = [0.0; QUANTITIES.len()];
         for q in QUANTITIES {
             if let Some(src) = map.source(q) {
                 timeouts_ns[q.index()] = (src.timeout_ms * 1e6).round() as i64;
+                if let Some(hz) = src.lowpass_hz {
+                    lowpass_tau_s[q.index()] = 1.0 / (2.0 * std::f64::consts::PI * hz);
+                }
             }
         }
         let slot_of = |slots: &mut Vec<Slot>, message: &Message| -> usize {
@@ -127,6 +133,7 @@ impl Assembler {
             values: [0.0; QUANTITIES.len()],
             stamps: [None; QUANTITIES.len()],
             timeouts_ns,
+            lowpass_tau_s,
             counts: InputCounts::default(),
             flags: InputFlags::default(),
             invalid: 0,
@@ -145,8 +152,7 @@ impl Assembler {
         for q in QUANTITIES {
             match values[q.index()] {
                 Some(v) if v.is_finite() => {
-                    self.values[q.index()] = v;
-                    self.stamps[q.index()] = Some(t_ns);
+                    self.store(q, t_ns, v);
                     updated |= q.bit();
                 }
                 Some(_) => {
@@ -161,6 +167,40 @@ impl Assembler {
             updated,
             reference: true,
         }
+    }
+
+    fn store(&mut self, q: Quantity, t_ns: i64, v: f64) {
+        Self::store_in(
+            &mut self.values,
+            &mut self.stamps,
+            &self.lowpass_tau_s,
+            &self.timeouts_ns,
+            q,
+            t_ns,
+            v,
+        );
+    }
+
+    /// The new sample `v` of `q` at `t_ns`, through its low-pass when it has one (which
+    /// starts again from the sample after a gap longer than the timeout).
+    fn store_in(
+        values: &mut [f64; QUANTITIES.len()],
+        stamps: &mut [Option<i64>; QUANTITIES.len()],
+        tau_s: &[f64; QUANTITIES.len()],
+        timeouts_ns: &[i64; QUANTITIES.len()],
+        q: Quantity,
+        t_ns: i64,
+        v: f64,
+    ) {
+        let i = q.index();
+        values[i] = match stamps[i] {
+            Some(t0) if tau_s[i] > 0.0 && t_ns - t0 <= timeouts_ns[i] => {
+                let dt = (t_ns - t0).max(0) as f64 * 1e-9;
+                values[i] + (1.0 - (-dt / tau_s[i]).exp()) * (v - values[i])
+            }
+            _ => v,
+        };
+        stamps[i] = Some(t_ns);
     }
 
     /// The IDs it listens to (for kernel-side filters).
@@ -211,8 +251,15 @@ impl Assembler {
             let q = field.quantity;
             match field.read(&slot.message, data) {
                 FieldValue::Value(v) => {
-                    self.values[q.index()] = v;
-                    self.stamps[q.index()] = Some(t_ns);
+                    Self::store_in(
+                        &mut self.values,
+                        &mut self.stamps,
+                        &self.lowpass_tau_s,
+                        &self.timeouts_ns,
+                        q,
+                        t_ns,
+                        v,
+                    );
                     self.invalid &= !q.bit();
                     updated |= q.bit();
                 }
@@ -364,6 +411,38 @@ mod tests {
         assert_eq!(
             a.stale(1_000_000_000 - 3_600_000_000_000) & imu_bits,
             imu_bits
+        );
+    }
+
+    /// `lowpass_hz` filters every sample of its quantity, and starts again from the raw
+    /// sample after a gap longer than the timeout; the others stay raw.
+    #[test]
+    fn a_lowpass_filters_its_quantity_and_restarts_after_a_gap() {
+        let db = Database::parse(SIDESLIP_DBC, "sideslip.dbc").unwrap();
+        let mut map = SignalMap::sideslip_dbc(16.0);
+        map.yaw_rate.as_mut().unwrap().lowpass_hz = Some(2.0);
+        let mut a = Assembler::new(&map, &db).unwrap();
+        let yaw = |a: &Assembler| a.value(Quantity::YawRate).to_degrees();
+        a.accept(0, &imu(&db, 0.0, 0));
+        a.accept(10_000_000, &imu(&db, 10.0, 1));
+        // One 10 ms step of a 2 Hz first-order low-pass: 1 − exp(−0.01·2π·2) of the step.
+        let k = 1.0 - (-0.01 * 2.0 * std::f64::consts::PI * 2.0f64).exp();
+        assert!((yaw(&a) - 10.0 * k).abs() < 0.01, "{}", yaw(&a));
+        for i in 2..100 {
+            a.accept(i * 10_000_000, &imu(&db, 10.0, i as u64));
+        }
+        assert!((yaw(&a) - 10.0).abs() < 0.01, "{}", yaw(&a));
+        // 100 ms later (beyond the 50 ms timeout): the raw sample again.
+        a.accept(1_090_000_000, &imu(&db, -5.0, 100));
+        assert!((yaw(&a) + 5.0).abs() < 0.01, "{}", yaw(&a));
+        let mut bad = SignalMap::sideslip_dbc(16.0);
+        bad.ay.as_mut().unwrap().lowpass_hz = Some(0.0);
+        let e = Assembler::new(&bad, &db).unwrap_err();
+        assert!(
+            e.iter().any(|e| e
+                .to_string()
+                .contains("lowpass_hz must be a positive frequency")),
+            "{e:?}"
         );
     }
 

@@ -3,7 +3,7 @@
 //! recorded drive (scored against its reference sensor).
 
 use super::cases::Case;
-use super::score::{CaseResult, score};
+use super::score::{CaseResult, OutOfRange, score};
 use super::trace::{Trace, WARM_UP_S};
 use crate::can::{Database, Frame, Timestamp};
 use crate::estimator::baselines::{
@@ -142,6 +142,9 @@ pub fn run_recorded(
         ..Trace::default()
     };
     let ratio = map.steering_ratio;
+    let inputs = &est.model.inputs;
+    let mut outside = vec![0usize; inputs.len()];
+    let mut scored = 0usize;
     recorded::walk(
         file,
         map,
@@ -151,6 +154,13 @@ pub fn run_recorded(
         &mut pipeline,
         |i| {
             let m = Measurements::from_stage(i.t, i.stage);
+            if i.scored {
+                scored += 1;
+                let features = i.stage.features().iter().zip(inputs);
+                for (n, (x, input)) in outside.iter_mut().zip(features) {
+                    *n += usize::from(!(*x >= input.min && *x <= input.max));
+                }
+            }
             if i.scored && !started {
                 integrator.reset(i.beta_reference_deg);
                 started = true;
@@ -185,5 +195,15 @@ pub fn run_recorded(
         window.from_s,
         end
     );
-    Ok((score(label, None, &tr), tr))
+    let mut r = score(label, None, &tr);
+    r.out_of_training_range = inputs
+        .iter()
+        .zip(&outside)
+        .filter(|&(_, &n)| n > 0)
+        .map(|(input, &n)| OutOfRange {
+            input: input.spec.name.to_string(),
+            share: n as f64 / scored.max(1) as f64,
+        })
+        .collect();
+    Ok((r, tr))
 }

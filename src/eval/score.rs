@@ -62,6 +62,19 @@ pub struct CaseResult {
     /// Where the car lost its grip (None: it did not).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub grip_loss: Option<GripLoss>,
+    /// Recorded drives: the inputs that left the range they had in training, and on
+    /// what share of the scored instants (a drive unlike the training drives).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub out_of_training_range: Vec<OutOfRange>,
+}
+
+/// An input outside its training range on part of a drive.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct OutOfRange {
+    /// The model input, e.g. `d_vx`.
+    pub input: String,
+    /// Share of the scored instants.
+    pub share: f64,
 }
 
 /// The scores of `tr` over its scored instants, labelled `label`.
@@ -109,6 +122,7 @@ pub(super) fn score(label: String, case: Option<Case>, tr: &Trace) -> CaseResult
         outside_envelope: outside_envelope(tr, &idx) as f64 / n,
         samples: idx.len(),
         grip_loss: grip_loss(tr, &idx),
+        out_of_training_range: Vec::new(),
     }
 }
 

@@ -201,6 +201,14 @@ impl SignalMap {
                     "factor must be a non-zero number and offset a number".into(),
                 ));
             }
+            if let Some(hz) = s.lowpass_hz
+                && !(hz.is_finite() && hz > 0.0)
+            {
+                out.push(invalid(
+                    &key,
+                    format!("lowpass_hz must be a positive frequency, got {hz}"),
+                ));
+            }
             if !(s.timeout_ms.is_finite() && s.timeout_ms > 0.0) {
                 out.push(invalid(
                     &key,

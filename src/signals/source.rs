@@ -37,6 +37,11 @@ pub struct SignalSource {
     /// Raw values (or value-table labels) that mean "signal not available".
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub not_available: Vec<NotAvailable>,
+    /// A first-order low-pass at this corner frequency on every sample, Hz: for raw
+    /// signals noisier than the car's ECUs usually send (an unfiltered, vibrating
+    /// accelerometer). Training, replay and the daemon all read through it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lowpass_hz: Option<f64>,
 }
 
 fn one() -> f64 {
@@ -59,6 +64,7 @@ impl SignalSource {
             plus: None,
             quality: None,
             not_available: Vec::new(),
+            lowpass_hz: None,
         }
     }
 }

@@ -262,7 +262,30 @@ fn run_all(
     Ok(out)
 }
 
+/// An input outside its training range on more than this share of a recorded drive's
+/// scored instants is a warning: the network extrapolates there.
+pub const OUT_OF_RANGE_WARNING_SHARE: f64 = 0.01;
+
 impl EvalReport {
+    /// The recorded drives' inputs that left their training range on more than
+    /// [`OUT_OF_RANGE_WARNING_SHARE`] of the scored instants, as sentences.
+    pub fn warnings(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        for run in self.results.iter().flat_map(|r| &r.runs) {
+            for o in &run.out_of_training_range {
+                if o.share > OUT_OF_RANGE_WARNING_SHARE {
+                    out.push(format!(
+                        "{}: {} is outside its training range on {:.1} % of the scored instants (the drive leaves the training domain)",
+                        run.label,
+                        o.input,
+                        100.0 * o.share
+                    ));
+                }
+            }
+        }
+        out
+    }
+
     /// The plots' folder.
     pub fn plots(&self) -> &Path {
         &self.plots
@@ -274,6 +297,9 @@ impl fmt::Display for EvalReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "{}", report::table(&self.results))?;
         writeln!(f)?;
+        for w in self.warnings() {
+            writeln!(f, "warning: {w}")?;
+        }
         for t in &self.targets {
             if t.met {
                 writeln!(f, "[met] {}", t.name)?;

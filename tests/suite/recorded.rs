@@ -701,3 +701,39 @@ fn the_race_car_degraded_scores_worse_and_bad_degrade_specs_are_refused() {
     .code(1)
     .stderr_has("--degrade works on measurement files (--csv), not on bus logs");
 }
+
+/// A recorded drive unlike the training drives: `sideslip eval` warns, naming the input
+/// and the share of the drive it spends outside its training range (issue 23: the
+/// hatchback's `d_vx` was out of range on 38 % of its test drive and nothing said so).
+#[test]
+fn eval_warns_when_a_drive_leaves_the_training_range() {
+    let plots = tempfile::tempdir().unwrap();
+    let eval = |degrade: &str| {
+        let mut args = vec![
+            "eval",
+            "--config",
+            "config/cars/race-car/profile.toml",
+            "--csv",
+            "data/race-car/drive.csv.gz",
+            "--from",
+            "330",
+            "--plots",
+            plots.path().to_str().unwrap(),
+        ];
+        if !degrade.is_empty() {
+            args.extend(["--degrade", degrade]);
+        }
+        sideslip(&args).ok().stdout()
+    };
+    let warned = |out: &str, input: &str| {
+        out.lines().any(|l| {
+            l.starts_with("warning: drive.csv.gz")
+                && l.contains(&format!(": {input} is outside its training range on "))
+        })
+    };
+    // A speed read 60 % high is far above anything the car drove in training.
+    let fast = eval("vx-scale=1.6");
+    assert!(warned(&fast, "vx"), "{fast}");
+    let clean = eval("");
+    assert!(!warned(&clean, "vx"), "{clean}");
+}

@@ -63,16 +63,39 @@ struct Slot {
     fields: Vec<BusField>,
 }
 
-/// Latest values of every quantity.
+/// The latest value of each quantity, when it came, and how it is stored.
 #[derive(Clone, Debug)]
-pub struct Assembler {
-    slots: Vec<Slot>,
-    reference: Option<CanId>,
+struct Latest {
     values: [f64; QUANTITIES.len()],
     stamps: [Option<i64>; QUANTITIES.len()],
     timeouts_ns: [i64; QUANTITIES.len()],
     /// Time constant of each quantity's low-pass, s (0: none).
     lowpass_tau_s: [f64; QUANTITIES.len()],
+}
+
+impl Latest {
+    /// The new sample `v` of `q` at `t_ns`, through its low-pass when it has one (which
+    /// starts again from the sample after a gap longer than the timeout).
+    fn store(&mut self, q: Quantity, t_ns: i64, v: f64) {
+        let i = q.index();
+        let tau = self.lowpass_tau_s[i];
+        self.values[i] = match self.stamps[i] {
+            Some(t0) if tau > 0.0 && t_ns - t0 <= self.timeouts_ns[i] => {
+                let dt = (t_ns - t0).max(0) as f64 * 1e-9;
+                self.values[i] + (1.0 - (-dt / tau).exp()) * (v - self.values[i])
+            }
+            _ => v,
+        };
+        self.stamps[i] = Some(t_ns);
+    }
+}
+
+/// Latest values of every quantity.
+#[derive(Clone, Debug)]
+pub struct Assembler {
+    slots: Vec<Slot>,
+    reference: Option<CanId>,
+    latest: Latest,
     counts: InputCounts,
     flags: InputFlags,
     /// Quantities whose latest frame said "invalid" or "not available": stale until a
@@ -130,10 +153,12 @@ impl Assembler {
         Ok(Assembler {
             slots,
             reference,
-            values: [0.0; QUANTITIES.len()],
-            stamps: [None; QUANTITIES.len()],
-            timeouts_ns,
-            lowpass_tau_s,
+            latest: Latest {
+                values: [0.0; QUANTITIES.len()],
+                stamps: [None; QUANTITIES.len()],
+                timeouts_ns,
+                lowpass_tau_s,
+            },
             counts: InputCounts::default(),
             flags: InputFlags::default(),
             invalid: 0,
@@ -152,7 +177,7 @@ impl Assembler {
         for q in QUANTITIES {
             match values[q.index()] {
                 Some(v) if v.is_finite() => {
-                    self.store(q, t_ns, v);
+                    self.latest.store(q, t_ns, v);
                     updated |= q.bit();
                 }
                 Some(_) => {
@@ -167,40 +192,6 @@ impl Assembler {
             updated,
             reference: true,
         }
-    }
-
-    fn store(&mut self, q: Quantity, t_ns: i64, v: f64) {
-        Self::store_in(
-            &mut self.values,
-            &mut self.stamps,
-            &self.lowpass_tau_s,
-            &self.timeouts_ns,
-            q,
-            t_ns,
-            v,
-        );
-    }
-
-    /// The new sample `v` of `q` at `t_ns`, through its low-pass when it has one (which
-    /// starts again from the sample after a gap longer than the timeout).
-    fn store_in(
-        values: &mut [f64; QUANTITIES.len()],
-        stamps: &mut [Option<i64>; QUANTITIES.len()],
-        tau_s: &[f64; QUANTITIES.len()],
-        timeouts_ns: &[i64; QUANTITIES.len()],
-        q: Quantity,
-        t_ns: i64,
-        v: f64,
-    ) {
-        let i = q.index();
-        values[i] = match stamps[i] {
-            Some(t0) if tau_s[i] > 0.0 && t_ns - t0 <= timeouts_ns[i] => {
-                let dt = (t_ns - t0).max(0) as f64 * 1e-9;
-                values[i] + (1.0 - (-dt / tau_s[i]).exp()) * (v - values[i])
-            }
-            _ => v,
-        };
-        stamps[i] = Some(t_ns);
     }
 
     /// The IDs it listens to (for kernel-side filters).
@@ -251,15 +242,7 @@ impl Assembler {
             let q = field.quantity;
             match field.read(&slot.message, data) {
                 FieldValue::Value(v) => {
-                    Self::store_in(
-                        &mut self.values,
-                        &mut self.stamps,
-                        &self.lowpass_tau_s,
-                        &self.timeouts_ns,
-                        q,
-                        t_ns,
-                        v,
-                    );
+                    self.latest.store(q, t_ns, v);
                     self.invalid &= !q.bit();
                     updated |= q.bit();
                 }
@@ -285,17 +268,17 @@ impl Assembler {
     /// The latest value of `q` (0 before the first frame).
     #[inline]
     pub fn value(&self, q: Quantity) -> f64 {
-        self.values[q.index()]
+        self.latest.values[q.index()]
     }
 
     /// All latest values, by quantity index.
     pub fn values(&self) -> &[f64; QUANTITIES.len()] {
-        &self.values
+        &self.latest.values
     }
 
     /// When `q` last arrived, ns (None: never).
     pub fn stamp(&self, q: Quantity) -> Option<i64> {
-        self.stamps[q.index()]
+        self.latest.stamps[q.index()]
     }
 
     /// Bit `q.index()` set for each quantity not received within its timeout of `t_ns`
@@ -306,8 +289,8 @@ impl Assembler {
         let mut mask = self.invalid;
         for q in QUANTITIES {
             let i = q.index();
-            let fresh = self.stamps[i]
-                .is_some_and(|s| (t_ns - s).unsigned_abs() <= self.timeouts_ns[i] as u64);
+            let fresh = self.latest.stamps[i]
+                .is_some_and(|s| (t_ns - s).unsigned_abs() <= self.latest.timeouts_ns[i] as u64);
             if !fresh {
                 mask |= 1 << i;
             }

@@ -119,14 +119,14 @@ pub fn evaluate(opts: &EvalOptions) -> anyhow::Result<EvalReport> {
             crate::assets::sideslip_db(),
         ),
     };
+    let est = Estimator {
+        car: car_path.as_deref(),
+        model: &m,
+        map: &map,
+        db: &db,
+        fusion: &fusion,
+    };
     if !opts.drives.is_empty() {
-        let est = Estimator {
-            car: car_path.as_deref(),
-            model: &m,
-            map: &map,
-            db: &db,
-            fusion: &fusion,
-        };
         return evaluate_recorded(opts, est, params.as_ref(), model);
     }
     let params = params.unwrap_or_else(VehicleParams::default_sedan);
@@ -143,13 +143,6 @@ pub fn evaluate(opts: &EvalOptions) -> anyhow::Result<EvalReport> {
     if opts.seeds.is_empty() {
         anyhow::bail!("no sensor seeds to run the simulated cases with");
     }
-    let est = Estimator {
-        car: car_path.as_deref(),
-        model: &m,
-        map: &map,
-        db: &db,
-        fusion: &fusion,
-    };
     let runs = run_all(&list, &opts.seeds, est, &params, opts.vehicle.as_deref())?;
     let mut results = Vec::new();
     let mut plot_files = Vec::new();

@@ -115,18 +115,25 @@ fn from_json(r: &serde_json::Value) -> Row {
     }
 }
 
-#[test]
-fn eval_paper_json_matches_the_readme_table() {
-    let rows = results_rows();
-    assert_eq!(rows.len(), 32, "the docs/RESULTS.md table has 32 rows");
+/// `sideslip eval ARGS --json` (plots to a temporary folder), parsed.
+fn eval_json(args: &[&str]) -> serde_json::Value {
     let plots = tempfile::tempdir().unwrap();
     let o = Command::new(env!("CARGO_BIN_EXE_sideslip"))
-        .args(["eval", "--paper", "--json", "--plots"])
+        .arg("eval")
+        .args(args)
+        .args(["--json", "--plots"])
         .arg(plots.path())
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+#[test]
+fn eval_paper_json_matches_the_readme_table() {
+    let rows = results_rows();
+    assert_eq!(rows.len(), 32, "the docs/RESULTS.md table has 32 rows");
+    let v = eval_json(&["--paper"]);
     let results = v["results"].as_array().unwrap();
     assert_eq!(results.len(), 4);
     for r in results {
@@ -178,21 +185,7 @@ fn every_row_of_the_readme_table_is_what_eval_computes() {
 #[test]
 fn the_generalization_suite_runs_cases_and_seeds_no_eval_row_has() {
     let table = results_rows();
-    let plots = tempfile::tempdir().unwrap();
-    let o = Command::new(env!("CARGO_BIN_EXE_sideslip"))
-        .args([
-            "eval",
-            "--generalization",
-            "--seeds",
-            "2",
-            "--json",
-            "--plots",
-        ])
-        .arg(plots.path())
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let v = eval_json(&["--generalization", "--seeds", "2"]);
     let results = v["results"].as_array().unwrap();
     let labels: Vec<&str> = results
         .iter()

@@ -51,19 +51,19 @@ impl FromStr for Degrade {
             let (key, value) = part
                 .split_once('=')
                 .ok_or_else(|| format!("`{part}`: expected KEY=VALUE, keys: {KEYS}"))?;
-            let number = |min: f64| -> Result<f64, String> {
+            let number = |ok: fn(f64) -> bool, what: &str| -> Result<f64, String> {
                 match value.trim().parse::<f64>() {
-                    Ok(v) if v.is_finite() && v >= min => Ok(v),
-                    _ => Err(format!(
-                        "`{part}`: {key} must be a number of at least {min}"
-                    )),
+                    Ok(v) if v.is_finite() && ok(v) => Ok(v),
+                    _ => Err(format!("`{part}`: {key} must be {what}")),
                 }
             };
+            let at_least_0 = |v: f64| v >= 0.0;
+            let least = "a number of at least 0";
             match key.trim() {
-                "ay-noise" => d.ay_noise_mps2 = number(0.0)?,
-                "vx-lowpass" => d.vx_lowpass_hz = number(0.0)?,
-                "vx-delay" => d.vx_delay_s = number(0.0)?,
-                "vx-scale" => d.vx_scale = number(f64::MIN_POSITIVE)?,
+                "ay-noise" => d.ay_noise_mps2 = number(at_least_0, least)?,
+                "vx-lowpass" => d.vx_lowpass_hz = number(at_least_0, least)?,
+                "vx-delay" => d.vx_delay_s = number(at_least_0, least)?,
+                "vx-scale" => d.vx_scale = number(|v| v > 0.0, "a number above 0")?,
                 "seed" => {
                     d.seed = value
                         .trim()
@@ -82,6 +82,8 @@ impl FromStr for Degrade {
 pub struct Degrader {
     cfg: Degrade,
     rng: ChaCha8Rng,
+    /// The ay noise (None: none).
+    ay_noise: Option<Normal<f64>>,
     /// The low-passed vx and when it was last updated, ns.
     vx_lp: Option<(i64, f64)>,
     /// Low-passed vx values waiting out the delay.
@@ -94,6 +96,8 @@ impl Degrader {
     pub fn new(cfg: Degrade) -> Degrader {
         Degrader {
             rng: ChaCha8Rng::seed_from_u64(cfg.seed),
+            ay_noise: (cfg.ay_noise_mps2 > 0.0)
+                .then(|| Normal::new(0.0, cfg.ay_noise_mps2).expect("checked at parse")),
             cfg,
             vx_lp: None,
             late: VecDeque::new(),
@@ -103,11 +107,8 @@ impl Degrader {
 
     /// Degrades one row at `t` in place.
     pub fn apply(&mut self, t: Timestamp, v: &mut Values) {
-        if let Some(ay) = &mut v[Quantity::Ay.index()]
-            && self.cfg.ay_noise_mps2 > 0.0
-        {
-            let n = Normal::new(0.0, self.cfg.ay_noise_mps2).expect("checked at parse");
-            *ay += n.sample(&mut self.rng);
+        if let (Some(ay), Some(noise)) = (&mut v[Quantity::Ay.index()], &self.ay_noise) {
+            *ay += noise.sample(&mut self.rng);
         }
         if let Some(vx) = v[Quantity::Vx.index()] {
             let lp = match self.vx_lp {

@@ -21,6 +21,6 @@ pub use cases::{
     Case, DEFAULT_SEEDS, GENERALIZATION_SEEDS, LONG_DRIVE_S, LONG_DRIVE_SEEDS, all_cases,
     generalization_cases, paper_cases,
 };
-pub use run::{Estimator, run_case, run_recorded};
+pub use run::{Estimator, run_case, run_case_seeds, run_recorded};
 pub use score::{CaseResult, GRIP_FLAG_FROM_DEG, GRIP_LOST_DEG, GripLoss};
 pub use trace::{BASELINES, ESTIMATORS, FUSED, NNLI, Trace, WARM_UP_S};

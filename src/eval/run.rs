@@ -92,30 +92,60 @@ pub fn run_case(
     vehicle_file: Option<&std::path::Path>,
     seed: u64,
 ) -> anyhow::Result<(CaseResult, Trace)> {
-    let mut sc = case.scenario(seed);
+    let mut runs = run_case_seeds(case, est, params, vehicle_file, &[seed])?;
+    Ok(runs.pop().expect("one run per seed"))
+}
+
+/// [`run_case`] for each of `seeds`, in seed order: one drive of the vehicle model with
+/// a sensor cluster per seed. A case's seed draws its sensors alone (a long drive's
+/// drive has its own seed, a built-in maneuver takes none), so the drive is the same
+/// for every seed.
+pub fn run_case_seeds(
+    case: &Case,
+    est: Estimator<'_>,
+    params: &VehicleParams,
+    vehicle_file: Option<&std::path::Path>,
+    seeds: &[u64],
+) -> anyhow::Result<Vec<(CaseResult, Trace)>> {
+    let Some(&first) = seeds.first() else {
+        return Ok(Vec::new());
+    };
+    let mut sc = case.scenario(first);
     sc.vehicle = vehicle_file.map(|p| p.to_owned());
     sc.car = est.car.map(|p| p.to_owned());
     sc.truth_rate_hz = 1000.0;
-    let mut sim = sc.build()?;
-    let mut sink = EvalSink {
-        pipeline: est.pipeline()?,
-        observers: (
-            KinematicIntegrator::default(),
-            LinearBicycleKf::new(params),
-            TwoTrackEkf::new(params, ekf::NOMINAL_MU),
-        ),
-        pending: None,
-        t0: None,
-        trace: Trace {
-            reference_label: "truth (simulator)".into(),
-            ..Trace::default()
-        },
-    };
-    sim.run(&mut sink)?;
-    let tr = sink.trace;
-    let mut r = score(case.label(), Some(case.clone()), &tr);
-    r.seed = Some(seed);
-    Ok((r, tr))
+    let mut sim = sc.build_for_sensor_seeds(seeds)?;
+    let mut sinks = seeds
+        .iter()
+        .map(|_| {
+            Ok(EvalSink {
+                pipeline: est.pipeline()?,
+                observers: (
+                    KinematicIntegrator::default(),
+                    LinearBicycleKf::new(params),
+                    TwoTrackEkf::new(params, ekf::NOMINAL_MU),
+                ),
+                pending: None,
+                t0: None,
+                trace: Trace {
+                    reference_label: "truth (simulator)".into(),
+                    ..Trace::default()
+                },
+            })
+        })
+        .collect::<anyhow::Result<Vec<EvalSink>>>()?;
+    let mut refs: Vec<&mut dyn SimSink> = sinks.iter_mut().map(|s| s as &mut dyn SimSink).collect();
+    sim.run_each(&mut refs)?;
+    Ok(sinks
+        .into_iter()
+        .zip(seeds)
+        .map(|(sink, &seed)| {
+            let tr = sink.trace;
+            let mut r = score(case.label(), Some(case.clone()), &tr);
+            r.seed = Some(seed);
+            (r, tr)
+        })
+        .collect())
 }
 
 /// Runs the model and the baselines over a recorded drive (a candump log or a

@@ -4,6 +4,10 @@
 //! run is deterministic and sample instants never drift. At each step the maneuver
 //! gives a command, the speed controller turns it into motor torques, due sensor
 //! readings and truth rows are taken from the current state, then RK4 advances it.
+//!
+//! One run may carry several sensor clusters ([`Simulation::with_buses`]): the drive
+//! does not depend on its sensors, so many sensor seeds can share one vehicle model,
+//! each cluster's frames going to a sink of its own, exactly as separate runs would.
 
 pub mod bus_encoder;
 pub mod car_frames;
@@ -19,7 +23,7 @@ pub mod variation;
 use crate::can::frame::{Frame, Timestamp};
 use crate::maneuver::{Drive, Maneuver, SpeedController};
 use crate::sensors::{Reading, SensorSuite, TrueSignals};
-use crate::vehicle::{Inputs, State, Vehicle, idx, sideslip, speed};
+use crate::vehicle::{Evaluation, Inputs, State, Vehicle, idx, sideslip, speed};
 
 pub use bus_encoder::BusEncoder;
 pub use car_frames::CarEncoder;
@@ -88,8 +92,9 @@ pub enum SimError {
 pub struct Simulation {
     vehicle: Vehicle,
     maneuver: Box<dyn Maneuver>,
-    /// Sensors and frame encoder; None for a truth-only run (maneuver sizing).
-    bus: Option<(SensorSuite, BusEncoder)>,
+    /// Sensor clusters with their frame encoders; none for a truth-only run (maneuver
+    /// sizing).
+    buses: Vec<(SensorSuite, BusEncoder)>,
     /// Frames of the current step (reused).
     frames: Vec<Frame>,
     controller: SpeedController,
@@ -116,7 +121,19 @@ impl Simulation {
         encoder: impl Into<BusEncoder>,
         config: SimConfig,
     ) -> Simulation {
-        Self::build(vehicle, maneuver, Some((sensors, encoder.into())), config)
+        Self::with_buses(vehicle, maneuver, vec![(sensors, encoder.into())], config)
+    }
+
+    /// A run of `maneuver` with one drive and many sensor clusters in lockstep: step it
+    /// with one sink per cluster ([`Simulation::step_each`]). Each sink gets what a
+    /// separate run with that cluster would give it, for the vehicle model's cost of one.
+    pub fn with_buses(
+        vehicle: Vehicle,
+        maneuver: Box<dyn Maneuver>,
+        buses: Vec<(SensorSuite, BusEncoder)>,
+        config: SimConfig,
+    ) -> Simulation {
+        Self::build(vehicle, maneuver, buses, config)
     }
 
     /// A run that produces truth rows only, no sensor frames.
@@ -125,13 +142,13 @@ impl Simulation {
         maneuver: Box<dyn Maneuver>,
         config: SimConfig,
     ) -> Simulation {
-        Self::build(vehicle, maneuver, None, config)
+        Self::build(vehicle, maneuver, Vec::new(), config)
     }
 
     fn build(
         vehicle: Vehicle,
         maneuver: Box<dyn Maneuver>,
-        bus: Option<(SensorSuite, BusEncoder)>,
+        buses: Vec<(SensorSuite, BusEncoder)>,
         config: SimConfig,
     ) -> Simulation {
         let state = vehicle.straight_state(maneuver.initial_speed());
@@ -141,7 +158,7 @@ impl Simulation {
         Simulation {
             vehicle,
             maneuver,
-            bus,
+            buses,
             frames: Vec::with_capacity(8),
             controller: SpeedController::default(),
             state,
@@ -171,9 +188,9 @@ impl Simulation {
         &self.state
     }
 
-    /// The sensor cluster (its drawn biases); None in a truth-only run.
+    /// The (first) sensor cluster, with its drawn biases; None in a truth-only run.
     pub fn sensors(&self) -> Option<&SensorSuite> {
-        self.bus.as_ref().map(|b| &b.0)
+        self.buses.first().map(|b| &b.0)
     }
 
     /// The maneuver's description.
@@ -231,26 +248,42 @@ impl Simulation {
 
     /// Advances one step, sending due frames and truth rows to `sink`.
     pub fn step(&mut self, sink: &mut dyn SimSink) -> Result<(), SimError> {
+        self.step_each(&mut [sink])
+    }
+
+    /// Advances one step: the due frames of cluster `i` go to `sinks[i]`, truth rows to
+    /// every sink. A truth-only run takes one sink.
+    ///
+    /// # Panics
+    /// If there is not one sink per cluster (a caller's bug, not an input's).
+    pub fn step_each(&mut self, sinks: &mut [&mut dyn SimSink]) -> Result<(), SimError> {
+        assert_eq!(
+            sinks.len(),
+            self.buses.len().max(1),
+            "one sink per sensor cluster"
+        );
         let t = self.time_s();
         let (u, steering_wheel) = self.inputs(t);
+        let x = &self.state;
+        // Every step, not only where something is due: the run must end at the same
+        // step whichever clusters ride along.
+        if !x.iter().all(|v| v.is_finite()) {
+            return Err(SimError::Diverged { t });
+        }
+        if speed(x) < MIN_SPEED_MPS {
+            self.stopped_early = Some(format!(
+                "the car slowed to {:.1} km/h at t = {t:.3} s (|beta| {:.1} deg), below the model's range of 18 km/h and up; the run ends there",
+                speed(x) * 3.6,
+                sideslip(x).to_degrees().abs()
+            ));
+            return Ok(());
+        }
         let truth_due = self.t_ns >= self.next_truth_ns;
-        let sensors_due = self.bus.as_ref().is_some_and(|(s, _)| s.any_due(self.t_ns));
+        let sensors_due = self.buses.iter().any(|(s, _)| s.any_due(self.t_ns));
         if truth_due || sensors_due {
-            let ev = self.vehicle.evaluate(&self.state, &u);
-            let x = &self.state;
-            if !x.iter().all(|v| v.is_finite()) {
-                return Err(SimError::Diverged { t });
-            }
-            if speed(x) < MIN_SPEED_MPS {
-                self.stopped_early = Some(format!(
-                    "the car slowed to {:.1} km/h at t = {t:.3} s (|beta| {:.1} deg), below the model's range of 18 km/h and up; the run ends there",
-                    speed(x) * 3.6,
-                    sideslip(x).to_degrees().abs()
-                ));
-                return Ok(());
-            }
+            let ev = self.vehicle.evaluate(x, &u);
             let ts = self.config.start.add_nanos(self.t_ns);
-            if let (true, Some((sensors, encoder))) = (sensors_due, self.bus.as_mut()) {
+            if sensors_due {
                 let (imu_ax, imu_ay) = self.vehicle.imu_specific_force(x, &ev, &u.road);
                 let signals = TrueSignals {
                     omega: [
@@ -267,56 +300,27 @@ impl Simulation {
                     torque: [u.drive_torque[2], u.drive_torque[3]],
                     beta: sideslip(x),
                 };
-                self.readings.clear();
-                sensors.sample(self.t_ns, &signals, &mut self.readings);
-                for r in &self.readings {
-                    self.frames.clear();
-                    encoder.encode(r, &mut self.frames)?;
-                    for frame in &self.frames {
-                        sink.frame(ts, frame)?;
+                for ((sensors, encoder), sink) in self.buses.iter_mut().zip(sinks.iter_mut()) {
+                    if !sensors.any_due(self.t_ns) {
+                        continue;
+                    }
+                    self.readings.clear();
+                    sensors.sample(self.t_ns, &signals, &mut self.readings);
+                    for r in &self.readings {
+                        self.frames.clear();
+                        encoder.encode(r, &mut self.frames)?;
+                        for frame in &self.frames {
+                            sink.frame(ts, frame)?;
+                        }
                     }
                 }
             }
             if truth_due {
                 self.next_truth_ns += self.truth_period_ns;
-                let (v, beta) = (speed(x), sideslip(x));
-                let a = |i: usize| ev.tan_alpha[i].atan().to_degrees();
-                let row = TruthRow {
-                    t,
-                    log_time_s: ts.as_secs_f64(),
-                    beta_deg: beta.to_degrees(),
-                    yaw_rate_dps: x[idx::GAMMA].to_degrees(),
-                    vx_mps: x[idx::VX],
-                    vy_mps: x[idx::VY],
-                    v_mps: v,
-                    ax_mps2: ev.ax,
-                    ay_mps2: ev.ay,
-                    delta_deg: u.delta.to_degrees(),
-                    steering_wheel_deg: steering_wheel.to_degrees(),
-                    torque_rl_nm: u.drive_torque[2],
-                    torque_rr_nm: u.drive_torque[3],
-                    mu: u.mu,
-                    omega_fl_radps: x[idx::OMEGA],
-                    omega_fr_radps: x[idx::OMEGA + 1],
-                    omega_rl_radps: x[idx::OMEGA + 2],
-                    omega_rr_radps: x[idx::OMEGA + 3],
-                    fz_fl_n: ev.fz[0],
-                    fz_fr_n: ev.fz[1],
-                    fz_rl_n: ev.fz[2],
-                    fz_rr_n: ev.fz[3],
-                    alpha_fl_deg: a(0),
-                    alpha_fr_deg: a(1),
-                    alpha_rl_deg: a(2),
-                    alpha_rr_deg: a(3),
-                    kappa_fl: ev.kappa[0],
-                    kappa_fr: ev.kappa[1],
-                    kappa_rl: ev.kappa[2],
-                    kappa_rr: ev.kappa[3],
-                    x_m: x[idx::X],
-                    y_m: x[idx::Y],
-                    psi_deg: x[idx::PSI].to_degrees(),
-                };
-                sink.truth(&row)?;
+                let row = truth_row(t, ts, x, &ev, &u, steering_wheel);
+                for sink in sinks.iter_mut() {
+                    sink.truth(&row)?;
+                }
             }
         }
         let h = self.config.step_ns as f64 * 1e-9;
@@ -327,10 +331,63 @@ impl Simulation {
 
     /// Runs to the end.
     pub fn run(&mut self, sink: &mut dyn SimSink) -> Result<(), SimError> {
+        self.run_each(&mut [sink])
+    }
+
+    /// Runs to the end, one sink per sensor cluster ([`Simulation::step_each`]).
+    pub fn run_each(&mut self, sinks: &mut [&mut dyn SimSink]) -> Result<(), SimError> {
         while !self.finished() {
-            self.step(sink)?;
+            self.step_each(sinks)?;
         }
         Ok(())
+    }
+}
+
+/// The truth row of the state `x` at `t` (log clock `ts`) under inputs `u`.
+fn truth_row(
+    t: f64,
+    ts: Timestamp,
+    x: &State,
+    ev: &Evaluation,
+    u: &Inputs,
+    steering_wheel: f64,
+) -> TruthRow {
+    let (v, beta) = (speed(x), sideslip(x));
+    let a = |i: usize| ev.tan_alpha[i].atan().to_degrees();
+    TruthRow {
+        t,
+        log_time_s: ts.as_secs_f64(),
+        beta_deg: beta.to_degrees(),
+        yaw_rate_dps: x[idx::GAMMA].to_degrees(),
+        vx_mps: x[idx::VX],
+        vy_mps: x[idx::VY],
+        v_mps: v,
+        ax_mps2: ev.ax,
+        ay_mps2: ev.ay,
+        delta_deg: u.delta.to_degrees(),
+        steering_wheel_deg: steering_wheel.to_degrees(),
+        torque_rl_nm: u.drive_torque[2],
+        torque_rr_nm: u.drive_torque[3],
+        mu: u.mu,
+        omega_fl_radps: x[idx::OMEGA],
+        omega_fr_radps: x[idx::OMEGA + 1],
+        omega_rl_radps: x[idx::OMEGA + 2],
+        omega_rr_radps: x[idx::OMEGA + 3],
+        fz_fl_n: ev.fz[0],
+        fz_fr_n: ev.fz[1],
+        fz_rl_n: ev.fz[2],
+        fz_rr_n: ev.fz[3],
+        alpha_fl_deg: a(0),
+        alpha_fr_deg: a(1),
+        alpha_rl_deg: a(2),
+        alpha_rr_deg: a(3),
+        kappa_fl: ev.kappa[0],
+        kappa_fr: ev.kappa[1],
+        kappa_rl: ev.kappa[2],
+        kappa_rr: ev.kappa[3],
+        x_m: x[idx::X],
+        y_m: x[idx::Y],
+        psi_deg: x[idx::PSI].to_degrees(),
     }
 }
 

@@ -137,6 +137,17 @@ impl Scenario {
 
     /// Builds the simulation, reporting which file or value is wrong.
     pub fn build(&self) -> anyhow::Result<Simulation> {
+        self.build_for_sensor_seeds(&[self.sensor_seed.unwrap_or(self.seed)])
+    }
+
+    /// Builds one drive (of `seed`) with a sensor cluster per seed of `sensor_seeds`, in
+    /// lockstep ([`Simulation::with_buses`]): sink `i` of the run gets what `build` with
+    /// `sensor_seed = Some(sensor_seeds[i])` would give, while the maneuver is sized and
+    /// the vehicle model run once.
+    pub fn build_for_sensor_seeds(&self, sensor_seeds: &[u64]) -> anyhow::Result<Simulation> {
+        if sensor_seeds.is_empty() {
+            bail!("no sensor seeds to simulate");
+        }
         let params = self.variation.vehicle(match &self.vehicle {
             Some(p) => VehicleParams::load(p)?,
             None => VehicleParams::default_sedan(),
@@ -218,12 +229,10 @@ impl Scenario {
             (None, None) => FrameEncoder::builtin().into(),
         };
         let vehicle = Vehicle::new(params, self.tire);
-        Ok(Simulation::new(
-            vehicle,
-            maneuver,
-            SensorSuite::new(sensors, self.sensor_seed.unwrap_or(self.seed)),
-            encoder,
-            config,
-        ))
+        let buses = sensor_seeds
+            .iter()
+            .map(|&seed| (SensorSuite::new(sensors.clone(), seed), encoder.clone()))
+            .collect();
+        Ok(Simulation::with_buses(vehicle, maneuver, buses, config))
     }
 }

@@ -207,6 +207,10 @@ fn evaluate_recorded(
     })
 }
 
+/// Seeds one job runs in lockstep on one drive of the vehicle model: the model's cost
+/// shared by this many, the traces of this many held at once.
+const SEEDS_PER_JOB: usize = 10;
+
 /// Every case over every seed, on all cores; per case its runs in seed order and the
 /// trace of the first seed's.
 fn run_all(
@@ -218,10 +222,12 @@ fn run_all(
 ) -> anyhow::Result<Vec<(Vec<CaseResult>, Trace)>> {
     use std::sync::Mutex;
     use std::sync::atomic::{AtomicUsize, Ordering};
+    // (case, index of its first seed), in case order then seed order.
     let jobs: Vec<(usize, usize)> = (0..list.len())
-        .flat_map(|c| (0..seeds.len()).map(move |s| (c, s)))
+        .flat_map(|c| (0..seeds.len()).step_by(SEEDS_PER_JOB).map(move |k| (c, k)))
         .collect();
-    type Slot = Option<anyhow::Result<(CaseResult, Option<Trace>)>>;
+    let chunk = |k: usize| &seeds[k..seeds.len().min(k + SEEDS_PER_JOB)];
+    type Slot = Option<anyhow::Result<Vec<(CaseResult, Option<Trace>)>>>;
     let slots: Vec<Mutex<Slot>> = jobs.iter().map(|_| Mutex::new(None)).collect();
     let next = AtomicUsize::new(0);
     let workers = std::thread::available_parallelism().map_or(1, |n| n.get());
@@ -230,29 +236,51 @@ fn run_all(
             scope.spawn(|| {
                 loop {
                     let j = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(&(c, s)) = jobs.get(j) else { break };
-                    let out = cases::run_case(&list[c], est, params, vehicle, seeds[s])
-                        .map(|(r, tr)| (r, (s == 0).then_some(tr)));
+                    let Some(&(c, k)) = jobs.get(j) else { break };
+                    // Only the first seed's trace is kept (for the plots): the others are
+                    // dropped here, not held to the end.
+                    let out = cases::run_case_seeds(&list[c], est, params, vehicle, chunk(k)).map(
+                        |runs| {
+                            runs.into_iter()
+                                .enumerate()
+                                .map(|(i, (r, tr))| (r, (k + i == 0).then_some(tr)))
+                                .collect()
+                        },
+                    );
                     *slots[j].lock().unwrap_or_else(|e| e.into_inner()) = Some(out);
                 }
             });
         }
     });
-    let mut out: Vec<(Vec<CaseResult>, Trace)> = Vec::with_capacity(list.len());
+    let mut out: Vec<(Vec<CaseResult>, Option<Trace>)> = (0..list.len())
+        .map(|_| (Vec::with_capacity(seeds.len()), None))
+        .collect();
     for (j, slot) in slots.into_iter().enumerate() {
-        let (c, s) = jobs[j];
-        let result = slot
+        let (c, k) = jobs[j];
+        let chunk = chunk(k);
+        let runs = slot
             .into_inner()
             .unwrap_or_else(|e| e.into_inner())
-            .expect("every job ran");
-        let (r, trace) = result
-            .map_err(|e| e.context(format!("{} (sensor seed {})", list[c].label(), seeds[s])))?;
-        if s == 0 {
-            out.push((Vec::with_capacity(seeds.len()), trace.unwrap_or_default()));
+            .expect("every job ran")
+            .map_err(|e| {
+                e.context(format!(
+                    "{} (sensor seeds {}..={})",
+                    list[c].label(),
+                    chunk[0],
+                    chunk[chunk.len() - 1]
+                ))
+            })?;
+        for (r, trace) in runs {
+            if trace.is_some() {
+                out[c].1 = trace;
+            }
+            out[c].0.push(r);
         }
-        out[c].0.push(r);
     }
-    Ok(out)
+    Ok(out
+        .into_iter()
+        .map(|(runs, trace)| (runs, trace.unwrap_or_default()))
+        .collect())
 }
 
 /// An input outside its training range on more than this share of a recorded drive's

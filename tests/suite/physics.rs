@@ -286,3 +286,53 @@ fn straight_coast_down_loses_speed_only_to_drag_and_rolling_resistance() {
     let last = rows.last().unwrap();
     assert!(last.v_mps < v0 - 2.0, "coasted too little: {}", last.v_mps);
 }
+
+/// Many sensor clusters on one drive (what eval runs its seeds on) give each sink what
+/// a run of its own gives: the same frames, at the same instants, and the same truth;
+/// a car braked out of the model's range ends both at the same step.
+#[test]
+fn lockstep_sensor_clusters_are_separate_runs_sharing_one_drive() {
+    use sideslip::sim::{ManeuverSource, MemorySink, Scenario};
+    let dir = tempfile::tempdir().unwrap();
+    let braking = dir.path().join("braking.csv");
+    std::fs::write(
+        &braking,
+        "t_s,steering_wheel_deg,torque_rl_nm,torque_rr_nm\n0,0,-600,-600\n30,0,-600,-600\n",
+    )
+    .unwrap();
+    for (maneuver, speed, mu) in [
+        ("step-steer", 90.0, 0.4),
+        ("power-oversteer", 60.0, 0.3),
+        ("braking", 40.0, 1.0),
+    ] {
+        let mut sc = Scenario::named(maneuver);
+        if maneuver == "braking" {
+            sc.maneuver = ManeuverSource::File(braking.clone());
+        }
+        sc.speed_kmh = Some(speed);
+        sc.mu = Some(mu);
+        sc.duration_s = Some(12.0);
+        let seeds = [3, 11, 12];
+        let mut lockstep: Vec<MemorySink> = seeds.iter().map(|_| MemorySink::default()).collect();
+        let mut refs: Vec<&mut dyn SimSink> =
+            lockstep.iter_mut().map(|s| s as &mut dyn SimSink).collect();
+        let mut sim = sc.build_for_sensor_seeds(&seeds).unwrap();
+        sim.run_each(&mut refs).unwrap();
+        // Regenerative braking to a stop ends the run early, below the model's range.
+        assert_eq!(
+            sim.stopped_early().is_some(),
+            maneuver == "braking",
+            "{maneuver}"
+        );
+        for (seed, together) in seeds.iter().zip(&lockstep) {
+            let mut alone = MemorySink::default();
+            sc.sensor_seed = Some(*seed);
+            sc.build().unwrap().run(&mut alone).unwrap();
+            assert!(!alone.frames.is_empty() && !alone.truth.is_empty());
+            assert_eq!(together.frames, alone.frames, "{maneuver}, seed {seed}");
+            assert_eq!(together.truth, alone.truth, "{maneuver}, seed {seed}");
+        }
+        // The seeds draw different sensors: the frames differ between clusters.
+        assert_ne!(lockstep[0].frames, lockstep[1].frames, "{maneuver}");
+    }
+}

@@ -9,8 +9,7 @@ bash tests/setup.sh
 # (plain `cargo test` on a fresh clone) fails instead.
 export SIDESLIP_REQUIRE_SETUP=1
 cargo fmt --check
-cargo clippy --profile suite --all-targets -- -D warnings
-# The fuzz targets still build (running them needs cargo-fuzz: fuzz/run.sh); their
-# corpora are replayed by tests/suite/fuzz_corpora.rs below.
-(cd fuzz && cargo check --quiet)
+# --workspace: the fuzz targets (fuzz/, a member) still build; running them needs
+# cargo-fuzz (fuzz/run.sh), their corpora are replayed by tests/suite/fuzz_corpora.rs.
+cargo clippy --profile suite --workspace --all-targets -- -D warnings
 cargo test --profile suite

@@ -17,24 +17,34 @@ use crate::vehicle::{TireModel, Vehicle, VehicleParams};
 /// which no estimator test wants by default.
 pub const SIZING_MAX_BETA_DEG: f64 = 8.0;
 
-/// Peak |ay| and peak |β| (deg) of a truth-only run of `m`.
-fn peaks(m: &BuiltinManeuver, vehicle: &Vehicle) -> anyhow::Result<(f64, f64)> {
-    struct Peak(f64, f64);
-    impl SimSink for Peak {
+/// Whether a truth-only run of `m` goes past the sizing limits: |ay| above
+/// `target_ay` or |β| above [`SIZING_MAX_BETA_DEG`], at any instant. A run that fails
+/// (e.g. slows below the model's range) counts as past them.
+fn exceeds_limits(m: &BuiltinManeuver, vehicle: &Vehicle, target_ay: f64) -> bool {
+    struct Limits {
+        target_ay: f64,
+        exceeded: bool,
+    }
+    impl SimSink for Limits {
         fn frame(&mut self, _: Timestamp, _: &Frame) -> anyhow::Result<()> {
             Ok(())
         }
         fn truth(&mut self, row: &TruthRow) -> anyhow::Result<()> {
-            self.0 = self.0.max(row.ay_mps2.abs());
-            self.1 = self.1.max(row.beta_deg.abs());
+            if row.ay_mps2.abs() > self.target_ay || row.beta_deg.abs() > SIZING_MAX_BETA_DEG {
+                // Decided: the rest of the run cannot undo it, so it stops here.
+                self.exceeded = true;
+                bail!("past the sizing limits");
+            }
             Ok(())
         }
     }
     let mut sim =
         Simulation::truth_only(vehicle.clone(), Box::new(m.clone()), SimConfig::default());
-    let mut peak = Peak(0.0, 0.0);
-    sim.run(&mut peak)?;
-    Ok((peak.0, peak.1))
+    let mut limits = Limits {
+        target_ay,
+        exceeded: false,
+    };
+    sim.run(&mut limits).is_err() || limits.exceeded
 }
 
 /// Scales a built-in maneuver so its peak lateral acceleration, simulated on this very
@@ -51,8 +61,7 @@ fn size_by_simulation(m: &mut BuiltinManeuver, vehicle: &Vehicle) -> anyhow::Res
         let mid = (lo * hi).sqrt();
         let mut trial = m.clone();
         let uncapped = trial.scale(mid);
-        let (ay, beta) = peaks(&trial, vehicle).unwrap_or((f64::INFINITY, f64::INFINITY));
-        let too_large = ay > target || beta > SIZING_MAX_BETA_DEG;
+        let too_large = exceeds_limits(&trial, vehicle, target);
         if !uncapped && !too_large {
             best = mid;
             break; // ISO 3888-1 offset at its 3.5 m cap: keep it.

@@ -1,14 +1,12 @@
 //! Real SocketCAN: scenarios run on vcan0 in a qemu VM (or natively where the kernel has
-//! vcan) through tests/vm/run.sh, with the binaries of this build. A VM that cannot boot
+//! vcan) through tests/vm/run.sh, with the binaries of this build: all of them in one
+//! boot (tests/vm/all.sh, each on a new vcan0), each test checking its own. A VM that cannot boot
 //! fails these tests. A test binary of its own, so that no other test's load runs beside
 //! a TCG guest whose pacing is measured.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::sync::Mutex;
-
-/// One VM at a time: two TCG guests on two cores would distort the pacing measurements.
-static VM: Mutex<()> = Mutex::new(());
+use std::sync::OnceLock;
 
 /// The scenarios time the daemon and the simulator's pacing: an unoptimised build would
 /// measure the build, not the code. Under plain `cargo test` they say so and skip;
@@ -29,25 +27,57 @@ fn optimised() -> bool {
     false
 }
 
-fn run_vm(scenario: &str) -> (PathBuf, String, tempfile::TempDir) {
-    let _guard = VM.lock().unwrap_or_else(|e| e.into_inner());
-    let out = tempfile::tempdir().unwrap();
+/// The outputs of every scenario, from one run of the VM: per scenario a folder (its
+/// `$OUT`), its output (`NAME.output`) and exit status (`NAME.rc`). Err: the VM's own
+/// output, when it did not run them.
+static RUNS: OnceLock<Result<PathBuf, String>> = OnceLock::new();
+
+/// Boots the VM once for all of tests/vm/scenarios/ (one guest at a time: a second TCG
+/// guest on two cores would distort the pacing measurements).
+fn run_all_scenarios() -> Result<PathBuf, String> {
+    let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join("vm-scenarios");
+    let _ = std::fs::remove_dir_all(&out);
+    std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let mut scenarios: Vec<PathBuf> = std::fs::read_dir("tests/vm/scenarios")
+        .map_err(|e| format!("tests/vm/scenarios: {e}"))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "sh"))
+        .collect();
+    scenarios.sort();
     let bins = Path::new(env!("CARGO_BIN_EXE_sideslip")).parent().unwrap();
     let o = Command::new("bash")
         .env("SIDESLIP_BIN_DIR", bins)
         .args(["tests/vm/run.sh", "--out"])
-        .arg(out.path())
-        .arg(format!("tests/vm/scenarios/{scenario}.sh"))
+        .arg(&out)
+        .arg("tests/vm/all.sh")
+        .args(&scenarios)
         .output()
-        .unwrap();
+        .map_err(|e| format!("bash tests/vm/run.sh: {e}"))?;
     let text = format!(
         "{}{}",
         String::from_utf8_lossy(&o.stdout),
         String::from_utf8_lossy(&o.stderr)
     );
     eprintln!("{text}");
-    assert!(o.status.success(), "{scenario} failed in the VM:\n{text}");
-    (out.path().to_owned(), text, out)
+    if o.status.success() {
+        Ok(out)
+    } else {
+        Err(text)
+    }
+}
+
+/// What `scenario` wrote to `$OUT`, and its output; fails the test if it failed.
+fn run_vm(scenario: &str) -> (PathBuf, String) {
+    let runs = match RUNS.get_or_init(run_all_scenarios) {
+        Ok(dir) => dir,
+        Err(text) => panic!("the VM did not run the scenarios:\n{text}"),
+    };
+    let read = |ext: &str| std::fs::read_to_string(runs.join(format!("{scenario}.{ext}")));
+    let text = read("output").unwrap_or_else(|e| panic!("{scenario}: no output ({e})"));
+    let rc = read("rc").unwrap_or_else(|e| panic!("{scenario}: no exit status ({e})"));
+    eprintln!("{text}");
+    assert_eq!(rc.trim(), "0", "{scenario} failed in the VM:\n{text}");
+    (runs.join(scenario), text)
 }
 
 /// `sideslip replay` of the input frames of `bus` (with `args`) into `out`: the
@@ -113,7 +143,7 @@ fn canplayer_replays_our_log_frame_for_frame() {
     if !optimised() {
         return;
     }
-    let (out, _, _keep) = run_vm("canplayer_roundtrip");
+    let (out, _) = run_vm("canplayer_roundtrip");
     let sent = frames(&out.join("sim.log"));
     let got = frames(&out.join("capture.log"));
     // 3 s at 500 frames/s from t = 0, less the 4 still in flight (latency) at the end.
@@ -129,7 +159,7 @@ fn live_simulator_matches_its_offline_log() {
     if !optimised() {
         return;
     }
-    let (out, text, _keep) = run_vm("live_vs_log");
+    let (out, text) = run_vm("live_vs_log");
     let capture = out.join("capture.log");
     assert_eq!(
         decoded(&capture),
@@ -159,7 +189,7 @@ fn live_simulator_survives_interface_down_and_deletion() {
     if !optimised() {
         return;
     }
-    let (out, text, _keep) = run_vm("interface_faults");
+    let (out, text) = run_vm("interface_faults");
     assert!(text.contains("simulator exit 0"), "{text}");
     let warnings = text.matches("frames not sent").count();
     assert!(
@@ -197,7 +227,7 @@ fn capture_filters_in_the_kernel_stamps_frames_and_survives_the_interface() {
     if !optimised() {
         return;
     }
-    let (out, text, _keep) = run_vm("capture");
+    let (out, text) = run_vm("capture");
     let got = frames(&out.join("capture.log"));
     assert_eq!(
         got,
@@ -287,7 +317,7 @@ fn daemon_estimates_live_reloads_safely_and_its_output_replays_exactly() {
         return;
     }
     use sideslip::logs::candump::LogReader;
-    let (out, text, _keep) = run_vm("daemon_live");
+    let (out, text) = run_vm("daemon_live");
     assert!(
         text.contains("daemon exit 0"),
         "SIGTERM must exit 0:\n{text}"
@@ -472,7 +502,7 @@ fn daemon_survives_bus_trouble_silenced_and_corrupt_inputs_and_a_flood() {
     }
     use sideslip::estimator::pipeline::status;
     use sideslip::logs::candump::LogReader;
-    let (out, text, _keep) = run_vm("daemon_faults");
+    let (out, text) = run_vm("daemon_faults");
     assert!(text.contains("daemon exit 0"), "{text}");
     assert!(text.matches("interface lost").count() >= 2, "{text}");
     // (time s, id, payload) of everything captured.
@@ -485,11 +515,12 @@ fn daemon_survives_bus_trouble_silenced_and_corrupt_inputs_and_a_flood() {
             f.frame.data().to_vec(),
         ));
     }
-    // Markers: 7F0#0m before the flood, 7F0#A50m after it (less likely to be
-    // mimicked by a random flood frame).
+    // Markers: 7F0#0m before the flood, 7F0#A50m from its end on: one random flood
+    // frame in about a hundred runs is a 7F0#0m, one in tens of thousands a 7F0#A50m.
     let marker = |m: u8| {
+        let want = if m <= 2 { vec![m] } else { vec![0xA5, m] };
         all.iter()
-            .position(|(_, id, d)| *id == 0x7F0 && (d[..] == [m] || d[..] == [0xA5, m]))
+            .position(|(_, id, d)| *id == 0x7F0 && d[..] == want[..])
             .unwrap_or_else(|| panic!("marker {m} not captured"))
     };
     let (b, c, end) = (marker(1), marker(2), marker(3));
@@ -714,7 +745,7 @@ fn a_can_fd_car_runs_end_to_end_on_vcan0() {
         return;
     }
     use sideslip::logs::candump::LogReader;
-    let (out, text, _keep) = run_vm("daemon_canfd");
+    let (out, text) = run_vm("daemon_canfd");
     assert!(
         text.contains("mtu 72"),
         "vcan0 is not a CAN FD interface:\n{text}"

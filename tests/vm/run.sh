@@ -170,7 +170,8 @@ IN=/in OUT=/out sh /script.sh
 rc=$?
 {
   echo "SIDESLIP-VM-OUT-BEGIN"
-  tar -C /out -cf - . | base64
+  # Compressed: the emulated serial port carries about 150 kB/s.
+  tar -C /out -cf - . | gzip -1 | base64
   echo "SIDESLIP-VM-OUT-END"
   echo "SIDESLIP-VM-EXIT $rc"
 } > /dev/ttyS1
@@ -196,6 +197,6 @@ say "VM ran for $(awk -v a="$start" -v b="$end" 'BEGIN{printf "%.1f", b-a}') s"
 [ -f "$work/result" ] || die "the VM produced no result (qemu exit $qrc)"
 rc=$(tr -d '\r' <"$work/result" | awk '/^SIDESLIP-VM-EXIT/{print $2}')
 [ -n "$rc" ] || die "the VM did not finish the script (qemu exit $qrc; timeout?)"
-awk '/^SIDESLIP-VM-OUT-BEGIN/{on=1;next} /^SIDESLIP-VM-OUT-END/{on=0} on' "$work/result" | tr -d '\r' | base64 -d | tar -C "$out_dir" -xf - \
+awk '/^SIDESLIP-VM-OUT-BEGIN/{on=1;next} /^SIDESLIP-VM-OUT-END/{on=0} on' "$work/result" | tr -d '\r' | base64 -d | tar -C "$out_dir" -xzf - \
   || die "cannot unpack the VM's /out"
 exit "$rc"

@@ -1,6 +1,7 @@
 # sideslipd through bus trouble, a silenced sensor, corrupted inputs and a flood.
 # Then bus error frames, a 10x burst of the inputs, and the wall clock stepped both ways.
-# Phases are marked on the bus with frames of ID 7F0 (data 01..03, then A504..A509).
+# Phases are marked on the bus with frames of ID 7F0 (data 01, 02, then A503..A509:
+# two bytes once the random flood has begun, which a flood frame is unlikely to mimic).
 sideslip capture --interface vcan0 > "$OUT/bus.log" 2> "$OUT/capture.err" &
 cap=$!
 sideslipd --config config/sideslipd.toml 2> "$OUT/daemon.err" &
@@ -40,7 +41,7 @@ sim=$!
 sleep 0.5
 cangen vcan0 -i -g 0 -I r -L r -D r -n 50000 2> "$OUT/cangen.err"
 wait $sim
-cansend vcan0 7F0#03
+cansend vcan0 7F0#A503
 # D: error frames as a controller reports them (vcan has no controller, so they are
 # injected; 8 hex digits with CAN_ERR_FLAG make cansend write an error frame):
 # error-passive (CAN_ERR_CRTL, RX then TX passive), bus-off twice, restarted. Then the

@@ -3,7 +3,9 @@
 use std::fmt::Write;
 
 use super::rows::{Row, grip_target_text};
-use super::score::ENVELOPE_MARGIN_DEG;
+use super::score::{
+    ENVELOPE_MARGIN_DEG, GRIP_FLAG_FROM_DEG, SMALL_BETA_DEG, SMALL_BETA_RUN_AWAY_DEG,
+};
 use super::trace::{BASELINES, ESTIMATORS, FUSED, NNLI};
 
 /// The table: one row per case, per estimator the median and 90th-percentile RMSE and
@@ -141,6 +143,27 @@ pub fn honesty_targets(rows: &[Row]) -> Vec<Target> {
             miss(&all, &|r| {
                 let (f, n) = (r.rmse_deg[FUSED].p90, r.rmse_deg[NNLI].p90);
                 (f > 1.1 * n).then(|| format!("fused {f:.3} vs NNLI {n:.3}"))
+            }),
+        ),
+        Target::from_misses(
+            &format!(
+                "no run-away where |beta| < {SMALL_BETA_DEG} deg: fused max |error| <= the NNLI's + {SMALL_BETA_RUN_AWAY_DEG} deg"
+            ),
+            miss(&all, &|r| {
+                let [f, n] = r.small_beta_max_error_deg.each_ref().map(|s| s.p90);
+                (f > n + SMALL_BETA_RUN_AWAY_DEG)
+                    .then(|| format!("fused max {f:.2} vs NNLI {n:.2}"))
+            }),
+        ),
+        Target::from_misses(
+            &format!(
+                "no false alarm: LOST_GRIP never raised on a run whose true |beta| stays below {GRIP_FLAG_FROM_DEG} deg"
+            ),
+            miss(&all, &|r| {
+                r.false_grip_alarms
+                    .as_ref()
+                    .filter(|a| a.alarms > 0)
+                    .map(|a| format!("{} alarms over {:.1} min", a.alarms, a.over_s / 60.0))
             }),
         ),
     ]

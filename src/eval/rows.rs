@@ -88,11 +88,26 @@ pub struct Row {
     pub valid_beyond_3_sigma: Spread,
     /// Share of instants with the fused β outside the physical envelope.
     pub outside_envelope: Spread,
+    /// Max |error| of the fused estimate and the network's where the true |β| is small
+    /// (below `SMALL_BETA_DEG`), deg.
+    pub small_beta_max_error_deg: [Spread; 2],
+    /// False loss-of-grip alarms over the runs that do not slide (None: every run slides).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub false_grip_alarms: Option<FalseAlarms>,
     /// Loss of grip (None: no run lost it).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub grip_loss: Option<GripSummary>,
     /// Every run.
     pub runs: Vec<CaseResult>,
+}
+
+/// False loss-of-grip alarms of a row's runs that do not slide.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct FalseAlarms {
+    /// LOST_GRIP onsets, summed over the runs.
+    pub alarms: usize,
+    /// Over this much scored driving, s.
+    pub over_s: f64,
 }
 
 impl Row {
@@ -125,6 +140,17 @@ impl Row {
             valid_fraction: per(&|r| r.valid_fraction),
             valid_beyond_3_sigma: per(&|r| r.valid_beyond_3_sigma),
             outside_envelope: per(&|r| r.outside_envelope),
+            small_beta_max_error_deg: [0, 1].map(|k| per(&|r| r.small_beta_max_error_deg[k])),
+            false_grip_alarms: runs
+                .iter()
+                .filter_map(|r| r.false_grip_alarms.map(|n| (n, r.scored_s)))
+                .fold(None, |acc: Option<FalseAlarms>, (n, s)| {
+                    let a = acc.unwrap_or_default();
+                    Some(FalseAlarms {
+                        alarms: a.alarms + n,
+                        over_s: a.over_s + s,
+                    })
+                }),
             grip_loss,
             runs,
         }

@@ -12,6 +12,13 @@ pub const GRIP_LOST_DEG: f64 = 15.0;
 /// See [`GRIP_LOST_DEG`].
 pub const GRIP_FLAG_FROM_DEG: f64 = 12.0;
 
+/// True |β| below which the published estimate may not stray from the network's by more
+/// than [`SMALL_BETA_RUN_AWAY_DEG`], deg: there the car has its grip, and a filter off on
+/// its own is running away.
+pub const SMALL_BETA_DEG: f64 = 10.0;
+/// See [`SMALL_BETA_DEG`].
+pub const SMALL_BETA_RUN_AWAY_DEG: f64 = 1.0;
+
 /// How the estimate behaved where the car lost its grip (|β| above [`GRIP_LOST_DEG`]).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct GripLoss {
@@ -57,6 +64,15 @@ pub struct CaseResult {
     /// max(|prior|, |network|) + 5°, without LOST_GRIP (which says the kinematics alone
     /// are followed).
     pub outside_envelope: f64,
+    /// Max |error| of the fused estimate and of the network's over the scored instants
+    /// whose true |β| is below [`SMALL_BETA_DEG`], deg (0: no such instant).
+    pub small_beta_max_error_deg: [f64; 2],
+    /// A run whose true |β| stays below [`GRIP_FLAG_FROM_DEG`] (it does not slide): how
+    /// often LOST_GRIP was raised, each a false alarm. None: the run slides.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub false_grip_alarms: Option<usize>,
+    /// Scored time, s (the sum of the steps between neighbouring scored instants).
+    pub scored_s: f64,
     /// Scored instants.
     pub samples: usize,
     /// Where the car lost its grip (None: it did not).
@@ -107,11 +123,12 @@ pub(super) fn score(label: String, case: Option<Case>, tr: &Trace) -> CaseResult
             .count() as f64
             / n
     };
+    let peak_beta_deg = idx.iter().map(|&i| tr.truth[i].abs()).fold(0.0, f64::max);
     CaseResult {
         label,
         case,
         seed: None,
-        peak_beta_deg: idx.iter().map(|&i| tr.truth[i].abs()).fold(0.0, f64::max),
+        peak_beta_deg,
         rmse_deg: rmse,
         max_error_deg: max,
         jitter_deg: jitter,
@@ -120,6 +137,18 @@ pub(super) fn score(label: String, case: Option<Case>, tr: &Trace) -> CaseResult
         valid_fraction: idx.iter().filter(|&&i| tr.valid[i]).count() as f64 / n,
         valid_beyond_3_sigma: valid_beyond_3_sigma(tr, &idx),
         outside_envelope: outside_envelope(tr, &idx) as f64 / n,
+        small_beta_max_error_deg: [FUSED, NNLI].map(|k| {
+            idx.iter()
+                .filter(|&&i| tr.truth[i].abs() < SMALL_BETA_DEG)
+                .map(|&i| (tr.estimates[k][i] - tr.truth[i]).abs())
+                .fold(0.0, f64::max)
+        }),
+        false_grip_alarms: (peak_beta_deg <= GRIP_FLAG_FROM_DEG).then(|| grip_onsets(tr, &idx)),
+        scored_s: idx
+            .windows(2)
+            .filter(|w| w[1] == w[0] + 1)
+            .map(|w| tr.t[w[1]] - tr.t[w[0]])
+            .sum(),
         samples: idx.len(),
         grip_loss: grip_loss(tr, &idx),
         out_of_training_range: Vec::new(),
@@ -153,6 +182,16 @@ fn outside_envelope(tr: &Trace, idx: &[usize]) -> usize {
         .count()
 }
 
+/// Scored instants where LOST_GRIP is raised: set there, clear at the instant before (or
+/// set on the first scored instant).
+fn grip_onsets(tr: &Trace, idx: &[usize]) -> usize {
+    use crate::estimator::pipeline::status::LOST_GRIP;
+    let lost = |i: usize| tr.status[i] & LOST_GRIP != 0;
+    idx.iter()
+        .filter(|&&i| lost(i) && (i == 0 || !lost(i - 1) || i == idx[0]))
+        .count()
+}
+
 fn grip_loss(tr: &Trace, idx: &[usize]) -> Option<GripLoss> {
     let lost: Vec<usize> = idx
         .iter()
@@ -175,4 +214,65 @@ fn grip_loss(tr: &Trace, idx: &[usize]) -> Option<GripLoss> {
         valid_clear_fraction: cleared as f64 / lost.len() as f64,
         flag_delay_s,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::estimator::pipeline::status::LOST_GRIP;
+
+    /// A trace of 100 scored instants at 100 Hz: truth `truth(i)`, the network exact,
+    /// the fused estimate `fused(i)`, LOST_GRIP where `lost(i)`.
+    fn trace(
+        truth: &dyn Fn(usize) -> f64,
+        fused: &dyn Fn(usize) -> f64,
+        lost: &dyn Fn(usize) -> bool,
+    ) -> Trace {
+        let mut tr = Trace::default();
+        for i in 0..100 {
+            tr.scored.push(true);
+            tr.t.push(i as f64 * 0.01);
+            tr.truth.push(truth(i));
+            tr.estimates[FUSED].push(fused(i));
+            tr.estimates[NNLI].push(truth(i));
+            for k in 2..5 {
+                tr.estimates[k].push(truth(i));
+            }
+            tr.sigma.push(0.5);
+            tr.nnli_sigma.push(0.5);
+            tr.valid.push(!lost(i));
+            tr.status.push(if lost(i) { LOST_GRIP } else { 0 });
+            tr.prior.push(f64::NAN);
+            tr.steering_wheel_deg.push(0.0);
+        }
+        tr
+    }
+
+    #[test]
+    fn run_away_counts_only_where_the_car_has_its_grip() {
+        // 5 deg off while |beta| is 20 deg, 2 deg off once it is back at 3 deg.
+        let tr = trace(
+            &|i| if i < 50 { 20.0 } else { 3.0 },
+            &|i| if i < 50 { 25.0 } else { 5.0 },
+            &|_| false,
+        );
+        let r = score("t".into(), None, &tr);
+        assert_eq!(r.small_beta_max_error_deg, [2.0, 0.0]);
+        assert_eq!(r.max_error_deg[FUSED], 5.0);
+        assert!((r.scored_s - 0.99).abs() < 1e-9, "{}", r.scored_s);
+    }
+
+    #[test]
+    fn a_grip_flag_on_a_drive_that_does_not_slide_is_a_false_alarm_per_onset() {
+        // Raised twice (10..20 and 60..70) while |beta| never passes 12 deg.
+        let calm = trace(&|_| 2.0, &|_| 2.0, &|i| {
+            (10..20).contains(&i) || (60..70).contains(&i)
+        });
+        assert_eq!(score("t".into(), None, &calm).false_grip_alarms, Some(2));
+        let quiet = trace(&|_| 2.0, &|_| 2.0, &|_| false);
+        assert_eq!(score("t".into(), None, &quiet).false_grip_alarms, Some(0));
+        // A drive that slides is not asked.
+        let slide = trace(&|i| i as f64 * 0.3, &|i| i as f64 * 0.3, &|i| i > 40);
+        assert_eq!(score("t".into(), None, &slide).false_grip_alarms, None);
+    }
 }

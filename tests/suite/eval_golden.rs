@@ -224,17 +224,22 @@ fn the_generalization_suite_runs_cases_and_seeds_no_eval_row_has() {
     }
     // The raw accelerometer row is where the fused filter runs away today (issue 23):
     // the honesty targets must see it.
-    let run_away = v["targets"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|t| t["name"] == "no run-away: fused RMSE <= 1.1 x the NNLI's")
-        .unwrap();
-    assert!(
-        run_away["detail"]
-            .as_str()
+    // So must the run-away where the car keeps its grip, and its false loss-of-grip
+    // alarms (6 and 8 on its first two seeds, measured).
+    for name in [
+        "no run-away: fused RMSE <= 1.1 x the NNLI's",
+        "no run-away where |beta| < 10 deg: fused max |error| <= the NNLI's + 1 deg",
+        "no false alarm: LOST_GRIP never raised on a run whose true |beta| stays below 12 deg",
+    ] {
+        let t = v["targets"]
+            .as_array()
             .unwrap()
-            .contains("raw accelerometer"),
-        "{run_away}"
-    );
+            .iter()
+            .find(|t| t["name"] == name)
+            .unwrap_or_else(|| panic!("no target {name}"));
+        assert!(
+            t["met"] == false && t["detail"].as_str().unwrap().contains("raw accelerometer"),
+            "{t}"
+        );
+    }
 }

@@ -10,6 +10,9 @@ shift || true
 targets=("$@")
 [ ${#targets[@]} -gt 0 ] || targets=(candump_log dbc_decode pipeline_frames daemon_config model_file asc_log blf_log mf4_log)
 export RUSTC_BOOTSTRAP=1
+# The workspace's release profile has fat LTO, which breaks the link of libFuzzer's
+# coverage counters (undefined __sancov_gen_ symbols): cargo fuzz builds without it.
+export CARGO_PROFILE_RELEASE_LTO=false
 cargo fuzz build
 for t in "${targets[@]}"; do
     echo "== $t: ${secs} s"

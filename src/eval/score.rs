@@ -188,7 +188,7 @@ fn grip_onsets(tr: &Trace, idx: &[usize]) -> usize {
     use crate::estimator::pipeline::status::LOST_GRIP;
     let lost = |i: usize| tr.status[i] & LOST_GRIP != 0;
     idx.iter()
-        .filter(|&&i| lost(i) && (i == 0 || !lost(i - 1) || i == idx[0]))
+        .filter(|&&i| lost(i) && (i == idx[0] || !lost(i - 1)))
         .count()
 }
 

@@ -19,11 +19,10 @@ pub const SIZING_MAX_BETA_DEG: f64 = 8.0;
 
 /// Whether a truth-only run of `m` goes past the sizing limits: |ay| above
 /// `target_ay` or |β| above [`SIZING_MAX_BETA_DEG`], at any instant. A run that fails
-/// (e.g. slows below the model's range) counts as past them.
+/// (the model diverges) counts as past them.
 fn exceeds_limits(m: &BuiltinManeuver, vehicle: &Vehicle, target_ay: f64) -> bool {
     struct Limits {
         target_ay: f64,
-        exceeded: bool,
     }
     impl SimSink for Limits {
         fn frame(&mut self, _: Timestamp, _: &Frame) -> anyhow::Result<()> {
@@ -31,8 +30,8 @@ fn exceeds_limits(m: &BuiltinManeuver, vehicle: &Vehicle, target_ay: f64) -> boo
         }
         fn truth(&mut self, row: &TruthRow) -> anyhow::Result<()> {
             if row.ay_mps2.abs() > self.target_ay || row.beta_deg.abs() > SIZING_MAX_BETA_DEG {
-                // Decided: the rest of the run cannot undo it, so it stops here.
-                self.exceeded = true;
+                // Decided: the rest of the run cannot undo it, so it stops here (as an
+                // error, the only way a sink ends a run).
                 bail!("past the sizing limits");
             }
             Ok(())
@@ -40,19 +39,15 @@ fn exceeds_limits(m: &BuiltinManeuver, vehicle: &Vehicle, target_ay: f64) -> boo
     }
     let mut sim =
         Simulation::truth_only(vehicle.clone(), Box::new(m.clone()), SimConfig::default());
-    let mut limits = Limits {
-        target_ay,
-        exceeded: false,
-    };
-    sim.run(&mut limits).is_err() || limits.exceeded
+    sim.run(&mut Limits { target_ay }).is_err()
 }
 
 /// Scales a built-in maneuver so its peak lateral acceleration, simulated on this very
 /// car and tyre model, lands on the target (85 % of μ·g), the analytic first guess not
 /// knowing the car's transient response, without the car spinning (|β| above
 /// [`SIZING_MAX_BETA_DEG`]). Bisection on the scale factor; below saturation both peaks
-/// grow monotonically with it. A run that fails (e.g. slows below the model's range)
-/// counts as too large.
+/// grow monotonically with it. A run that fails (the model diverges) counts as too
+/// large.
 fn size_by_simulation(m: &mut BuiltinManeuver, vehicle: &Vehicle) -> anyhow::Result<()> {
     let target = m.target_ay();
     let (mut lo, mut hi) = (0.3f64, 3.0f64);

@@ -103,6 +103,9 @@ pub struct DatasetArgs {
     /// Output CSV.
     #[arg(long)]
     pub out: PathBuf,
+    /// Print the report (rows, coverage) as JSON on standard output.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `sideslip train`.
@@ -135,6 +138,9 @@ pub struct TrainArgs {
     /// Model file to write.
     #[arg(long)]
     pub out: PathBuf,
+    /// Print the report (data, folds, members, coverage) as JSON on standard output.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `sideslip eval`.

@@ -55,6 +55,14 @@ pub struct RecordedDrive {
     /// Keep every n-th instant (default 1).
     #[serde(default)]
     pub every: Option<usize>,
+    /// Train on worse sensors than the car had, e.g. `"ay-noise=4,vx-lowpass=2"` (the
+    /// keys of `sideslip eval --degrade`; measurement files only).
+    #[serde(default)]
+    pub degrade: Option<String>,
+    /// The road's friction on this drive, when known (dry asphalt about 1.0): the
+    /// coverage report's μ band for its rows; without it their μ is unknown.
+    #[serde(default)]
+    pub mu: Option<f64>,
 }
 
 /// A drive file and what kind it is.
@@ -90,6 +98,39 @@ impl RecordedDrive {
     /// The window.
     pub fn window(&self) -> Result<Window, String> {
         Window::new(self.from_s, self.to_s)
+    }
+
+    /// The degradation, parsed and checked against the file's kind.
+    pub fn degrade(&self) -> Result<Option<degrade::Degrade>, String> {
+        let Some(spec) = &self.degrade else {
+            return Ok(None);
+        };
+        let d = spec
+            .parse()
+            .map_err(|e| format!("degrade = {spec:?}: {e}"))?;
+        if self.log.is_some() {
+            return Err("degrade works on measurement files (csv = ...), not on bus logs".into());
+        }
+        Ok(Some(d))
+    }
+
+    /// The stated friction, checked to be a friction coefficient.
+    pub fn mu(&self) -> Result<Option<f64>, String> {
+        match self.mu {
+            Some(m) if !(m > 0.0 && m <= 1.5) => Err(format!(
+                "mu = {m}: expected a friction coefficient in (0, 1.5]"
+            )),
+            m => Ok(m),
+        }
+    }
+
+    /// Every setting checked: the file, the window, the degradation, the friction.
+    pub fn check(&self) -> Result<(), String> {
+        self.file()?;
+        self.window()?;
+        self.degrade()?;
+        self.mu()?;
+        Ok(())
     }
 }
 

@@ -13,10 +13,12 @@ use crate::cli::Summary;
 use crate::cli::sideslip::{AblationArgs, DatasetArgs, TrainArgs};
 use crate::estimator::Model;
 use crate::estimator::features::InputName;
+use crate::estimator::model_file::NetReport;
 use crate::signals::SignalMap;
 use crate::train::ablation::{self, Trial};
+use crate::train::coverage::Coverage;
 use crate::train::dataset::{self, Dataset};
-use crate::train::ensemble::{self, TrainConfig, simulate_dataset};
+use crate::train::ensemble::{self, FoldKind, TrainConfig, simulate_dataset};
 use crate::vehicle::VehicleParams;
 
 /// The signal map and DBC that read the drives of `cfg`: its car profile's, or the
@@ -71,22 +73,24 @@ pub fn training_data(cfg: &TrainConfig) -> anyhow::Result<(Dataset, String)> {
             }
             None => (&map, &db),
         };
-        let rows = dataset::from_recorded(
-            &file,
-            window,
-            &specs,
-            m,
-            d,
-            cfg.data.min_speed_mps,
-            r.every.unwrap_or(1),
-        )
-        .with_context(|| format!("data.recorded[{k}]"))?;
+        let how = dataset::RecordedRows {
+            every: r.every.unwrap_or(1),
+            degrade: r.degrade().map_err(anyhow::Error::msg)?,
+            mu: r.mu().map_err(anyhow::Error::msg)?,
+            ..dataset::RecordedRows::new(window, cfg.data.min_speed_mps)
+        };
+        let rows = dataset::from_recorded(&file, &how, &specs, m, d)
+            .with_context(|| format!("data.recorded[{k}]"))?;
         what.push(format!(
-            "{} rows of {} ({}..{} s)",
+            "{} rows of {} ({}..{} s{})",
             rows.len(),
             file.path().display(),
             window.from_s,
-            window.to_s
+            window.to_s,
+            r.degrade
+                .as_ref()
+                .map(|d| format!(", degraded {d}"))
+                .unwrap_or_default()
         ));
         all.extend(&rows);
     }
@@ -94,7 +98,7 @@ pub fn training_data(cfg: &TrainConfig) -> anyhow::Result<(Dataset, String)> {
 }
 
 /// What `dataset` wrote.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize)]
 pub struct DatasetReport {
     /// Rows.
     pub rows: usize,
@@ -104,6 +108,8 @@ pub struct DatasetReport {
     pub out: PathBuf,
     /// Wall time, s.
     pub seconds: f64,
+    /// Where the rows are in the operating envelope.
+    pub coverage: Option<Coverage>,
 }
 
 impl fmt::Display for DatasetReport {
@@ -115,7 +121,11 @@ impl fmt::Display for DatasetReport {
             self.inputs,
             self.out.display(),
             self.seconds
-        )
+        )?;
+        if let Some(c) = &self.coverage {
+            write!(f, "\n{c}")?;
+        }
+        Ok(())
     }
 }
 
@@ -140,6 +150,7 @@ pub fn dataset(config: &Path, vehicle: Option<&Path>, out: &Path) -> anyhow::Res
         inputs: d.names.len(),
         out: out.to_owned(),
         seconds: t.elapsed().as_secs_f64(),
+        coverage: d.coverage(),
     })
 }
 
@@ -178,9 +189,10 @@ pub struct Progress {
 }
 
 /// A trained model with what went into it.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize)]
 pub struct TrainReport {
     /// The model (written by the caller).
+    #[serde(skip)]
     pub model: Model,
     /// Where the samples came from.
     pub data: String,
@@ -190,6 +202,12 @@ pub struct TrainReport {
     pub data_seconds: f64,
     /// Wall time in all, s.
     pub seconds: f64,
+    /// How the members' validation folds were cut.
+    pub folds: FoldKind,
+    /// Per member: epochs, stop, MSEs, validation RMSE.
+    pub nets: Vec<NetReport>,
+    /// Where the rows are in the operating envelope (not known for a CSV).
+    pub coverage: Option<Coverage>,
 }
 
 impl fmt::Display for TrainReport {
@@ -199,7 +217,22 @@ impl fmt::Display for TrainReport {
             "{} samples ({}) in {:.1} s",
             self.samples, self.data, self.data_seconds
         )?;
-        for (k, r) in self.model.training.nets.iter().enumerate() {
+        match &self.coverage {
+            Some(c) => writeln!(f, "{c}")?,
+            None => writeln!(f, "coverage: not known (a CSV keeps no drive conditions)")?,
+        }
+        match self.folds {
+            FoldKind::Blocks { folds } => writeln!(
+                f,
+                "folds: {folds}, of shuffled {} s blocks",
+                ensemble::FOLD_BLOCK / 100
+            )?,
+            FoldKind::Drives { folds, drives } => writeln!(
+                f,
+                "folds: {folds}, by recorded drive ({drives} drives; member k validates on drive k mod {folds})"
+            )?,
+        }
+        for (k, r) in self.nets.iter().enumerate() {
             writeln!(
                 f,
                 "net {}: {} epochs ({:?}, best {}), training MSE {:.4e}, validation MSE {:.4e} (RMSE {:.3} deg)",
@@ -255,11 +288,14 @@ pub fn train(
         })
     })?;
     Ok(TrainReport {
+        nets: trained.model.training.nets.clone(),
         model: trained.model,
         data: what,
         samples: d.len(),
         data_seconds,
         seconds: t.elapsed().as_secs_f64(),
+        folds: trained.folds,
+        coverage: d.coverage(),
     })
 }
 
@@ -271,7 +307,7 @@ pub fn ablation(
     epochs: Option<usize>,
     rounds: usize,
     on_round: impl FnMut(&Trial),
-) -> anyhow::Result<usize> {
+) -> anyhow::Result<(usize, ablation::Selection)> {
     let mut cfg = load(config, vehicle)?;
     if let Some(e) = epochs {
         cfg.lm.max_epochs = e;
@@ -299,13 +335,16 @@ pub fn ablation(
         }
     }
     let (all, _) = training_data(&cfg)?;
-    ablation::forward_selection(&cfg, &start, &all, rounds, on_round)?;
-    Ok(all.len())
+    let selection = ablation::forward_selection(&cfg, &start, &all, rounds, on_round)?;
+    Ok((all.len(), selection))
 }
 
 /// `sideslip dataset`: [`dataset`] of the files `args` name.
 pub fn run_dataset(args: &DatasetArgs) -> anyhow::Result<Summary> {
     let report = dataset(&args.config, args.vehicle.as_deref(), &args.out)?;
+    if args.json {
+        return Summary::json(&report);
+    }
     Ok(Summary::Stderr(report.to_string()))
 }
 
@@ -341,6 +380,9 @@ pub fn run_train(args: &TrainArgs) -> anyhow::Result<Summary> {
     })?;
     bar.finish_and_clear();
     report.model.save(&args.out)?;
+    if args.json {
+        return Summary::json(&report);
+    }
     Ok(Summary::Stderr(format!(
         "{report}\nwrote {}",
         args.out.display()
@@ -350,21 +392,37 @@ pub fn run_train(args: &TrainArgs) -> anyhow::Result<Summary> {
 /// `sideslip ablation`: [`ablation`] with each round printed on standard output as it
 /// is chosen.
 pub fn run_ablation(args: &AblationArgs) -> anyhow::Result<Summary> {
-    let samples = ablation(
+    let (samples, s) = ablation(
         &args.config,
         args.vehicle.as_deref(),
         args.epochs,
         args.rounds,
-        |t| {
-            println!(
-                "round {}: val RMSE {:.4} deg with +{}",
-                t.round,
+        |t| match t.round {
+            0 => println!(
+                "round 0: val RMSE {:.4} deg with {}",
+                t.val_rmse_deg,
+                t.inputs.join(",")
+            ),
+            r => println!(
+                "round {r}: val RMSE {:.4} deg with +{}",
                 t.val_rmse_deg,
                 t.inputs.last().map(String::as_str).unwrap_or("")
-            );
+            ),
         },
     )?;
+    let how = match s.folds {
+        FoldKind::Blocks { .. } => "one member per candidate, fold 0 validation".to_string(),
+        FoldKind::Drives { drives, .. } => format!(
+            "one member per left-out drive ({drives} recorded drives), mean validation RMSE"
+        ),
+    };
+    let end = if s.stopped_early {
+        "; stopped: no derivative lowered the validation RMSE"
+    } else {
+        ""
+    };
     Ok(Summary::Stderr(format!(
-        "{samples} samples; one member per candidate, fold 0 validation"
+        "{samples} samples; {how}\nchosen: {}{end}",
+        s.chosen.join(",")
     )))
 }

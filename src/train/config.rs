@@ -109,8 +109,7 @@ impl TrainConfig {
         fix(&mut c.car);
         fix(&mut c.vehicle);
         for (k, r) in c.data.recorded.iter_mut().enumerate() {
-            r.file()
-                .and_then(|_| r.window().map(|_| ()))
+            r.check()
                 .map_err(|e| anyhow::anyhow!("{}: data.recorded[{k}]: {e}", path.display()))?;
             fix(&mut r.car);
             fix(&mut r.log);

@@ -8,9 +8,11 @@ use std::path::Path;
 use anyhow::{Context, bail};
 
 use super::config::TrainConfig;
+use super::coverage::{Conditions, Coverage};
 use crate::can::{Database, Frame, Timestamp};
 use crate::estimator::FeatureStage;
-use crate::estimator::features::{InputName, InputSpec};
+use crate::estimator::features::{Channel, InputName, InputSpec};
+use crate::recorded::degrade::Degrade;
 use crate::recorded::{DriveFile, Window};
 use crate::signals::SignalMap;
 use crate::sim::{Scenario, SimSink, TruthRow};
@@ -24,6 +26,20 @@ pub struct Dataset {
     pub rows: Vec<f64>,
     /// True β, deg.
     pub targets: Vec<f64>,
+    /// Where each row came from (empty for a CSV, which does not keep it).
+    pub origins: Vec<Origin>,
+}
+
+/// Where a row came from: its drive (numbered from 0 in the dataset's order) and what
+/// the car was doing.
+#[derive(Copy, Clone, Debug, PartialEq)]
+pub struct Origin {
+    /// The drive.
+    pub drive: u32,
+    /// A recorded drive, not a simulated one.
+    pub recorded: bool,
+    /// Speed, accelerations, steering, friction.
+    pub conditions: Conditions,
 }
 
 impl Dataset {
@@ -51,11 +67,38 @@ impl Dataset {
         &self.rows[i * n..(i + 1) * n]
     }
 
-    /// Appends the rows of `other` (same columns).
+    /// Appends the rows of `other` (same columns); its drives are numbered after this
+    /// one's. Origins are kept only while every row has one.
     pub fn extend(&mut self, other: &Dataset) {
         assert_eq!(self.names, other.names, "datasets with different columns");
+        if self.origins.len() == self.len() && other.origins.len() == other.len() {
+            let first = self.drives() as u32;
+            self.origins.extend(other.origins.iter().map(|o| Origin {
+                drive: first + o.drive,
+                ..*o
+            }));
+        } else {
+            self.origins.clear();
+        }
         self.rows.extend_from_slice(&other.rows);
         self.targets.extend_from_slice(&other.targets);
+    }
+
+    /// Number of drives the origins name (0 without origins).
+    pub fn drives(&self) -> usize {
+        self.origins
+            .iter()
+            .map(|o| o.drive as usize + 1)
+            .max()
+            .unwrap_or(0)
+    }
+
+    /// Where the rows are in the operating envelope; `None` without origins (a CSV).
+    pub fn coverage(&self) -> Option<Coverage> {
+        (!self.is_empty() && self.origins.len() == self.len()).then(|| {
+            let c: Vec<Conditions> = self.origins.iter().map(|o| o.conditions).collect();
+            Coverage::of(&c)
+        })
     }
 
     /// Writes the CSV (atomically).
@@ -168,36 +211,93 @@ impl SimSink for PairingSink<'_> {
         if let Some(f) = self.pending.take() {
             self.out.rows.extend_from_slice(&f);
             self.out.targets.push(row.beta_deg);
+            self.out.origins.push(Origin {
+                drive: 0,
+                recorded: false,
+                conditions: Conditions {
+                    speed_mps: row.vx_mps,
+                    ax_mps2: row.ax_mps2,
+                    ay_mps2: row.ay_mps2,
+                    delta_deg: row.delta_deg,
+                    mu: Some(row.mu),
+                },
+            });
         }
         Ok(())
     }
 }
 
+/// How a recorded drive becomes rows: its window, every how many scored instants a
+/// row, the degradation its signals go through, the friction the user states for it.
+#[derive(Copy, Clone, Debug, PartialEq)]
+pub struct RecordedRows {
+    /// The part of the drive.
+    pub window: Window,
+    /// Keep every n-th scored instant.
+    pub every: usize,
+    /// Rows below this speed are left out, m/s.
+    pub min_speed_mps: f64,
+    /// Worse sensors than the car had (measurement files only).
+    pub degrade: Option<Degrade>,
+    /// The road's friction, when the user knows it (for the coverage report only).
+    pub mu: Option<f64>,
+}
+
+impl RecordedRows {
+    /// Every scored instant of `window` at `min_speed_mps` or faster, as recorded.
+    pub fn new(window: Window, min_speed_mps: f64) -> RecordedRows {
+        RecordedRows {
+            window,
+            every: 1,
+            min_speed_mps,
+            degrade: None,
+            mu: None,
+        }
+    }
+}
+
 /// A recorded drive through the feature stage: one row per `every`-th scored instant
 /// (inside the window, reference β fresh, at least `min_speed_mps`) whose inputs are
-/// not stale, with the reference β as the target.
+/// not stale, with the reference β as the target and the measured conditions.
 pub fn from_recorded(
     file: &DriveFile,
-    window: Window,
+    how: &RecordedRows,
     specs: &[InputSpec],
     map: &SignalMap,
     db: &Database,
-    min_speed_mps: f64,
-    every: usize,
 ) -> anyhow::Result<Dataset> {
     let mut stage = FeatureStage::new(specs, map, db)?;
     let mut out = Dataset::new(specs.iter().map(|s| s.name).collect());
     let mut k = 0usize;
-    crate::recorded::walk(file, map, window, min_speed_mps, None, &mut stage, |i| {
-        if i.scored && !i.out.stale {
-            if k.is_multiple_of(every.max(1)) {
-                out.rows.extend_from_slice(i.stage.features());
-                out.targets.push(i.beta_reference_deg);
+    crate::recorded::walk(
+        file,
+        map,
+        how.window,
+        how.min_speed_mps,
+        how.degrade,
+        &mut stage,
+        |i| {
+            if i.scored && !i.out.stale {
+                if k.is_multiple_of(how.every.max(1)) {
+                    out.rows.extend_from_slice(i.stage.features());
+                    out.targets.push(i.beta_reference_deg);
+                    out.origins.push(Origin {
+                        drive: 0,
+                        recorded: true,
+                        conditions: Conditions {
+                            speed_mps: i.stage.channel(Channel::Vx),
+                            ax_mps2: i.stage.channel(Channel::Ax),
+                            ay_mps2: i.stage.channel(Channel::Ay),
+                            delta_deg: i.stage.channel(Channel::Delta).to_degrees(),
+                            mu: how.mu,
+                        },
+                    });
+                }
+                k += 1;
             }
-            k += 1;
-        }
-        Ok(())
-    })?;
+            Ok(())
+        },
+    )?;
     if out.is_empty() {
         bail!(
             "{}: no training rows: every scored instant has a stale input (are the model's inputs mapped, and their timeouts long enough?)",

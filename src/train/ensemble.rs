@@ -3,7 +3,10 @@
 //! one LM-trained member per fold: the data are cut into blocks of consecutive samples
 //! (neighbours are nearly equal, so a random split would validate on the training
 //! data), the blocks shuffled into `nets` folds, and member k validated on fold k.
-//! Then the spread's σ scale is calibrated on the out-of-fold errors and the model
+//! With two or more recorded drives, their rows fold by drive instead (leave one drive
+//! out): a member is then stopped, and the ablation scores, on a drive it never saw,
+//! so what does not carry over from one drive to the next (a speed signal that behaves
+//! differently) fails validation instead of passing it. Then the spread's σ scale is calibrated on the out-of-fold errors and the model
 //! assembled.
 
 use rand::SeedableRng;
@@ -30,6 +33,8 @@ pub struct Trained {
     pub model: Model,
     /// Per-member LM reports (with timing).
     pub reports: Vec<LmReport>,
+    /// How the rows were split into folds.
+    pub folds: FoldKind,
 }
 
 /// Trains the ensemble on `data`; `progress(member, epoch, mse, mu)` after every epoch.
@@ -45,12 +50,12 @@ pub fn train(
     let (prior, targets) = member_targets(cfg, data)?;
     let out = output_range(&targets);
     let (x, y) = normalised(data, &norm, &out, &targets);
-    let fold = folds(data.len(), cfg);
+    let fold = Folds::of(data, cfg);
     let mut nets = Vec::new();
     let mut reports = Vec::new();
     let mut net_reports = Vec::new();
     for k in 0..cfg.nets {
-        let (tr, va) = fold_split(&x, &y, n_in, &fold, k);
+        let (tr, va) = fold_split(&x, &y, n_in, &fold.of_row, fold.validated_by(k));
         let (net, report, net_report) = train_member(cfg, k, &tr, &va, &out, &mut progress);
         net_reports.push(net_report);
         nets.push(net);
@@ -61,13 +66,17 @@ pub fn train(
         seed: cfg.seed,
         data: data_description.to_owned(),
         samples: data.len(),
-        validation_fraction: 1.0 / cfg.nets.max(2) as f64,
+        validation_fraction: fold.validation_fraction(cfg.nets),
         max_epochs: cfg.lm.max_epochs,
         nets: net_reports,
     };
     let model = assemble(cfg, &norm, &out, prior, nets, sigma_scale, record);
     model.check().map_err(anyhow::Error::msg)?;
-    Ok(Trained { model, reports })
+    Ok(Trained {
+        model,
+        reports,
+        folds: fold.kind,
+    })
 }
 
 /// The config is valid, the data's columns are its inputs, and there are enough
@@ -154,29 +163,131 @@ fn normalised(
     (x, y)
 }
 
-/// The fold of each [`FOLD_BLOCK`] of `n` samples: the blocks shuffled on the config's
-/// seed and dealt into `nets` folds (2 for one net: it still validates on half).
-fn folds(n: usize, cfg: &TrainConfig) -> Vec<usize> {
-    let blocks = n.div_ceil(FOLD_BLOCK);
-    let mut order: Vec<usize> = (0..blocks).collect();
-    order.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed));
-    let mut fold = vec![0usize; blocks];
-    for (pos, b) in order.iter().enumerate() {
-        fold[*b] = pos % cfg.nets.max(2);
-    }
-    fold
+/// How rows were dealt into folds.
+#[derive(Copy, Clone, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case", tag = "by")]
+pub enum FoldKind {
+    /// Shuffled blocks of [`FOLD_BLOCK`] consecutive rows.
+    Blocks {
+        /// Folds.
+        folds: usize,
+    },
+    /// The recorded drives' rows by drive (leave one drive out); simulated rows, if
+    /// any, in blocks among the same folds.
+    Drives {
+        /// Folds (at most one per recorded drive).
+        folds: usize,
+        /// Recorded drives.
+        drives: usize,
+    },
 }
 
-/// Member `k`'s training samples (every fold but `k`) and validation samples (fold
-/// `k`), in sample order.
-fn fold_split(x: &[f64], y: &[f64], n_in: usize, fold: &[usize], k: usize) -> (Samples, Samples) {
+/// Every row's fold.
+pub struct Folds {
+    /// The fold of row i.
+    pub of_row: Vec<usize>,
+    /// How they were dealt.
+    pub kind: FoldKind,
+}
+
+impl Folds {
+    /// The folds of `data` for `cfg`'s members: blocks of [`FOLD_BLOCK`] rows shuffled
+    /// on the config's seed and dealt into `nets` folds (2 for one net: it still
+    /// validates on half); with two or more recorded drives, recorded drive j's rows
+    /// in fold j mod `nets` (as many folds as drives when there are fewer).
+    pub fn of(data: &Dataset, cfg: &TrainConfig) -> Folds {
+        let n = data.len();
+        let recorded = recorded_drives(data);
+        let count = if recorded.len() >= 2 {
+            recorded.len().min(cfg.nets.max(2))
+        } else {
+            cfg.nets.max(2)
+        };
+        let blocks = n.div_ceil(FOLD_BLOCK);
+        let mut order: Vec<usize> = (0..blocks).collect();
+        order.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed));
+        let mut block_fold = vec![0usize; blocks];
+        for (pos, b) in order.iter().enumerate() {
+            block_fold[*b] = pos % count;
+        }
+        let mut of_row: Vec<usize> = (0..n).map(|i| block_fold[i / FOLD_BLOCK]).collect();
+        if recorded.len() < 2 {
+            return Folds {
+                of_row,
+                kind: FoldKind::Blocks { folds: count },
+            };
+        }
+        for (i, o) in data.origins.iter().enumerate() {
+            if let Some(j) = recorded.iter().position(|&d| d == o.drive) {
+                of_row[i] = j % count;
+            }
+        }
+        Folds {
+            of_row,
+            kind: FoldKind::Drives {
+                folds: count,
+                drives: recorded.len(),
+            },
+        }
+    }
+
+    /// Number of folds.
+    pub fn count(&self) -> usize {
+        match self.kind {
+            FoldKind::Blocks { folds } | FoldKind::Drives { folds, .. } => folds,
+        }
+    }
+
+    /// The fold member `k` validates on (members beyond the folds start over).
+    pub fn validated_by(&self, k: usize) -> usize {
+        k % self.count()
+    }
+
+    /// The share of rows a member validates on, averaged over `nets` members (for
+    /// blocks, the nominal 1/folds the model file has always recorded).
+    fn validation_fraction(&self, nets: usize) -> f64 {
+        match self.kind {
+            FoldKind::Blocks { folds } => 1.0 / folds as f64,
+            FoldKind::Drives { .. } => {
+                let rows = self.of_row.len().max(1) as f64;
+                (0..nets.max(1))
+                    .map(|k| {
+                        let f = self.validated_by(k);
+                        self.of_row.iter().filter(|&&r| r == f).count() as f64 / rows
+                    })
+                    .sum::<f64>()
+                    / nets.max(1) as f64
+            }
+        }
+    }
+}
+
+/// The recorded drives of `data`, by drive number, in order.
+fn recorded_drives(data: &Dataset) -> Vec<u32> {
+    let mut d: Vec<u32> = data
+        .origins
+        .iter()
+        .filter(|o| o.recorded)
+        .map(|o| o.drive)
+        .collect();
+    d.dedup();
+    d.sort_unstable();
+    d.dedup();
+    d
+}
+
+/// Member `k`'s training samples (every fold but `va_fold`) and validation samples
+/// (fold `va_fold`), in sample order.
+fn fold_split(
+    x: &[f64],
+    y: &[f64],
+    n_in: usize,
+    fold: &[usize],
+    va_fold: usize,
+) -> (Samples, Samples) {
     let (mut tr, mut va) = (Samples::default(), Samples::default());
     for i in 0..y.len() {
-        let s = if fold[i / FOLD_BLOCK] == k {
-            &mut va
-        } else {
-            &mut tr
-        };
+        let s = if fold[i] == va_fold { &mut va } else { &mut tr };
         s.inputs.extend_from_slice(&x[i * n_in..(i + 1) * n_in]);
         s.targets.push(y[i]);
     }
@@ -276,7 +387,7 @@ fn calibrate_sigma(
     x: &[f64],
     n_in: usize,
     targets_deg: &[f64],
-    fold: &[usize],
+    fold: &Folds,
     out: &MinMax,
 ) -> f64 {
     if nets.len() < 2 {
@@ -290,7 +401,8 @@ fn calibrate_sigma(
         for (y, net) in ys.iter_mut().zip(nets) {
             *y = out.reverse(0, net.forward(xi));
         }
-        let k = fold[i / FOLD_BLOCK];
+        // The first member that validated on this row's fold did not train on it.
+        let k = fold.of_row[i];
         if k >= nets.len() {
             continue;
         }
@@ -304,4 +416,78 @@ fn calibrate_sigma(
     ratios.sort_by(f64::total_cmp);
     let q = ratios[((ratios.len() - 1) as f64 * 0.95) as usize];
     (q / 2.0).max(1.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::train::coverage::Conditions;
+    use crate::train::dataset::Origin;
+
+    fn rows(drives: &[(u32, bool, usize)]) -> Dataset {
+        let mut d = Dataset::new(vec![]);
+        for &(drive, recorded, n) in drives {
+            for _ in 0..n {
+                d.targets.push(0.0);
+                d.origins.push(Origin {
+                    drive,
+                    recorded,
+                    conditions: Conditions {
+                        speed_mps: 20.0,
+                        ax_mps2: 0.0,
+                        ay_mps2: 0.0,
+                        delta_deg: 0.0,
+                        mu: None,
+                    },
+                });
+            }
+        }
+        d
+    }
+
+    #[test]
+    fn recorded_drives_fold_by_drive_and_simulated_rows_by_block() {
+        let cfg = TrainConfig::shipped();
+        assert_eq!(cfg.nets, 5);
+        // One recorded drive: blocks, as for simulated drives.
+        let one = Folds::of(&rows(&[(0, true, 1000)]), &cfg);
+        assert_eq!(one.kind, FoldKind::Blocks { folds: 5 });
+        // Three recorded drives after a simulated one: three folds, one per drive, and
+        // the simulated rows dealt in blocks among them.
+        let d = rows(&[
+            (0, false, 2000),
+            (1, true, 300),
+            (2, true, 500),
+            (3, true, 400),
+        ]);
+        let f = Folds::of(&d, &cfg);
+        assert_eq!(
+            f.kind,
+            FoldKind::Drives {
+                folds: 3,
+                drives: 3
+            }
+        );
+        assert!(f.of_row[2000..2300].iter().all(|&k| k == 0));
+        assert!(f.of_row[2300..2800].iter().all(|&k| k == 1));
+        assert!(f.of_row[2800..].iter().all(|&k| k == 2));
+        let sim: std::collections::BTreeSet<usize> = f.of_row[..2000].iter().copied().collect();
+        assert_eq!(sim.into_iter().collect::<Vec<_>>(), [0, 1, 2]);
+        // Members 4 and 5 validate on the first two drives again.
+        assert_eq!(
+            (0..5).map(|k| f.validated_by(k)).collect::<Vec<_>>(),
+            [0, 1, 2, 0, 1]
+        );
+        // Seven recorded drives, five members: drive j in fold j mod 5.
+        let many: Vec<(u32, bool, usize)> = (0..7).map(|j| (j, true, 100)).collect();
+        let f = Folds::of(&rows(&many), &cfg);
+        assert_eq!(
+            f.kind,
+            FoldKind::Drives {
+                folds: 5,
+                drives: 7
+            }
+        );
+        assert_eq!(f.of_row[650], 1);
+    }
 }

@@ -4,6 +4,7 @@
 
 pub mod ablation;
 pub mod config;
+pub mod coverage;
 pub mod dataset;
 pub mod ensemble;
 pub mod lm;

@@ -70,7 +70,12 @@ fn dataset_csv_round_trips_and_train_rejects_mismatched_columns() {
     let p = dir.path().join("d.csv");
     d.write_csv(&p).unwrap();
     let back = Dataset::read_csv(&p).unwrap();
-    assert_eq!(back, d, "CSV does not round-trip exactly");
+    assert!(d.origins.len() == d.len() && back.origins.is_empty());
+    assert_eq!(
+        (&back.names, &back.rows, &back.targets),
+        (&d.names, &d.rows, &d.targets),
+        "CSV does not round-trip exactly"
+    );
     let mut other = cfg.clone();
     other.inputs.pop();
     let e = ensemble::train(&other, &back, "x", |_, _, _, _| {})
@@ -84,6 +89,24 @@ fn dataset_csv_round_trips_and_train_rejects_mismatched_columns() {
     std::fs::write(&p, bad).unwrap();
     let e = Dataset::read_csv(&p).unwrap_err().to_string();
     assert!(e.contains("line 4, column ax"), "{e}");
+}
+
+#[test]
+fn the_shipped_trainings_coverage_is_what_results_md_says() {
+    let d = simulate_dataset(&TrainConfig::shipped(), &map(), &db()).unwrap();
+    let c = d.coverage().unwrap();
+    let quoted = crate::util::quoted(
+        "docs/RESULTS.md",
+        "its {} rows fall in {} cells, and **{} of the {} documented",
+    );
+    let got = [c.rows, c.cells.len(), c.operating_cells_covered, c.operating_cells];
+    assert_eq!(got.map(|n| n as f64).to_vec(), quoted);
+    // The list of cells without a row: the fenced block after the count.
+    let doc = std::fs::read_to_string(crate::util::root().join("docs/RESULTS.md")).unwrap();
+    let at = doc.find("The cells without a row:").unwrap();
+    let block: Vec<&str> = doc[at..].split("```").nth(1).unwrap().trim().lines().collect();
+    assert_eq!(block, c.empty_operating_cells);
+    assert_eq!(d.drives(), 36);
 }
 
 #[test]

@@ -68,12 +68,10 @@ fn a_simulated_drive_logged_with_its_reference_sensor_is_the_same_dataset_as_the
     let specs = cfg.specs();
     let recorded = dataset::from_recorded(
         &DriveFile::Log(log),
-        Window::all(),
+        &dataset::RecordedRows::new(Window::all(), 0.0),
         &specs,
         car.map(),
         &car.db,
-        0.0,
-        1,
     )
     .unwrap();
     // The same drive, simulated straight into the feature stage with the true β (no
@@ -736,4 +734,164 @@ fn eval_warns_when_a_drive_leaves_the_training_range() {
     assert!(warned(&fast, "vx"), "{fast}");
     let clean = eval("");
     assert!(!warned(&clean, "vx"), "{clean}");
+}
+
+/// The race car's training config with its paths absolute and `recorded` in place of
+/// its one `[[data.recorded]]` drive, written to `dir/train.toml`.
+fn race_car_training(dir: &Path, recorded: &str) -> PathBuf {
+    let cars = root().join("config/cars/race-car");
+    let text = std::fs::read_to_string(cars.join("train.toml")).unwrap();
+    let head = &text[..text.find("[[data.recorded]]").unwrap()];
+    let text =
+        head.replace(
+            "\"profile.toml\"",
+            &format!("{:?}", cars.join("profile.toml")),
+        )
+        .replace(
+            "\"vehicle.toml\"",
+            &format!("{:?}", cars.join("vehicle.toml")),
+        ) + &recorded.replace(
+            "DRIVE",
+            &root()
+                .join("data/race-car/drive.csv.gz")
+                .display()
+                .to_string(),
+        );
+    let p = dir.join("train.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// The column `name` of a dataset CSV.
+fn csv_column(path: &Path, name: &str) -> Vec<f64> {
+    let mut r = csv::Reader::from_path(path).unwrap();
+    let c = r.headers().unwrap().iter().position(|h| h == name).unwrap();
+    r.records()
+        .map(|x| x.unwrap()[c].parse().unwrap())
+        .collect()
+}
+
+#[test]
+fn two_recorded_drives_fold_by_drive_train_degraded_and_report_their_coverage() {
+    let d = tempfile::tempdir().unwrap();
+    let first = "[[data.recorded]]\ncsv = \"DRIVE\"\nfrom_s = 0.0\nto_s = 165.0\nmu = 1.0\n";
+    let second = "[[data.recorded]]\ncsv = \"DRIVE\"\nfrom_s = 165.0\nto_s = 330.0\n";
+    let clean = race_car_training(d.path(), &format!("{first}{second}"));
+    let clean_csv = d.path().join("clean.csv");
+    let a = sideslip(&[
+        "dataset".as_ref(),
+        "--config".as_ref(),
+        clean.as_os_str(),
+        "--out".as_ref(),
+        clean_csv.as_os_str(),
+    ])
+    .ok();
+    // No friction stated for the second drive: the report says how many rows that is.
+    a.stderr_has("documented operating cells with rows:");
+    let config = race_car_training(
+        d.path(),
+        &format!("{first}{second}degrade = \"ay-noise=4,seed=2\"\n"),
+    );
+    let (model, csv) = (d.path().join("m.json"), d.path().join("d.csv"));
+    let ds = sideslip(&[
+        "dataset".as_ref(),
+        "--json".as_ref(),
+        "--config".as_ref(),
+        config.as_os_str(),
+        "--out".as_ref(),
+        csv.as_os_str(),
+    ])
+    .ok();
+    let ds: serde_json::Value = serde_json::from_str(&ds.stdout()).unwrap();
+    let rows = ds["rows"].as_u64().unwrap() as usize;
+    let cov = &ds["coverage"];
+    assert_eq!(cov["rows"].as_u64().unwrap() as usize, rows);
+    let unknown = cov["rows_mu_unknown"].as_u64().unwrap() as usize;
+    assert!(unknown > rows / 3 && unknown < 2 * rows / 3, "{cov}");
+    assert!(
+        cov["operating_cells_covered"].as_u64().unwrap() > 0,
+        "{cov}"
+    );
+    assert_eq!(
+        cov["empty_operating_cells"].as_array().unwrap().len()
+            + cov["operating_cells_covered"].as_u64().unwrap() as usize,
+        cov["operating_cells"].as_u64().unwrap() as usize
+    );
+    // The degradation reaches the second drive's ay, and only it: white noise of 4 m/s².
+    let (ay, ay_clean) = (csv_column(&csv, "ay"), csv_column(&clean_csv, "ay"));
+    assert_eq!(ay.len(), ay_clean.len());
+    let split = rows - unknown;
+    assert_eq!(ay[..split], ay_clean[..split]);
+    let rms = (ay[split..]
+        .iter()
+        .zip(&ay_clean[split..])
+        .map(|(a, b)| (a - b).powi(2))
+        .sum::<f64>()
+        / (rows - split) as f64)
+        .sqrt();
+    assert!((rms - 4.0).abs() < 0.2, "ay noise RMS {rms}");
+    let tr = sideslip(&[
+        "train".as_ref(),
+        "--json".as_ref(),
+        "--config".as_ref(),
+        config.as_os_str(),
+        "--out".as_ref(),
+        model.as_os_str(),
+        "--nets".as_ref(),
+        "3".as_ref(),
+        "--epochs".as_ref(),
+        "3".as_ref(),
+    ])
+    .ok();
+    let tr: serde_json::Value = serde_json::from_str(&tr.stdout()).unwrap();
+    assert_eq!(
+        tr["folds"],
+        serde_json::json!({"by": "drives", "folds": 2, "drives": 2})
+    );
+    assert_eq!(tr["nets"].as_array().unwrap().len(), 3);
+    assert_eq!(tr["coverage"], ds["coverage"]);
+    assert!(
+        tr["data"]
+            .as_str()
+            .unwrap()
+            .contains("degraded ay-noise=4,seed=2"),
+        "{}",
+        tr["data"]
+    );
+    // The model's record: each member validated on one whole drive, about half the rows.
+    let m = sideslip::estimator::Model::load(&model).unwrap();
+    let share = m.training.validation_fraction;
+    assert!((share - 0.5).abs() < 0.1, "{share}");
+}
+
+#[test]
+fn a_recorded_drives_degradation_or_friction_that_cannot_be_is_an_error_naming_it() {
+    let d = tempfile::tempdir().unwrap();
+    for (entry, want) in [
+        (
+            "[[data.recorded]]\nlog = \"drive.log\"\ndegrade = \"ay-noise=4\"\n",
+            "data.recorded[0]: degrade works on measurement files (csv = ...), not on bus logs",
+        ),
+        (
+            "[[data.recorded]]\ncsv = \"DRIVE\"\ndegrade = \"ay-nois=4\"\n",
+            "data.recorded[0]: degrade = \"ay-nois=4\": `ay-nois`: unknown key",
+        ),
+        (
+            "[[data.recorded]]\ncsv = \"DRIVE\"\nmu = 3.0\n",
+            "data.recorded[0]: mu = 3: expected a friction coefficient in (0, 1.5]",
+        ),
+    ] {
+        let config = race_car_training(d.path(), entry);
+        let out = d.path().join("x.csv");
+        sideslip(&[
+            "dataset".as_ref(),
+            "--config".as_ref(),
+            config.as_os_str(),
+            "--out".as_ref(),
+            out.as_os_str(),
+        ])
+        .code(1)
+        .stderr_has(want);
+        assert!(!out.exists());
+    }
 }

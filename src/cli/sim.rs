@@ -30,7 +30,7 @@ pub struct Args {
     /// Tyre model of the truth.
     #[arg(long, value_enum, default_value_t = TireModel::Dugoff)]
     pub tire: TireModel,
-    /// Seed for sensor noise/bias and the training drive.
+    /// Seed for sensor noise/bias and the training drive or road course.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Seed of the sensor errors alone (default: --seed), to drive one random drive

@@ -21,6 +21,9 @@ pub const GENERALIZATION_SEEDS: std::ops::RangeInclusive<u64> = 201..=220;
 /// Drive seed and length (s) of the generalization suite's random drive: a drive of the
 /// training generator that no training or eval run drives.
 pub const GENERALIZATION_DRIVE: (u64, f64) = (95_001, 120.0);
+/// Road seeds and length (s) of the generalization suite's road courses: another
+/// generator than the training drive's (`course`, a driver following a road).
+pub const GENERALIZATION_COURSES: ([u64; 2], f64) = ([96_001, 96_002], 180.0);
 
 /// One test run.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -73,6 +76,15 @@ impl Case {
         }
     }
 
+    /// The road course of `seed`, `len_s` long (its friction and top speed drawn from
+    /// the seed).
+    pub fn course(seed: u64, len_s: f64, tire: TireModel) -> Case {
+        Case {
+            long_drive: Some((seed, len_s)),
+            ..Case::new("course", 0.0, 0.0, tire, false)
+        }
+    }
+
     /// The same case under `variation`.
     pub fn varied(self, variation: Variation) -> Case {
         Case { variation, ..self }
@@ -82,10 +94,10 @@ impl Case {
     /// `drive 95001 120 s dugoff, mass +25 %`.
     pub fn label(&self) -> String {
         let base = match self.long_drive {
-            Some((seed, len)) if len == LONG_DRIVE_S => {
+            Some((seed, len)) if len == LONG_DRIVE_S && self.is_training_drive() => {
                 format!("long drive {seed} {len:.0} s {}", self.tire)
             }
-            Some((seed, len)) => format!("drive {seed} {len:.0} s {}", self.tire),
+            Some((seed, len)) => format!("{} {seed} {len:.0} s {}", self.drive_kind(), self.tire),
             None => format!(
                 "{} {:.0} km/h mu {} {}",
                 self.maneuver, self.speed_kmh, self.mu, self.tire
@@ -100,10 +112,10 @@ impl Case {
     /// File-name stem.
     pub fn stem(&self) -> String {
         let base = match self.long_drive {
-            Some((seed, len)) if len == LONG_DRIVE_S => {
+            Some((seed, len)) if len == LONG_DRIVE_S && self.is_training_drive() => {
                 format!("long-drive-{seed}-{}", self.tire)
             }
-            Some((seed, len)) => format!("drive-{seed}-{len:.0}s-{}", self.tire),
+            Some((seed, len)) => format!("{}-{seed}-{len:.0}s-{}", self.drive_kind(), self.tire),
             None => format!(
                 "{}-{:.0}kmh-mu{}-{}",
                 self.maneuver, self.speed_kmh, self.mu, self.tire
@@ -112,6 +124,20 @@ impl Case {
         match self.variation {
             Variation::Nominal => base,
             v => format!("{base}-{}", v.stem()),
+        }
+    }
+
+    fn is_training_drive(&self) -> bool {
+        self.maneuver == "training"
+    }
+
+    /// What a seeded drive is called in labels: `drive` (the training generator's) or
+    /// the maneuver's name (`course`).
+    fn drive_kind(&self) -> &str {
+        if self.is_training_drive() {
+            "drive"
+        } else {
+            &self.maneuver
         }
     }
 
@@ -179,8 +205,8 @@ pub fn all_cases() -> Vec<Case> {
 /// The generalization suite: cars, sensors and maneuvers that no training drive and no
 /// row of [`all_cases`] has. The random drive comes first as it is, then under each
 /// change of the car and its sensors (the estimators keep the nominal car's
-/// parameters); then low-speed tight turns (25–35 km/h, ay 5–6.7 m/s²) and braking in
-/// a turn.
+/// parameters); then low-speed tight turns (25–35 km/h, ay 5–6.7 m/s²), braking in
+/// a turn, and two road courses (another drive generator than training's).
 pub fn generalization_cases() -> Vec<Case> {
     use TireModel::{Dugoff, MagicFormula};
     let (seed, len) = GENERALIZATION_DRIVE;
@@ -198,5 +224,15 @@ pub fn generalization_cases() -> Vec<Case> {
         Case::new("circle", 35.0, 0.8, MagicFormula, false),
         Case::new("brake-in-turn", 80.0, 0.8, Dugoff, false),
         Case::new("brake-in-turn", 60.0, 0.5, MagicFormula, false),
+        Case::course(
+            GENERALIZATION_COURSES.0[0],
+            GENERALIZATION_COURSES.1,
+            Dugoff,
+        ),
+        Case::course(
+            GENERALIZATION_COURSES.0[1],
+            GENERALIZATION_COURSES.1,
+            MagicFormula,
+        ),
     ]
 }

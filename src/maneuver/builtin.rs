@@ -173,6 +173,14 @@ pub const LIST: &[ManeuverInfo] = &[
         600.0,
         "seeded random drive for training: speed 30-140 km/h, mu 0.2-1.0 per segment, steering up to ~2 Hz at 20-95 % of mu*g, acceleration, regeneration and left/right torque differences",
     ),
+    info(
+        "course",
+        None,
+        120.0,
+        0.8,
+        300.0,
+        "seeded road course, another generator than training's: a driver follows straights and bends of 20-600 m radius at 30-70 % of mu*g, braking into (planned at 0.12 mu*g) and accelerating out of them; --speed is the top speed, --mu the friction (else drawn from the seed)",
+    ),
 ];
 
 impl BuiltinKind {
@@ -359,21 +367,28 @@ impl BuiltinManeuver {
 
     /// Pure-pursuit steering towards the ISO 3888-1 centre line.
     fn path_steering(&self, x: &State) -> f64 {
-        let p = &self.params;
-        let v = speed(x).max(1.0);
-        let look = (0.4 * v).max(5.0);
-        let (px, py, psi) = (x[idx::X], x[idx::Y], x[idx::PSI]);
-        let tx = px + look;
-        let ty = self.path.y(tx);
-        let (s, c) = psi.sin_cos();
-        let (dx, dy) = (tx - px, ty - py);
-        let lateral = -s * dx + c * dy;
-        let dist2 = dx * dx + dy * dy;
-        let curvature = 2.0 * lateral / dist2;
-        let delta =
-            (p.wheelbase_m() * curvature).atan() + p.understeer_gradient() * v * v * curvature;
-        p.steering_ratio * delta
+        let tx = x[idx::X] + lookahead_m(x);
+        pure_pursuit(&self.params, x, tx, self.path.y(tx))
     }
+}
+
+/// The pure-pursuit driver's look-ahead distance at the car's speed, m.
+fn lookahead_m(x: &State) -> f64 {
+    (0.4 * speed(x)).max(5.0)
+}
+
+/// Pure pursuit: the steering-wheel angle (rad) that puts the car on the arc through
+/// the ground point (`tx`, `ty`), with the linear model's understeer added.
+pub(crate) fn pure_pursuit(p: &VehicleParams, x: &State, tx: f64, ty: f64) -> f64 {
+    let v = speed(x).max(1.0);
+    let (px, py, psi) = (x[idx::X], x[idx::Y], x[idx::PSI]);
+    let (s, c) = psi.sin_cos();
+    let (dx, dy) = (tx - px, ty - py);
+    let lateral = -s * dx + c * dy;
+    let dist2 = (dx * dx + dy * dy).max(1e-6);
+    let curvature = 2.0 * lateral / dist2;
+    let delta = (p.wheelbase_m() * curvature).atan() + p.understeer_gradient() * v * v * curvature;
+    p.steering_ratio * delta
 }
 
 impl Maneuver for BuiltinManeuver {

@@ -6,11 +6,13 @@
 //! targets); user maneuvers come from CSV files; `training` is a seeded random drive.
 
 mod builtin;
+mod course;
 mod csv_file;
 mod speed_control;
 mod training;
 
 pub use builtin::{BuiltinKind, BuiltinManeuver, Iso3888Path, LIST, ManeuverInfo};
+pub use course::CourseDrive;
 pub use csv_file::{CsvManeuver, CsvManeuverError};
 pub use speed_control::SpeedController;
 pub use training::TrainingDrive;

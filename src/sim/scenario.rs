@@ -9,7 +9,9 @@ use super::{
     BusEncoder, CarEncoder, FrameEncoder, SimConfig, SimSink, Simulation, TruthRow, Variation,
 };
 use crate::can::{Database, Frame, Timestamp};
-use crate::maneuver::{BuiltinKind, BuiltinManeuver, CsvManeuver, LIST, Maneuver, TrainingDrive};
+use crate::maneuver::{
+    BuiltinKind, BuiltinManeuver, CourseDrive, CsvManeuver, LIST, Maneuver, TrainingDrive,
+};
 use crate::sensors::{SensorConfig, SensorSuite};
 use crate::vehicle::{TireModel, Vehicle, VehicleParams};
 
@@ -197,6 +199,13 @@ impl Scenario {
                     &params,
                 ))
             }
+            ManeuverSource::Named(name) if name == "course" => Box::new(CourseDrive::new(
+                self.seed,
+                self.duration_s.unwrap_or(300.0),
+                self.mu,
+                self.speed_kmh,
+                &params,
+            )),
             ManeuverSource::Named(name) => {
                 let kind = BuiltinKind::by_name(name).with_context(|| {
                     let names: Vec<&str> = LIST.iter().map(|e| e.name).collect();

@@ -99,12 +99,23 @@ fn the_shipped_trainings_coverage_is_what_results_md_says() {
         "docs/RESULTS.md",
         "its {} rows fall in {} cells, and **{} of the {} documented",
     );
-    let got = [c.rows, c.cells.len(), c.operating_cells_covered, c.operating_cells];
+    let got = [
+        c.rows,
+        c.cells.len(),
+        c.operating_cells_covered,
+        c.operating_cells,
+    ];
     assert_eq!(got.map(|n| n as f64).to_vec(), quoted);
     // The list of cells without a row: the fenced block after the count.
     let doc = std::fs::read_to_string(crate::util::root().join("docs/RESULTS.md")).unwrap();
     let at = doc.find("The cells without a row:").unwrap();
-    let block: Vec<&str> = doc[at..].split("```").nth(1).unwrap().trim().lines().collect();
+    let block: Vec<&str> = doc[at..]
+        .split("```")
+        .nth(1)
+        .unwrap()
+        .trim()
+        .lines()
+        .collect();
     assert_eq!(block, c.empty_operating_cells);
     assert_eq!(d.drives(), 36);
 }

@@ -180,12 +180,92 @@ fn every_row_of_the_readme_table_is_what_eval_computes() {
     }
 }
 
+/// `sideslip eval --generalization --json` on its default 20 sensor seeds, run once for
+/// the tests that read it.
+fn generalization_json() -> &'static serde_json::Value {
+    static RUN: std::sync::OnceLock<serde_json::Value> = std::sync::OnceLock::new();
+    RUN.get_or_init(|| eval_json(&["--generalization"]))
+}
+
+/// docs/RESULTS.md's generalization table, each cell to its printed rounding: label →
+/// peak, five (RMSE median, RMSE p90, max p90), VALID median, beyond 3σ p90, outside
+/// the envelope p90 (the last three in percent).
+fn generalization_rows() -> Vec<(String, Vec<f64>)> {
+    let text = std::fs::read_to_string("docs/RESULTS.md").unwrap();
+    let section = text
+        .split("\n## ")
+        .find(|s| s.starts_with("The generalization suite"))
+        .expect("docs/RESULTS.md has its generalization section");
+    let header = "| row (truth tyre) | peak";
+    let table = &section[section.find(header).expect("the generalization table")..];
+    table
+        .lines()
+        .skip(2)
+        .take_while(|l| l.starts_with("| "))
+        .map(|line| {
+            let cells: Vec<&str> = line.trim_matches('|').split('|').map(str::trim).collect();
+            assert_eq!(cells.len(), 10, "docs/RESULTS.md row: {line}");
+            let numbers = cells[1..]
+                .iter()
+                .flat_map(|c| c.split(" / "))
+                .map(|x| {
+                    x.trim_end_matches(" %")
+                        .parse()
+                        .unwrap_or_else(|_| panic!("{x} in {line}"))
+                })
+                .collect();
+            (cells[0].to_owned(), numbers)
+        })
+        .collect()
+}
+
+/// The generalization table of docs/RESULTS.md is what the suite computes, row for row
+/// and cell for cell.
+#[test]
+fn the_generalization_table_is_what_the_suite_computes() {
+    let v = generalization_json();
+    let quoted = generalization_rows();
+    let results = v["results"].as_array().unwrap();
+    let labels: Vec<&str> = results
+        .iter()
+        .map(|r| r["label"].as_str().unwrap())
+        .collect();
+    let rows: Vec<&str> = quoted.iter().map(|(l, _)| l.as_str()).collect();
+    assert_eq!(rows, labels, "docs/RESULTS.md's generalization rows");
+    for (r, (label, want)) in results.iter().zip(&quoted) {
+        let est = |k: usize, key: &str, stat: &str| r[key][k][stat].as_f64().unwrap();
+        let mut got = vec![r["peak_beta_deg"]["median"].as_f64().unwrap()];
+        let mut half = vec![0.005];
+        for k in 0..5 {
+            got.extend([
+                est(k, "rmse_deg", "median"),
+                est(k, "rmse_deg", "p90"),
+                est(k, "max_error_deg", "p90"),
+            ]);
+            half.extend([0.0005, 0.0005, 0.005]);
+        }
+        got.extend([
+            100.0 * r["valid_fraction"]["median"].as_f64().unwrap(),
+            100.0 * r["valid_beyond_3_sigma"]["p90"].as_f64().unwrap(),
+            100.0 * r["outside_envelope"]["p90"].as_f64().unwrap(),
+        ]);
+        half.extend([0.05, 0.05, 0.005]);
+        assert_eq!(got.len(), want.len(), "{label}");
+        for (i, ((g, w), h)) in got.iter().zip(want).zip(&half).enumerate() {
+            assert!(
+                (g - w).abs() <= h + 1e-9,
+                "{label}: cell {i} is {g}, docs/RESULTS.md says {w}"
+            );
+        }
+    }
+}
+
 /// `sideslip eval --generalization`: its rows are none of the eval table's, it runs on
 /// its own sensor seeds (201 on), and it checks its own targets and what VALID promises.
 #[test]
 fn the_generalization_suite_runs_cases_and_seeds_no_eval_row_has() {
     let table = results_rows();
-    let v = eval_json(&["--generalization", "--seeds", "2"]);
+    let v = generalization_json();
     let results = v["results"].as_array().unwrap();
     let labels: Vec<&str> = results
         .iter()
@@ -194,7 +274,8 @@ fn the_generalization_suite_runs_cases_and_seeds_no_eval_row_has() {
     assert_eq!(labels.len(), sideslip::eval::generalization_cases().len());
     for (r, label) in results.iter().zip(&labels) {
         assert!(!table.contains_key(*label), "{label} is an eval table row");
-        assert_eq!(r["seeds"], serde_json::json!([201, 202]), "{label}");
+        let seeds: Vec<u64> = (201..=220).collect();
+        assert_eq!(r["seeds"], serde_json::json!(seeds), "{label}");
         for key in ["valid_beyond_3_sigma", "outside_envelope"] {
             let p90 = r[key]["p90"].as_f64().unwrap();
             assert!((0.0..=1.0).contains(&p90), "{label}: {key} {p90}");
@@ -206,6 +287,7 @@ fn the_generalization_suite_runs_cases_and_seeds_no_eval_row_has() {
         "drive 95001 120 s dugoff, raw accelerometer 2 m/s2 RMS",
         "circle 25 km/h mu 0.6 dugoff",
         "brake-in-turn 80 km/h mu 0.8 dugoff",
+        "course 96001 180 s dugoff",
     ] {
         assert!(labels.contains(&want), "no row {want}: {labels:?}");
     }

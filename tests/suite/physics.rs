@@ -336,3 +336,41 @@ fn lockstep_sensor_clusters_are_separate_runs_sharing_one_drive() {
         assert_ne!(lockstep[0].frames, lockstep[1].frames, "{maneuver}");
     }
 }
+
+/// The road course (docs/GUIDE.md, "Using the simulator"): a driver that keeps the car
+/// on its grip on every road, and brakes into bends and accelerates out of them while
+/// cornering. Road seeds 1–5 of the 20 the guide quotes, both tyre models.
+#[test]
+fn the_road_course_driver_keeps_its_grip_and_brakes_and_accelerates_in_bends() {
+    let (mut braking, mut accelerating) = (0, 0);
+    for seed in 1..=5 {
+        let m = sideslip::maneuver::CourseDrive::new(
+            seed,
+            120.0,
+            None,
+            None,
+            &VehicleParams::default_sedan(),
+        );
+        let what = m.describe();
+        for tire in [TireModel::Dugoff, TireModel::MagicFormula] {
+            let truth = run(m.clone(), tire, 100.0);
+            assert!(truth.len() > 11_990, "{what}, {tire}: {} rows", truth.len());
+            let max_beta = truth.iter().map(|r| r.beta_deg.abs()).fold(0.0, f64::max);
+            assert!(max_beta <= 4.0, "{what}, {tire}: |beta| up to {max_beta}");
+            let (lo, hi) = truth.iter().fold((f64::MAX, 0.0f64), |(lo, hi), r| {
+                (lo.min(r.vx_mps * 3.6), hi.max(r.vx_mps * 3.6))
+            });
+            assert!(lo >= 19.0 && hi <= 125.5, "{what}, {tire}: {lo}-{hi} km/h");
+            // Braking and accelerating while cornering (|ay| above 0.4 μg).
+            for r in truth.iter().filter(|r| r.ay_mps2.abs() > 0.4 * r.mu * G) {
+                braking += (r.ax_mps2 < -0.05 * r.mu * G) as usize;
+                accelerating += (r.ax_mps2 > 0.05 * r.mu * G) as usize;
+            }
+        }
+    }
+    // At 100 Hz: at least 10 s of each over the ten runs.
+    assert!(
+        braking > 1000 && accelerating > 1000,
+        "{braking} / {accelerating} rows"
+    );
+}

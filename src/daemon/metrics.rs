@@ -58,6 +58,7 @@ impl Metrics {
             }
             counter!("sideslipd_estimates_total").absolute(stats.estimates);
             counter!("sideslipd_estimates_valid_total").absolute(stats.valid);
+            counter!("sideslipd_fusion_restarts_total").absolute(stats.fusion_restarts);
             counter!("sideslipd_frames_sent_total").absolute(stats.sent);
             counter!("sideslipd_frames_unsent_total").absolute(stats.unsent);
             counter!("sideslipd_bus_fault_episodes_total").absolute(stats.faults);
@@ -123,6 +124,7 @@ mod tests {
         stats.frames.insert(CanId::standard(0x130).unwrap(), 1234);
         stats.estimates = 1234;
         stats.valid = 1200;
+        stats.fusion_restarts = 3;
         let inputs = InputCounts {
             crc_errors: 7,
             ..Default::default()
@@ -138,6 +140,7 @@ mod tests {
         for line in [
             "sideslipd_estimates_total 1234",
             "sideslipd_estimates_valid_total 1200",
+            "sideslipd_fusion_restarts_total 3",
             "sideslipd_frames_received_total{id=\"0x130\"} 1234",
             "sideslipd_input_frames_dropped_total{reason=\"crc\"} 7",
             "sideslipd_latency_us_count 3",

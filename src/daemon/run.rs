@@ -219,7 +219,7 @@ impl<C: Connect> Daemon<C> {
         let st = &self.stats;
         tracing::info!(
             frames = %per_id(st), estimates = st.estimates, valid = st.valid,
-            sent = st.sent, unsent = st.unsent, ignored = c.ignored, wrong_length = c.wrong_length,
+            fusion_restarts = st.fusion_restarts, sent = st.sent, unsent = st.unsent, ignored = c.ignored, wrong_length = c.wrong_length,
             crc_errors = c.crc_errors, counter_errors = c.counter_errors, not_finite = c.not_finite,
             source_invalid = c.source_invalid, not_available = c.not_available,
             latency_p50_us = l.p50, latency_p99_us = l.p99, clock_steps = st.clock_steps, "stats"
@@ -255,6 +255,7 @@ impl<C: Connect> Daemon<C> {
         if let Some(out) = out {
             self.stats.estimates += 1;
             self.stats.valid += u64::from(out.estimate.valid);
+            self.stats.fusion_restarts += u64::from(out.estimate.fusion_restarted);
             self.send(&out.frame, received);
         }
     }

@@ -27,6 +27,9 @@ pub struct RunStats {
     pub estimates: u64,
     /// Of which VALID.
     pub valid: u64,
+    /// Restarts of the fused filter by the kinematics-only path's time bound: each a
+    /// run-away stopped.
+    pub fusion_restarts: u64,
     /// Output frames handed to the bus.
     pub sent: u64,
     /// Output frames that could not be sent.

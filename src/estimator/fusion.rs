@@ -28,6 +28,19 @@
 //! turns nor pushes sideways has its tyres at zero slip, so β is near zero and the
 //! network, back in its domain, is the estimate again. Without that, a false alarm on a
 //! long drive left the filter on the drifting kinematics for the rest of the drive.
+//!
+//! The kinematics-only path is bounded in time: it lasts at most `max_lost_s` (a real
+//! slide is over by then: stopped, spun out or caught), after which the filter restarts
+//! from the network (a counted restart, [`Fusion::restarts`]); if the car still slides,
+//! the loss-of-grip check finds it again within its window. LOST_GRIP stays set after
+//! such a restart until the network has been trusted for `regain_s` on end: a filter
+//! that had to give up on its kinematics does not vouch for β on the strength of one
+//! in-domain instant of the network. Without it, a false alarm on
+//! a raw, vibrating accelerometer (whose noise the bias and gain states take in) left
+//! the estimate on the kinematics for the rest of the drive, hundreds of degrees off. A
+//! bound on how far the fused β may leave max(|network|, |prior|) outside a loss of grip
+//! was tried and left out: on a slowly building slide it threw away the kinematics'
+//! evidence and published the network's β with VALID set.
 
 use std::collections::VecDeque;
 
@@ -92,6 +105,8 @@ pub struct FusionConfig {
     /// Below this speed the kinematic relation (÷ vx) is not integrated: β is the
     /// network's, m/s.
     pub min_speed_mps: f64,
+    /// The kinematics-only path after a loss of grip lasts at most this long, s.
+    pub max_lost_s: f64,
 }
 
 impl Default for FusionConfig {
@@ -114,6 +129,7 @@ impl Default for FusionConfig {
             straight_ay_mps2: 1.0,
             straight_yaw_rate_dps: 2.0,
             min_speed_mps: 3.0,
+            max_lost_s: 10.0,
         }
     }
 }
@@ -128,6 +144,7 @@ impl FusionConfig {
             ("nn_sigma_floor_deg", self.nn_sigma_floor_deg),
             ("lost_grip_window_s", self.lost_grip_window_s),
             ("lost_grip_deg", self.lost_grip_deg),
+            ("max_lost_s", self.max_lost_s),
         ];
         for (k, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -197,6 +214,9 @@ pub struct Fused {
     pub sigma_deg: f64,
     /// The grip is lost: β follows the kinematics alone.
     pub lost_grip: bool,
+    /// This tick restarted the filter from the network: the kinematics-only path ran
+    /// past its time bound.
+    pub restarted: bool,
 }
 
 /// One entry of the loss-of-grip window.
@@ -229,6 +249,13 @@ pub struct Fusion {
     beta_limit: f64,
     /// γ/vx of the last tick (β_cg = β_imu − x·γ/vx), 1/m.
     last_lever: f64,
+    /// Since when the grip is lost.
+    lost_since_ns: Option<i64>,
+    /// Restarts by the time bound, since the filter was made.
+    restarts: u64,
+    /// After a time-bound restart, until the network has been trusted for `regain_s`:
+    /// since when it has been trusted (None: not now), inside Some.
+    settling: Option<Option<i64>>,
 }
 
 /// A gap in the ticks longer than this restarts the filter, s.
@@ -250,7 +277,16 @@ impl Fusion {
             lost: false,
             agree_since_ns: None,
             straight_since_ns: None,
+            lost_since_ns: None,
+            restarts: 0,
+            settling: None,
         }
+    }
+
+    /// Restarts by the kinematics-only path's time bound ([`FusionConfig::max_lost_s`])
+    /// since the filter was made.
+    pub fn restarts(&self) -> u64 {
+        self.restarts
     }
 
     /// The settings.
@@ -285,7 +321,28 @@ impl Fusion {
         self.lost = false;
         self.agree_since_ns = None;
         self.straight_since_ns = None;
+        self.lost_since_ns = None;
+        self.settling = None;
         self.last_t_ns = Some(t_ns);
+    }
+
+    /// After a time-bound restart: settled once the network has been trusted for
+    /// `regain_s` on end.
+    fn settle(&mut self, t_ns: i64, nn: &NetworkBeta) {
+        let Some(since) = &mut self.settling else {
+            return;
+        };
+        if !nn.trusted {
+            *since = None;
+        } else if (t_ns - *since.get_or_insert(t_ns)) as f64 * 1e-9 >= self.cfg.regain_s {
+            self.settling = None;
+        }
+    }
+
+    /// On the kinematics-only path for longer than its time bound.
+    fn past_time_bound(&self, t_ns: i64) -> bool {
+        self.lost_since_ns
+            .is_some_and(|since| (t_ns - since) as f64 * 1e-9 > self.cfg.max_lost_s)
     }
 
     /// One tick at `t_ns`: predict with `k` since the last tick, check the grip, then
@@ -319,6 +376,22 @@ impl Fusion {
         }
         let beta_dot = self.predict(dt, k, self.nn_sigma(nn.sigma_deg));
         self.check_grip(t_ns, dt, beta_dot, nn);
+        if self.lost {
+            self.lost_since_ns.get_or_insert(t_ns);
+        } else {
+            self.lost_since_ns = None;
+        }
+        self.settle(t_ns, nn);
+        if self.past_time_bound(t_ns) {
+            self.restarts += 1;
+            self.start(t_ns, nn);
+            self.settling = Some(None);
+            self.settle(t_ns, nn);
+            return Fused {
+                restarted: true,
+                ..self.output()
+            };
+        }
         if self.lost && self.runs_straight(t_ns, k) && nn.trusted {
             // The slide is over (or never was): the network's β again, from the start.
             self.start(t_ns, nn);
@@ -466,7 +539,8 @@ impl Fusion {
         Fused {
             beta_deg: beta.to_degrees(),
             sigma_deg: var.max(0.0).sqrt().to_degrees(),
-            lost_grip: self.lost,
+            lost_grip: self.lost || self.settling.is_some(),
+            restarted: false,
         }
     }
 }
@@ -610,6 +684,76 @@ mod tests {
                 assert!(o.lost_grip, "tick {i}");
             }
         }
+    }
+
+    /// After a loss of grip the kinematics-only path ends at `max_lost_s`, however far
+    /// it has gone: back on the network, a counted restart.
+    #[test]
+    fn the_kinematics_only_path_is_bounded_in_time() {
+        let cfg = FusionConfig::default();
+        let mut f = Fusion::new(cfg.clone(), 8.0);
+        let vx = 20.0;
+        let turn = Kinematics {
+            vx,
+            ax: 0.0,
+            ay: vx * 0.2,
+            yaw_rate: 0.2,
+        };
+        for i in 0..300 {
+            f.update(i * 10_000_000, &turn, &nn(-1.0));
+        }
+        // A slide that never ends: ay at the limit, the yaw rate far past ay/vx.
+        let slide = Kinematics {
+            ay: 3.0,
+            yaw_rate: 3.0 / vx + 30f64.to_radians(),
+            ..turn
+        };
+        let (mut lost_at, mut restarted_at) = (None, None);
+        for i in 300..2000 {
+            let o = f.update(i * 10_000_000, &slide, &nn(-2.0));
+            if o.lost_grip && lost_at.is_none() {
+                lost_at = Some(i);
+            }
+            if o.restarted {
+                restarted_at = Some(i);
+                // On the network's β, still flagged: it has not yet been trusted for
+                // regain_s since.
+                assert!(o.lost_grip && (o.beta_deg + 2.0).abs() < 1e-9, "{o:?}");
+                break;
+            }
+        }
+        let (lost, restarted) = (lost_at.unwrap(), restarted_at.expect("restarted"));
+        let lasted = (restarted - lost) as f64 * 0.01;
+        assert!((lasted - cfg.max_lost_s).abs() <= 0.011, "{lasted} s");
+        assert_eq!(f.restarts(), 1);
+        // Straight on with a network it cannot trust: flagged throughout; then trusted,
+        // and the flag clears after regain_s.
+        let straight = Kinematics {
+            ay: 0.0,
+            yaw_rate: 0.0,
+            ..turn
+        };
+        let untrusted = NetworkBeta {
+            trusted: false,
+            ..nn(0.0)
+        };
+        let t0 = restarted + 1;
+        for i in t0..t0 + 200 {
+            assert!(
+                f.update(i * 10_000_000, &straight, &untrusted).lost_grip,
+                "tick {i}"
+            );
+        }
+        let t1 = t0 + 200;
+        let cleared = (t1..t1 + 200)
+            .find(|&i| !f.update(i * 10_000_000, &straight, &nn(0.0)).lost_grip)
+            .expect("settled");
+        let want = (cfg.regain_s * 100.0) as i64;
+        assert!(
+            (want..=want + 1).contains(&(cleared - t1)),
+            "{} ticks",
+            cleared - t1
+        );
     }
 
     #[test]

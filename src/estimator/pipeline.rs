@@ -180,6 +180,9 @@ pub struct Estimate {
     pub fused_beta_deg: f64,
     /// Its standard deviation, deg.
     pub fused_sigma_deg: f64,
+    /// The fused filter restarted from the network at this tick: the kinematics-only
+    /// path reached its time bound.
+    pub fusion_restarted: bool,
 }
 
 /// An input's accepted range: the training domain widened by the model's margin.
@@ -366,8 +369,8 @@ impl Pipeline {
                 (beta, prior)
             }
         };
-        let (fused_beta_deg, fused_sigma_deg) = match &mut self.fusion {
-            None => (mean, sigma),
+        let (fused_beta_deg, fused_sigma_deg, fusion_restarted) = match &mut self.fusion {
+            None => (mean, sigma, false),
             Some(f) => {
                 let k = Kinematics {
                     vx: self.stage.channel(Channel::Vx),
@@ -386,7 +389,7 @@ impl Pipeline {
                 if fused.lost_grip && self.publish == Publish::Fused {
                     st |= status::LOST_GRIP;
                 }
-                (fused.beta_deg, fused.sigma_deg)
+                (fused.beta_deg, fused.sigma_deg, fused.restarted)
             }
         };
         let (beta_deg, sigma_deg) = match self.publish {
@@ -404,6 +407,7 @@ impl Pipeline {
             prior_beta_deg,
             fused_beta_deg,
             fused_sigma_deg,
+            fusion_restarted,
         }
     }
 

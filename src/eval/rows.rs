@@ -94,6 +94,8 @@ pub struct Row {
     /// False loss-of-grip alarms over the runs that do not slide (None: every run slides).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub false_grip_alarms: Option<FalseAlarms>,
+    /// Restarts of the fused filter by its time bound, summed over the runs.
+    pub fusion_restarts: usize,
     /// Loss of grip (None: no run lost it).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub grip_loss: Option<GripSummary>,
@@ -141,6 +143,7 @@ impl Row {
             valid_beyond_3_sigma: per(&|r| r.valid_beyond_3_sigma),
             outside_envelope: per(&|r| r.outside_envelope),
             small_beta_max_error_deg: [0, 1].map(|k| per(&|r| r.small_beta_max_error_deg[k])),
+            fusion_restarts: runs.iter().map(|r| r.fusion_restarts).sum(),
             false_grip_alarms: runs
                 .iter()
                 .filter_map(|r| r.false_grip_alarms.map(|n| (n, r.scored_s)))

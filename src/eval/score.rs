@@ -71,6 +71,9 @@ pub struct CaseResult {
     /// often LOST_GRIP was raised, each a false alarm. None: the run slides.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub false_grip_alarms: Option<usize>,
+    /// Restarts of the fused filter by its kinematics-only path's time bound, over the
+    /// traced instants (a recorded drive: its window).
+    pub fusion_restarts: usize,
     /// Scored time, s (the sum of the steps between neighbouring scored instants).
     pub scored_s: f64,
     /// Scored instants.
@@ -144,6 +147,7 @@ pub(super) fn score(label: String, case: Option<Case>, tr: &Trace) -> CaseResult
                 .fold(0.0, f64::max)
         }),
         false_grip_alarms: (peak_beta_deg <= GRIP_FLAG_FROM_DEG).then(|| grip_onsets(tr, &idx)),
+        fusion_restarts: tr.restarted.iter().filter(|&&r| r).count(),
         scored_s: idx
             .windows(2)
             .filter(|w| w[1] == w[0] + 1)

@@ -44,6 +44,8 @@ pub struct Trace {
     pub prior: Vec<f64>,
     /// Steering-wheel angle (truth), deg.
     pub steering_wheel_deg: Vec<f64>,
+    /// The fused filter restarted from the network (a bound was reached).
+    pub restarted: Vec<bool>,
 }
 
 impl Trace {
@@ -68,5 +70,6 @@ impl Trace {
         self.status.push(e.status);
         self.prior.push(e.prior_beta_deg);
         self.steering_wheel_deg.push(sw_deg);
+        self.restarted.push(e.fusion_restarted);
     }
 }

@@ -260,6 +260,26 @@ fn the_generalization_table_is_what_the_suite_computes() {
     }
 }
 
+/// The kinematics-only path's time bound restarts the fused filter on the raw
+/// accelerometer only, as often as docs/RESULTS.md says; no other row reaches it.
+#[test]
+fn only_the_raw_accelerometer_reaches_the_fused_filters_time_bound() {
+    let v = generalization_json();
+    let quoted = crate::util::quoted(
+        "docs/RESULTS.md",
+        "(max 147°): {} restarts over the 20 seeds",
+    );
+    for r in v["results"].as_array().unwrap() {
+        let label = r["label"].as_str().unwrap();
+        let n = r["fusion_restarts"].as_u64().unwrap();
+        if label.contains("raw accelerometer") {
+            assert_eq!(n as f64, quoted[0], "{label}");
+        } else {
+            assert_eq!(n, 0, "{label}");
+        }
+    }
+}
+
 /// `sideslip eval --generalization`: its rows are none of the eval table's, it runs on
 /// its own sensor seeds (201 on), and it checks its own targets and what VALID promises.
 #[test]
@@ -307,7 +327,7 @@ fn the_generalization_suite_runs_cases_and_seeds_no_eval_row_has() {
     // The raw accelerometer row is where the fused filter runs away today (issue 23):
     // the honesty targets must see it.
     // So must the run-away where the car keeps its grip, and its false loss-of-grip
-    // alarms (6 and 8 on its first two seeds, measured).
+    // alarms (one or two on every seed, measured; docs/RESULTS.md).
     for name in [
         "no run-away: fused RMSE <= 1.1 x the NNLI's",
         "no run-away where |beta| < 10 deg: fused max |error| <= the NNLI's + 1 deg",

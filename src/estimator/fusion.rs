@@ -623,14 +623,10 @@ mod tests {
         assert!(o.beta_deg < -35.0, "{o:?}");
     }
 
-    /// A false alarm, then the kinematics drift with an ay bias the filter has not
-    /// learnt: back on the network once the car has run straight for `regain_s`, not
-    /// before.
-    #[test]
-    fn a_false_alarm_ends_when_the_car_runs_straight() {
-        let cfg = FusionConfig::default();
+    /// A filter settled over 3 s of a steady turn at `vx` (γ 0.2 rad/s, the network at
+    /// −1°), never flagged; with the turn's kinematics.
+    fn settled_in_a_turn(cfg: &FusionConfig, vx: f64) -> (Fusion, Kinematics) {
         let mut f = Fusion::new(cfg.clone(), 8.0);
-        let vx = 25.0;
         let turn = Kinematics {
             vx,
             ax: 0.0,
@@ -640,6 +636,17 @@ mod tests {
         for i in 0..300 {
             assert!(!f.update(i * 10_000_000, &turn, &nn(-1.0)).lost_grip);
         }
+        (f, turn)
+    }
+
+    /// A false alarm, then the kinematics drift with an ay bias the filter has not
+    /// learnt: back on the network once the car has run straight for `regain_s`, not
+    /// before.
+    #[test]
+    fn a_false_alarm_ends_when_the_car_runs_straight() {
+        let cfg = FusionConfig::default();
+        let vx = 25.0;
+        let (mut f, turn) = settled_in_a_turn(&cfg, vx);
         // The network jumps by 6° (a glitch it makes at the edge of its domain).
         let mut i = 300;
         while !f.update(i * 10_000_000, &turn, &nn(5.0)).lost_grip {
@@ -668,10 +675,7 @@ mod tests {
         assert!((want..=want + 1).contains(&ticks), "after {ticks} ticks");
         assert!(o.beta_deg.abs() < 0.5, "{o:?}");
         // A slide with ay at the friction limit does not end this way.
-        let mut f = Fusion::new(cfg, 8.0);
-        for i in 0..300 {
-            f.update(i * 10_000_000, &turn, &nn(-1.0));
-        }
+        let (mut f, _) = settled_in_a_turn(&cfg, vx);
         let slide = Kinematics {
             vx,
             ax: 0.0,
@@ -691,17 +695,8 @@ mod tests {
     #[test]
     fn the_kinematics_only_path_is_bounded_in_time() {
         let cfg = FusionConfig::default();
-        let mut f = Fusion::new(cfg.clone(), 8.0);
         let vx = 20.0;
-        let turn = Kinematics {
-            vx,
-            ax: 0.0,
-            ay: vx * 0.2,
-            yaw_rate: 0.2,
-        };
-        for i in 0..300 {
-            f.update(i * 10_000_000, &turn, &nn(-1.0));
-        }
+        let (mut f, turn) = settled_in_a_turn(&cfg, vx);
         // A slide that never ends: ay at the limit, the yaw rate far past ay/vx.
         let slide = Kinematics {
             ay: 3.0,

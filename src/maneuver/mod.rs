@@ -15,7 +15,7 @@ pub use builtin::{BuiltinKind, BuiltinManeuver, Iso3888Path, LIST, ManeuverInfo}
 pub use course::CourseDrive;
 pub use csv_file::{CsvManeuver, CsvManeuverError};
 pub use speed_control::SpeedController;
-pub use training::TrainingDrive;
+pub use training::{Envelope, TrainingDrive};
 
 use crate::vehicle::State;
 

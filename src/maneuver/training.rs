@@ -9,6 +9,16 @@
 //! of up to ±300·μ N·m. The road under each segment has its own bank and grade (up to
 //! ±[`MAX_BANK_DEG`] and ±[`MAX_GRADE_DEG`]), blended in over its first [`ROAD_BLEND_S`],
 //! so a body-fixed accelerometer sees gravity as it does on real roads.
+//!
+//! [`Envelope::Full`] (`training-envelope`; config/train.toml `[data] envelope = "full"`)
+//! fills the rest of the driving envelope, which the drive above leaves out and where
+//! the estimate was found wrong (issue 23: low-speed tight turns on a dry road): a share
+//! [`LOW_SPEED_SHARE`] of the segments targets 18–40 km/h, mostly on high friction, (the rest 30–160 km/h), with
+//! slower steering there (the wheel angles are large), and a share
+//! [`IN_TURN_SPEED_CHANGE_SHARE`] of the turning segments changes its target speed in
+//! mid-turn, braking or accelerating within the friction circle (|a| ≤ 0.9·μ·g). The
+//! default [`Envelope::Classic`] is the drive as it always was: the eval's and the
+//! generalization suite's long drives are drives of it and must not move.
 
 use std::f64::consts::PI;
 
@@ -28,6 +38,38 @@ pub const MAX_BANK_DEG: f64 = 4.0;
 pub const MAX_GRADE_DEG: f64 = 4.0;
 /// Time over which one segment's road slopes blend into the next's, s.
 pub const ROAD_BLEND_S: f64 = 3.0;
+/// [`Envelope::Full`]: share of the segments driven at 18–40 km/h.
+pub const LOW_SPEED_SHARE: f64 = 0.3;
+/// [`Envelope::Full`]: lowest target speed, km/h. The simulation ends below 14.4 km/h,
+/// and a 15 km/h target in a tight turn under traction control undershoots to it.
+const LOW_SPEED_MIN_KMH: f64 = 18.0;
+/// [`Envelope::Full`]: share of the turning segments whose target speed changes in the turn.
+pub const IN_TURN_SPEED_CHANGE_SHARE: f64 = 0.4;
+/// [`Envelope::Full`]: the friction share the tyres may use in lateral and longitudinal
+/// acceleration together while the speed changes in a turn.
+const COMBINED_SHARE: f64 = 0.9;
+
+/// Which part of the driving envelope the drive covers.
+#[derive(Copy, Clone, Debug, Default, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Envelope {
+    /// 30–140 km/h, speed changes ramped from segment to segment (maneuver `training`).
+    #[default]
+    Classic,
+    /// Also 18–40 km/h tight turns, up to 160 km/h, and braking and accelerating in
+    /// turns (maneuver `training-envelope`).
+    Full,
+}
+
+impl Envelope {
+    /// The maneuver name of a drive of this envelope.
+    pub fn maneuver_name(self) -> &'static str {
+        match self {
+            Envelope::Classic => "training",
+            Envelope::Full => "training-envelope",
+        }
+    }
+}
 
 #[derive(Clone, Debug)]
 struct Segment {
@@ -43,6 +85,9 @@ struct Segment {
     step: Option<(f64, f64)>,
     /// Road slopes, rad.
     road: Road,
+    /// From this time into the segment (s), this target speed (m/s), ramped at the
+    /// acceleration the friction circle leaves over by the turn.
+    speed_change: Option<(f64, f64)>,
 }
 
 /// A random drive, reproducible from its seed.
@@ -51,6 +96,7 @@ pub struct TrainingDrive {
     segments: Vec<Segment>,
     duration: f64,
     seed: u64,
+    envelope: Envelope,
     params: VehicleParams,
     ramped_target: f64,
     last_t: f64,
@@ -65,6 +111,20 @@ impl TrainingDrive {
         mu: Option<f64>,
         speed_kmh: Option<f64>,
         params: &VehicleParams,
+    ) -> TrainingDrive {
+        TrainingDrive::with_envelope(seed, duration, mu, speed_kmh, params, Envelope::Classic)
+    }
+
+    /// As [`new`](TrainingDrive::new), over `envelope`. [`Envelope::Classic`] gives
+    /// exactly the drive of `new`: the extra draws of [`Envelope::Full`] come after a
+    /// segment's classic ones.
+    pub fn with_envelope(
+        seed: u64,
+        duration: f64,
+        mu: Option<f64>,
+        speed_kmh: Option<f64>,
+        params: &VehicleParams,
+        envelope: Envelope,
     ) -> TrainingDrive {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut segments = Vec::new();
@@ -84,7 +144,7 @@ impl TrainingDrive {
                     )
                 })
                 .collect();
-            segments.push(Segment {
+            let mut seg = Segment {
                 start: t,
                 len,
                 speed_mps: speed_kmh.unwrap_or_else(|| rng.random_range(30.0..140.0)) / 3.6,
@@ -113,7 +173,12 @@ impl TrainingDrive {
                         .random_range(-MAX_GRADE_DEG..=MAX_GRADE_DEG)
                         .to_radians(),
                 },
-            });
+                speed_change: None,
+            };
+            if envelope == Envelope::Full {
+                full_envelope(&mut seg, &mut rng, mu.is_some(), speed_kmh.is_some());
+            }
+            segments.push(seg);
             t += len;
         }
         let first = segments[0].speed_mps;
@@ -121,9 +186,22 @@ impl TrainingDrive {
             segments,
             duration,
             seed,
+            envelope,
             params: params.clone(),
             ramped_target: first,
             last_t: 0.0,
+        }
+    }
+
+    /// The segment's target speed and the fastest it may be ramped at, `s` into it.
+    fn speed_target(seg: &Segment, s: f64) -> (f64, f64) {
+        match seg.speed_change {
+            Some((at, target)) if s >= at => {
+                let f = seg.ay_fraction.min(COMBINED_SHARE);
+                let share = (COMBINED_SHARE * COMBINED_SHARE - f * f).sqrt().min(0.5);
+                (target, share * seg.mu * G)
+            }
+            _ => (seg.speed_mps, 0.35 * seg.mu * G),
         }
     }
 
@@ -150,6 +228,46 @@ impl TrainingDrive {
             bank_rad: prev.bank_rad + w * (now.bank_rad - prev.bank_rad),
             grade_rad: prev.grade_rad + w * (now.grade_rad - prev.grade_rad),
         }
+    }
+}
+
+/// The draws [`Envelope::Full`] adds to a classic segment (`pinned_mu`, `pinned_speed`:
+/// friction or speed are given, so kept).
+fn full_envelope(seg: &mut Segment, rng: &mut ChaCha8Rng, pinned_mu: bool, pinned_speed: bool) {
+    let low = rng.random_bool(LOW_SPEED_SHARE);
+    let kmh = if low {
+        rng.random_range(LOW_SPEED_MIN_KMH..40.0)
+    } else {
+        rng.random_range(30.0..160.0)
+    };
+    let dry = rng.random_range(0.2..1.0);
+    let change = rng.random_bool(IN_TURN_SPEED_CHANGE_SHARE);
+    let at = FADE_S + rng.random_range(0.2..0.6) * (seg.len - 2.0 * FADE_S);
+    let factor = rng.random_range(0.5..1.6);
+    if pinned_speed {
+        return;
+    }
+    seg.speed_mps = kmh / 3.6;
+    if low {
+        if !pinned_mu {
+            // Tight low-speed turns are mostly driven on dry roads (junctions, car
+            // parks): the larger of two friction draws.
+            seg.mu = seg.mu.max(dry);
+        }
+        // A tight turn at low speed takes hundreds of degrees of steering wheel: a
+        // driver turns it at 0.01–0.5 Hz, or ramps a step in over 0.3–2 s.
+        for tone in &mut seg.tones {
+            tone.0 *= 0.25;
+        }
+        if let Some((ramp, _)) = &mut seg.step {
+            *ramp *= 2.0;
+        }
+    }
+    if change && seg.ay_fraction > 0.0 {
+        // Braking or accelerating in the turn: the turn keeps at most 80 % of μ·g so
+        // the friction circle leaves at least 0.4·μ·g for the speed change.
+        seg.ay_fraction = seg.ay_fraction.min(0.8);
+        seg.speed_change = Some((at, (kmh * factor).clamp(LOW_SPEED_MIN_KMH, 160.0) / 3.6));
     }
 }
 
@@ -184,8 +302,8 @@ impl Maneuver for TrainingDrive {
         // stay within what the tyres can carry.
         let dt = (t - self.last_t).max(0.0);
         self.last_t = t;
-        let max_rate = 0.35 * seg.mu * G;
-        let err = seg.speed_mps - self.ramped_target;
+        let (target, max_rate) = Self::speed_target(&seg, s);
+        let err = target - self.ramped_target;
         self.ramped_target += err.clamp(-max_rate * dt, max_rate * dt);
         let max = self.params.max_steering_wheel_deg.to_radians();
         // A test driver catches a slide: past 4° of sideslip the steering blends into
@@ -216,10 +334,36 @@ impl Maneuver for TrainingDrive {
 
     fn describe(&self) -> String {
         format!(
-            "training drive, seed {}, {} segments over {:.0} s",
+            "{} drive, seed {}, {} segments over {:.0} s",
+            self.envelope.maneuver_name(),
             self.seed,
             self.segments.len(),
             self.duration
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn classic_is_the_old_drive_and_full_fills_the_envelope() {
+        let p = VehicleParams::default_sedan();
+        let old = TrainingDrive::new(90_001, 600.0, None, None, &p);
+        let classic =
+            TrainingDrive::with_envelope(90_001, 600.0, None, None, &p, Envelope::Classic);
+        assert_eq!(
+            format!("{:?}", old.segments),
+            format!("{:?}", classic.segments)
+        );
+        let full = TrainingDrive::with_envelope(1000, 600.0, None, None, &p, Envelope::Full);
+        let kmh: Vec<f64> = full.segments.iter().map(|s| s.speed_mps * 3.6).collect();
+        assert!(kmh.iter().any(|&v| v < 30.0) && kmh.iter().any(|&v| v > 140.0));
+        assert!(
+            kmh.iter()
+                .all(|&v| (LOW_SPEED_MIN_KMH..=160.0).contains(&v))
+        );
+        assert!(full.segments.iter().any(|s| s.speed_change.is_some()));
     }
 }

@@ -10,7 +10,7 @@ use super::{
 };
 use crate::can::{Database, Frame, Timestamp};
 use crate::maneuver::{
-    BuiltinKind, BuiltinManeuver, CourseDrive, CsvManeuver, LIST, Maneuver, TrainingDrive,
+    BuiltinKind, BuiltinManeuver, CourseDrive, CsvManeuver, Envelope, LIST, Maneuver, TrainingDrive,
 };
 use crate::sensors::{SensorConfig, SensorSuite};
 use crate::vehicle::{TireModel, Vehicle, VehicleParams};
@@ -188,48 +188,7 @@ impl Scenario {
         {
             bail!("--duration {d}: must be a positive number of seconds");
         }
-        let maneuver: Box<dyn Maneuver> = match &self.maneuver {
-            ManeuverSource::Named(name) if name == "training" => {
-                let duration = self.duration_s.unwrap_or(600.0);
-                Box::new(TrainingDrive::new(
-                    self.seed,
-                    duration,
-                    self.mu,
-                    self.speed_kmh,
-                    &params,
-                ))
-            }
-            ManeuverSource::Named(name) if name == "course" => Box::new(CourseDrive::new(
-                self.seed,
-                self.duration_s.unwrap_or(300.0),
-                self.mu,
-                self.speed_kmh,
-                &params,
-            )),
-            ManeuverSource::Named(name) => {
-                let kind = BuiltinKind::by_name(name).with_context(|| {
-                    let names: Vec<&str> = LIST.iter().map(|e| e.name).collect();
-                    format!(
-                        "unknown maneuver `{name}`; expected one of: {}",
-                        names.join(", ")
-                    )
-                })?;
-                let mut m = BuiltinManeuver::new(kind, self.speed_kmh, self.mu, &params);
-                if !matches!(
-                    kind,
-                    BuiltinKind::RampSteer | BuiltinKind::MuDrop | BuiltinKind::PowerOversteer
-                ) {
-                    // Sized over the maneuver's own length: --duration never changes the size.
-                    size_by_simulation(&mut m, &Vehicle::new(params.clone(), self.tire))?;
-                }
-                Box::new(m)
-            }
-            ManeuverSource::File(path) => Box::new(CsvManeuver::load(
-                path,
-                self.mu.unwrap_or(1.0),
-                self.speed_kmh.unwrap_or(90.0),
-            )?),
-        };
+        let maneuver = self.maneuver(&params)?;
         let encoder: BusEncoder = match (&self.dbc, &self.car) {
             (Some(_), Some(_)) => {
                 bail!("--dbc and --config: give one (a car profile names its own DBC files)")
@@ -247,5 +206,59 @@ impl Scenario {
             .map(|&seed| (SensorSuite::new(sensors.clone(), seed), encoder.clone()))
             .collect();
         Ok(Simulation::with_buses(vehicle, maneuver, buses, config))
+    }
+
+    /// The maneuver this scenario names, sized where it is a sized built-in.
+    fn maneuver(&self, params: &VehicleParams) -> anyhow::Result<Box<dyn Maneuver>> {
+        Ok(match &self.maneuver {
+            // `training-envelope` (not in LIST: the training config selects it, see
+            // maneuver::training) is the drive over the full envelope.
+            ManeuverSource::Named(name) if name == "training" || name == "training-envelope" => {
+                let duration = self.duration_s.unwrap_or(600.0);
+                let envelope = if name == "training" {
+                    Envelope::Classic
+                } else {
+                    Envelope::Full
+                };
+                Box::new(TrainingDrive::with_envelope(
+                    self.seed,
+                    duration,
+                    self.mu,
+                    self.speed_kmh,
+                    params,
+                    envelope,
+                ))
+            }
+            ManeuverSource::Named(name) if name == "course" => Box::new(CourseDrive::new(
+                self.seed,
+                self.duration_s.unwrap_or(300.0),
+                self.mu,
+                self.speed_kmh,
+                params,
+            )),
+            ManeuverSource::Named(name) => {
+                let kind = BuiltinKind::by_name(name).with_context(|| {
+                    let names: Vec<&str> = LIST.iter().map(|e| e.name).collect();
+                    format!(
+                        "unknown maneuver `{name}`; expected one of: {}",
+                        names.join(", ")
+                    )
+                })?;
+                let mut m = BuiltinManeuver::new(kind, self.speed_kmh, self.mu, params);
+                if !matches!(
+                    kind,
+                    BuiltinKind::RampSteer | BuiltinKind::MuDrop | BuiltinKind::PowerOversteer
+                ) {
+                    // Sized over the maneuver's own length: --duration never changes the size.
+                    size_by_simulation(&mut m, &Vehicle::new(params.clone(), self.tire))?;
+                }
+                Box::new(m)
+            }
+            ManeuverSource::File(path) => Box::new(CsvManeuver::load(
+                path,
+                self.mu.unwrap_or(1.0),
+                self.speed_kmh.unwrap_or(90.0),
+            )?),
+        })
     }
 }

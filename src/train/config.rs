@@ -29,6 +29,11 @@ pub struct DataConfig {
     /// Tyre models, used in turn by the drives.
     #[serde(default = "default_tires")]
     pub tires: Vec<TireModel>,
+    /// Which driving envelope the simulated drives cover ("classic", the default, or
+    /// "full": also low-speed tight turns, up to 160 km/h and speed changes in turns;
+    /// see maneuver::training).
+    #[serde(default)]
+    pub envelope: crate::maneuver::Envelope,
     /// Keep every n-th reference frame of the simulated drives.
     #[serde(default = "default_every")]
     pub every: usize,

@@ -341,7 +341,7 @@ pub fn simulate_dataset(
     let specs = cfg.specs();
     let mut all = Dataset::new(cfg.inputs.clone());
     for k in 0..cfg.data.drives {
-        let mut sc = Scenario::named("training");
+        let mut sc = Scenario::named(cfg.data.envelope.maneuver_name());
         sc.seed = cfg.data.first_seed + k as u64;
         sc.duration_s = Some(cfg.data.drive_duration_s);
         sc.tire = cfg.data.tires[k % cfg.data.tires.len()];

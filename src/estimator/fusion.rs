@@ -198,6 +198,10 @@ pub struct Kinematics {
 pub struct NetworkBeta {
     /// β, deg.
     pub beta_deg: f64,
+    /// The network's own β, deg: `beta_deg` before a novel operating point leans it on
+    /// the prior. The loss-of-grip check follows this one: a correction fading out is
+    /// not a change of the car's β.
+    pub own_beta_deg: f64,
     /// Ensemble spread, deg.
     pub sigma_deg: f64,
     /// Usable as a measurement (no invalidating status bit): else only the loss-of-grip
@@ -353,6 +357,7 @@ impl Fusion {
             && k.ay.is_finite()
             && k.yaw_rate.is_finite()
             && nn.beta_deg.is_finite()
+            && nn.own_beta_deg.is_finite()
             && nn.sigma_deg.is_finite();
         let dt = self.last_t_ns.map(|t0| (t_ns - t0) as f64 * 1e-9);
         let restart = match dt {
@@ -463,7 +468,7 @@ impl Fusion {
 
     fn check_grip(&mut self, t_ns: i64, dt: f64, beta_dot: f64, nn: &NetworkBeta) {
         self.kinematic += dt * beta_dot;
-        let network = nn.beta_deg.to_radians();
+        let network = nn.own_beta_deg.to_radians();
         self.window.push_back(Past {
             t_ns,
             network,
@@ -552,6 +557,7 @@ mod tests {
     fn nn(beta_deg: f64) -> NetworkBeta {
         NetworkBeta {
             beta_deg,
+            own_beta_deg: beta_deg,
             sigma_deg: 0.2,
             trusted: true,
         }

@@ -1,7 +1,7 @@
 //! The estimator side: the NNLI soft sensor and the baselines it is compared with.
 //!
 //! frames → [`assembler`] (latest values, counters, CRC) → [`features`] (channels and
-//! [`differentiator`]s) → normalisation → [`mlp`] ensemble → β, σ, status → [`fusion`]
+//! [`differentiator`]s) → normalisation → [`mlp`] ensemble and [`novelty`] → β, σ, status → [`fusion`]
 //! with the kinematics ([`pipeline`]) → SIDESLIP frame ([`output_frame`]);
 //! [`frame_step`] is one frame in, the output frame out, as the daemon and replay run it.
 
@@ -13,6 +13,7 @@ pub mod frame_step;
 pub mod fusion;
 pub mod mlp;
 pub mod model_file;
+pub mod novelty;
 pub mod output_frame;
 pub mod pipeline;
 pub mod prior;

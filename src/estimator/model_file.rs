@@ -10,6 +10,8 @@
 //! - `nets`: the ensemble members (n_in, n_hidden, flat params w1, b1, w2, b2);
 //! - `prior` (optional): the physical model the network corrects; the network's output
 //!   (and `output`'s range) is then β − prior, and β = prior + the network's output;
+//! - `novelty` (optional): a covering of the training rows' operating points, the
+//!   joint training domain ([`super::novelty`]);
 //! - `training`: how it was trained (seed, data, settings, per-net report);
 //! - `sha256`: hex SHA-256 of the compact JSON of everything else (keys sorted), checked
 //!   on load, so a truncated or edited file is refused rather than silently run.
@@ -21,6 +23,7 @@ use sha2::{Digest, Sha256};
 
 use super::features::InputSpec;
 use super::mlp::{MAX_HIDDEN, Mlp};
+use super::novelty::Novelty;
 use super::prior::Prior;
 
 /// Why training stopped.
@@ -132,6 +135,10 @@ pub struct Model {
     /// then absent from the file, so the hashes of such files are unchanged).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub prior: Option<Prior>,
+    /// The joint training domain; absent in older files (and then absent from the file,
+    /// so their hashes are unchanged): no joint check.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub novelty: Option<Novelty>,
     /// Provenance.
     pub training: TrainingRecord,
 }
@@ -324,6 +331,19 @@ impl Model {
                 )
             })?;
         }
+        if let Some(nov) = &self.novelty {
+            nov.check(n).map_err(|e| format!("novelty: {e}"))?;
+            if let Some(c) = nov
+                .inputs
+                .iter()
+                .find(|&&c| self.inputs[c].spec.name.derivative)
+            {
+                return Err(format!(
+                    "novelty: reads {}, a derivative (only values span the operating point)",
+                    self.inputs[*c].spec.name
+                ));
+            }
+        }
         for (k, net) in self.nets.iter().enumerate() {
             if net.n_in != n {
                 return Err(format!(
@@ -404,6 +424,7 @@ mod tests {
             sigma_scale: 1.0,
             nets: vec![Mlp::random(2, 3, &mut rng), Mlp::random(2, 3, &mut rng)],
             prior: None,
+            novelty: None,
             training: TrainingRecord {
                 seed: 1,
                 data: "test".into(),

@@ -10,6 +10,7 @@ use super::features::{Channel, FeatureBuilder, InputSpec};
 use super::fusion::{Fusion, FusionConfig, Kinematics, NetworkBeta};
 use super::mlp::MinMax;
 use super::model_file::Model;
+use super::novelty;
 use super::prior::Prior;
 use crate::signals::map::{MapError, QUANTITIES, SignalMap};
 
@@ -18,7 +19,9 @@ pub mod status {
     /// An input signal is older than its timeout, or a derivative input has not yet
     /// converged after the start or a gap in its signal.
     pub const STALE: u8 = 1 << 0;
-    /// An input is outside the model's training domain (clamped to its edge).
+    /// The inputs are outside the model's training domain: one outside its range
+    /// (clamped to its edge), or their combination far from every training row (the
+    /// novelty score past its flag; σ grows with it).
     pub const OUT_OF_DOMAIN: u8 = 1 << 1;
     /// The estimate is outside the model's output range.
     pub const SATURATED: u8 = 1 << 2;
@@ -183,6 +186,18 @@ pub struct Estimate {
     /// The fused filter restarted from the network at this tick: the kinematics-only
     /// path reached its time bound.
     pub fusion_restarted: bool,
+    /// How far the operating point is from every training row ([`super::novelty`];
+    /// NaN: the model has no novelty).
+    pub novelty: f64,
+}
+
+/// The novelty check of one tick.
+#[derive(Copy, Clone, Debug)]
+struct NoveltyCheck {
+    score: f64,
+    novel: bool,
+    /// What σ is multiplied by: the score when novel, else 1.
+    growth: f64,
 }
 
 /// An input's accepted range: the training domain widened by the model's margin.
@@ -203,6 +218,8 @@ pub struct Pipeline {
     /// Per input: the values accepted as inside the training domain.
     accept: Vec<Domain>,
     normalised: Vec<f64>,
+    /// The model's joint domain, scoring the operating point.
+    tracker: Option<novelty::Tracker>,
     /// The physical model the network corrects, with the feature index of each of its
     /// inputs, and the features as the network sees them (clamped to the domain).
     prior: Option<(Prior, [usize; 4])>,
@@ -238,6 +255,7 @@ impl Pipeline {
         };
         Ok(Pipeline {
             normalised: vec![0.0; specs.len()],
+            tracker: model.novelty.as_ref().map(novelty::Tracker::new),
             seen: vec![0.0; specs.len()],
             prior,
             input_norm: MinMax {
@@ -341,34 +359,42 @@ impl Pipeline {
             sum += y;
             sum2 += y * y;
         }
-        let residual = sum / n;
-        let sigma = if n > 1.0 {
-            self.model.sigma_scale
-                * ((sum2 - n * residual * residual) / (n - 1.0))
-                    .max(0.0)
-                    .sqrt()
+        let spread = if n > 1.0 {
+            let mean = sum / n;
+            self.model.sigma_scale * ((sum2 - n * mean * mean) / (n - 1.0)).max(0.0).sqrt()
         } else {
             0.0
         };
+        let margin = self.model.domain_margin;
         let saturated = |y: f64, lo: f64, hi: f64| {
-            let m = self.model.domain_margin * (hi - lo);
+            let m = margin * (hi - lo);
             !(y >= lo - m && y <= hi + m)
         };
-        if saturated(residual, out.min, out.max) {
+        if saturated(sum / n, out.min, out.max) {
             st |= status::SATURATED;
         }
+        // What the fusion may use is decided before novelty, and it gets the spread as
+        // it was: a novel operating point is for the published flags and σ only. Fed
+        // to the filter, the grown σ made it lean on a noisy accelerometer (the race
+        // car with 4 m/s² on ay: 11 % worse, docs/RESULTS.md).
+        let trusted = st & status::INVALIDATING == 0;
+        let (residual, sigma, novelty) = self.lean_on_prior(tick.t, sum / n, spread);
+        if novelty.is_some_and(|nv| nv.novel) {
+            st |= status::OUT_OF_DOMAIN;
+        }
         // The network's output is β itself, or its correction of the prior.
-        let (mean, prior_beta_deg) = match &self.prior {
-            None => (residual, f64::NAN),
+        let (mean, own, prior_beta_deg) = match &self.prior {
+            None => (residual, sum / n, f64::NAN),
             Some((p, at)) => {
                 let prior = p.of_row(&self.seen, at);
                 let beta = residual + prior;
                 if saturated(beta, p.beta_min_deg, p.beta_max_deg) {
                     st |= status::SATURATED;
                 }
-                (beta, prior)
+                (beta, sum / n + prior, prior)
             }
         };
+        let growth = novelty.map_or(1.0, |nv| nv.growth);
         let (fused_beta_deg, fused_sigma_deg, fusion_restarted) = match &mut self.fusion {
             None => (mean, sigma, false),
             Some(f) => {
@@ -380,8 +406,9 @@ impl Pipeline {
                 };
                 let nn = NetworkBeta {
                     beta_deg: mean,
-                    sigma_deg: sigma,
-                    trusted: st & status::INVALIDATING == 0,
+                    own_beta_deg: own,
+                    sigma_deg: spread,
+                    trusted,
                 };
                 let fused = f.update(tick.t.0, &k, &nn);
                 // Published alone, the network carries its own flags: the fusion's
@@ -389,7 +416,7 @@ impl Pipeline {
                 if fused.lost_grip && self.publish == Publish::Fused {
                     st |= status::LOST_GRIP;
                 }
-                (fused.beta_deg, fused.sigma_deg, fused.restarted)
+                (fused.beta_deg, growth * fused.sigma_deg, fused.restarted)
             }
         };
         let (beta_deg, sigma_deg) = match self.publish {
@@ -408,7 +435,41 @@ impl Pipeline {
             fused_beta_deg,
             fused_sigma_deg,
             fusion_restarted,
+            novelty: novelty.map_or(f64::NAN, |nv| nv.score),
         }
+    }
+
+    /// The ensemble's `mean` output and `spread` (σ) as published after the novelty
+    /// check: at a novel operating point σ grows in proportion to the score (the check's
+    /// `growth`, applied to the fused σ too) and, with a prior and the novelty's
+    /// `prior_at`, the network's correction fades toward zero, its size joining σ (what
+    /// the prior alone may miss).
+    fn lean_on_prior(
+        &mut self,
+        t: Timestamp,
+        mean: f64,
+        spread: f64,
+    ) -> (f64, f64, Option<NoveltyCheck>) {
+        let Some(nov) = &self.model.novelty else {
+            return (mean, spread, None);
+        };
+        let tracker = self.tracker.as_mut().expect("built with the novelty");
+        let score = tracker.update(t.0, &self.normalised);
+        let novel = nov.novel(score);
+        let check = NoveltyCheck {
+            score,
+            novel,
+            growth: if novel { score.min(1e3) } else { 1.0 },
+        };
+        if !novel {
+            return (mean, spread, Some(check));
+        }
+        let grown = spread * check.growth;
+        if self.prior.is_none() {
+            return (mean, grown, Some(check));
+        }
+        let w = nov.weight(score);
+        (w * mean, grown.hypot((1.0 - w) * mean), Some(check))
     }
 
     /// The features of the last estimate.

@@ -60,6 +60,9 @@ pub struct CaseResult {
     /// Among the scored instants with VALID set, the share whose published (fused)
     /// error is beyond 3σ (0 when VALID is never set). VALID promises ≤ 1 %.
     pub valid_beyond_3_sigma: f64,
+    /// Share of scored instants whose operating point is novel: farther from the
+    /// training rows than the model's flag distance (0 without a joint domain).
+    pub novel_share: f64,
     /// Share of scored instants whose fused β leaves the physical envelope,
     /// max(|prior|, |network|) + 5°, without LOST_GRIP (which says the kinematics alone
     /// are followed).
@@ -139,6 +142,11 @@ pub(super) fn score(label: String, case: Option<Case>, tr: &Trace) -> CaseResult
         nnli_within_2_sigma: within(NNLI, &tr.nnli_sigma),
         valid_fraction: idx.iter().filter(|&&i| tr.valid[i]).count() as f64 / n,
         valid_beyond_3_sigma: valid_beyond_3_sigma(tr, &idx),
+        novel_share: idx
+            .iter()
+            .filter(|&&i| tr.novelty.get(i).is_some_and(|&s| s > 1.0))
+            .count() as f64
+            / n,
         outside_envelope: outside_envelope(tr, &idx) as f64 / n,
         small_beta_max_error_deg: [FUSED, NNLI].map(|k| {
             idx.iter()
@@ -248,8 +256,19 @@ mod tests {
             tr.status.push(if lost(i) { LOST_GRIP } else { 0 });
             tr.prior.push(f64::NAN);
             tr.steering_wheel_deg.push(0.0);
+            tr.novelty.push(f64::NAN);
         }
         tr
+    }
+
+    #[test]
+    fn the_novel_share_counts_scores_past_the_flag() {
+        let mut tr = trace(&|_| 2.0, &|_| 2.0, &|_| false);
+        assert_eq!(score("t".into(), None, &tr).novel_share, 0.0);
+        for (i, s) in tr.novelty.iter_mut().enumerate() {
+            *s = if i < 25 { 1.5 } else { 1.0 };
+        }
+        assert_eq!(score("t".into(), None, &tr).novel_share, 0.25);
     }
 
     #[test]

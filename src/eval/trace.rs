@@ -46,6 +46,8 @@ pub struct Trace {
     pub steering_wheel_deg: Vec<f64>,
     /// The fused filter restarted from the network (a bound was reached).
     pub restarted: Vec<bool>,
+    /// The novelty score of the operating point (NaN: the model has no joint domain).
+    pub novelty: Vec<f64>,
 }
 
 impl Trace {
@@ -71,5 +73,6 @@ impl Trace {
         self.prior.push(e.prior_beta_deg);
         self.steering_wheel_deg.push(sw_deg);
         self.restarted.push(e.fusion_restarted);
+        self.novelty.push(e.novelty);
     }
 }

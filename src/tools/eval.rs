@@ -288,11 +288,19 @@ fn run_all(
 pub const OUT_OF_RANGE_WARNING_SHARE: f64 = 0.01;
 
 impl EvalReport {
-    /// The recorded drives' inputs that left their training range on more than
+    /// The recorded drives' inputs that left their training range, and their operating
+    /// points that left the joint training domain, on more than
     /// [`OUT_OF_RANGE_WARNING_SHARE`] of the scored instants, as sentences.
     pub fn warnings(&self) -> Vec<String> {
         let mut out = Vec::new();
         for run in self.results.iter().flat_map(|r| &r.runs) {
+            if run.case.is_none() && run.novel_share > OUT_OF_RANGE_WARNING_SHARE {
+                out.push(format!(
+                    "{}: the operating point is farther from every training row than the model's flag distance on {:.1} % of the scored instants (a combination of inputs the training drives do not have)",
+                    run.label,
+                    100.0 * run.novel_share
+                ));
+            }
             for o in &run.out_of_training_range {
                 if o.share > OUT_OF_RANGE_WARNING_SHARE {
                     out.push(format!(

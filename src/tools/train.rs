@@ -245,6 +245,17 @@ impl fmt::Display for TrainReport {
                 r.val_rmse_deg
             )?;
         }
+        match &self.model.novelty {
+            Some(n) => writeln!(
+                f,
+                "joint domain: {} points over {} inputs, covering radius {:.3}, flag distance {:.3} (normalised units)",
+                n.points.len() / n.inputs.len(),
+                n.inputs.len(),
+                n.radius,
+                n.flag_distance
+            )?,
+            None => writeln!(f, "joint domain: none (novelty.points = 0)")?,
+        }
         write!(f, "trained in {:.1} s wall time", self.seconds)
     }
 }

@@ -10,6 +10,7 @@ use super::lm::LmConfig;
 use crate::estimator::differentiator::DifferentiatorSpec;
 use crate::estimator::features::{InputName, InputSpec};
 use crate::estimator::mlp::MAX_HIDDEN;
+use crate::estimator::novelty::NoveltyConfig;
 use crate::estimator::prior::{Prior, PriorKind};
 use crate::vehicle::{TireModel, VehicleParams};
 
@@ -93,6 +94,9 @@ pub struct TrainConfig {
     /// the `vehicle` file); absent: on β itself.
     #[serde(default)]
     pub residual: Option<PriorKind>,
+    /// The joint training domain stored in the model (absent: the defaults).
+    #[serde(default)]
+    pub novelty: NoveltyConfig,
     /// Levenberg–Marquardt settings.
     pub lm: LmConfig,
     /// Training data.
@@ -172,6 +176,7 @@ impl TrainConfig {
                 )
             })?;
         }
+        self.novelty.check()?;
         if !(self.domain_margin >= 0.0 && self.domain_margin.is_finite()) {
             return Err(format!(
                 "domain_margin = {}: expected >= 0",

@@ -19,6 +19,7 @@ use crate::estimator::mlp::{MinMax, Mlp};
 use crate::estimator::model_file::{
     self, Model, ModelInput, ModelOutput, NetReport, TrainingRecord,
 };
+use crate::estimator::novelty::Novelty;
 use crate::estimator::prior::Prior;
 
 pub use crate::train::config::{DataConfig, SHIPPED, TrainConfig};
@@ -70,7 +71,8 @@ pub fn train(
         max_epochs: cfg.lm.max_epochs,
         nets: net_reports,
     };
-    let model = assemble(cfg, &norm, &out, prior, nets, sigma_scale, record);
+    let mut model = assemble(cfg, &norm, &out, prior, nets, sigma_scale, record);
+    model.novelty = joint_domain(cfg, data, &x, &fold);
     model.check().map_err(anyhow::Error::msg)?;
     Ok(Trained {
         model,
@@ -376,8 +378,31 @@ fn assemble(
         sigma_scale,
         nets,
         prior,
+        novelty: None,
         training,
     }
+}
+
+/// The covering of the training rows' operating points (the inputs without a
+/// derivative), on the config's seed; its flag distance from every fifth drive held
+/// out, or with fewer than five drives from the first fold.
+fn joint_domain(cfg: &TrainConfig, data: &Dataset, x: &[f64], fold: &Folds) -> Option<Novelty> {
+    let values = (0..cfg.inputs.len())
+        .filter(|&c| !cfg.inputs[c].derivative)
+        .collect();
+    let held_out: Vec<bool> = if data.drives() >= 5 {
+        data.origins.iter().map(|o| o.drive % 5 == 0).collect()
+    } else {
+        fold.of_row.iter().map(|&f| f == 0).collect()
+    };
+    Novelty::build(
+        x,
+        cfg.inputs.len(),
+        values,
+        &held_out,
+        &cfg.novelty,
+        cfg.seed,
+    )
 }
 
 /// The factor that makes ±2 × scale × spread cover 95 % of the members' out-of-fold

@@ -213,6 +213,75 @@ fn reseal(db: &Database, f: &Frame, edit: impl Fn(&mut [u8])) -> Frame {
     Frame::new(f.id(), &data).unwrap()
 }
 
+/// Straight on at 90 km/h with the steering wheel held at 340°: speed, steering and
+/// every other input inside its own training range, but no training row steers that
+/// far without turning. The joint domain flags it: OUT_OF_DOMAIN, VALID clear, σ grown.
+#[test]
+fn a_combination_no_training_row_has_is_out_of_domain() {
+    let db = db();
+    let model = shipped();
+    let novelty = model
+        .novelty
+        .clone()
+        .expect("the shipped model has its joint domain");
+    let steering = db.message_by_name("STEERING").unwrap().clone();
+    let angle = steering.signal("STEER_ANGLE").unwrap().clone();
+    let input = frames("single-lane-change", 6.0);
+    let ok = |m: &Model, x: &[f64]| {
+        m.inputs
+            .iter()
+            .zip(x)
+            .all(|(i, v)| *v >= i.min && *v <= i.max)
+    };
+    // The same model without its joint domain, on the same frames.
+    let bare = Model {
+        novelty: None,
+        ..model.clone()
+    };
+    let (mut p, mut q) = (
+        Pipeline::new(model.clone(), &map(), &db).unwrap(),
+        Pipeline::new(bare, &map(), &db).unwrap(),
+    );
+    // The held wheel from 0.2 s, before the maneuver's first steer (at 1 s).
+    let (from, to) = (input[0].0 + 200_000_000, input[0].0 + 1_000_000_000);
+    let (mut novel, mut in_box) = (0, 0);
+    for (t, f) in &input {
+        if *t > to {
+            break;
+        }
+        let held = if f.id() == steering.id && *t > from {
+            reseal(&db, f, |d| angle.encode(d, 340.0).unwrap())
+        } else {
+            *f
+        };
+        let (Some(e), Some(b)) = (p.push(Timestamp(*t), &held), q.push(Timestamp(*t), &held))
+        else {
+            continue;
+        };
+        if *t < from {
+            assert!(e.novelty <= 1.0, "{e:?}");
+        } else if *t > from + 300_000_000 && ok(&model, p.features()) {
+            in_box += 1;
+            // Each input alone is in range: the per-input check lets it through.
+            assert_eq!(b.status & status::OUT_OF_DOMAIN, 0, "{b:?}");
+            if novelty.novel(e.novelty) {
+                novel += 1;
+                assert!(!e.valid && e.status & status::OUT_OF_DOMAIN != 0, "{e:?}");
+                // σ grown by the score; β the network's own (no prior_at shipped).
+                let grown = e.novelty * b.nnli_sigma_deg;
+                assert!((e.nnli_sigma_deg - grown).abs() < 1e-9, "{e:?} {b:?}");
+                assert_eq!(e.nnli_beta_deg, b.nnli_beta_deg);
+                // The fused filter is not moved, only its published σ grown alike.
+                assert_eq!(e.fused_beta_deg, b.fused_beta_deg);
+                let fused = e.novelty * b.fused_sigma_deg;
+                assert!((e.fused_sigma_deg - fused).abs() < 1e-9, "{e:?} {b:?}");
+            }
+        }
+    }
+    assert!(in_box >= 40, "{in_box} estimates with every input in range");
+    assert_eq!(novel, in_box, "all of them novel");
+}
+
 #[test]
 fn stale_out_of_domain_and_corrupt_inputs_are_flagged() {
     let db = db();

@@ -734,6 +734,21 @@ fn eval_warns_when_a_drive_leaves_the_training_range() {
     assert!(warned(&fast, "vx"), "{fast}");
     let clean = eval("");
     assert!(!warned(&clean, "vx"), "{clean}");
+    // The joint domain says so too, and on more of the drive than the speed's range
+    // alone: a speed in range with the yaw rate and ay of a slower car is no training
+    // row either. The clean test part stays inside it.
+    let share = |out: &str, what: &str| -> Option<f64> {
+        let l = out
+            .lines()
+            .find(|l| l.starts_with("warning: drive.csv.gz") && l.contains(what))?;
+        let at = l.rfind(" on ")? + 4;
+        l[at..].split(" %").next()?.parse().ok()
+    };
+    let joint = "farther from every training row than the model's flag distance";
+    let novel = share(&fast, joint).unwrap_or_else(|| panic!("{fast}"));
+    let vx = share(&fast, ": vx is outside").unwrap();
+    assert!(novel > vx, "novel on {novel} %, vx out of range on {vx} %");
+    assert!(share(&clean, joint).is_none(), "{clean}");
 }
 
 /// The race car's training config with its paths absolute and `recorded` in place of

@@ -35,6 +35,12 @@ pub struct DataConfig {
     /// see maneuver::training).
     #[serde(default)]
     pub envelope: crate::maneuver::Envelope,
+    /// Sensor files of the simulated drives, used in turn like `tires`, relative to
+    /// the training config (empty: the shipped config/sensors.toml for every drive):
+    /// e.g. wider errors than the eval's, or a raw vibrating accelerometer
+    /// (`accel_noise_mps2`), to train on worse sensors too.
+    #[serde(default)]
+    pub sensors: Vec<std::path::PathBuf>,
     /// Keep every n-th reference frame of the simulated drives.
     #[serde(default = "default_every")]
     pub every: usize,
@@ -117,6 +123,9 @@ impl TrainConfig {
         };
         fix(&mut c.car);
         fix(&mut c.vehicle);
+        for p in &mut c.data.sensors {
+            *p = crate::car::resolve(path, p);
+        }
         for (k, r) in c.data.recorded.iter_mut().enumerate() {
             r.check()
                 .map_err(|e| anyhow::anyhow!("{}: data.recorded[{k}]: {e}", path.display()))?;

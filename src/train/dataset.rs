@@ -346,6 +346,8 @@ pub fn simulate_dataset(
         sc.duration_s = Some(cfg.data.drive_duration_s);
         sc.tire = cfg.data.tires[k % cfg.data.tires.len()];
         sc.vehicle = cfg.vehicle.clone();
+        sc.sensors = (!cfg.data.sensors.is_empty())
+            .then(|| cfg.data.sensors[k % cfg.data.sensors.len()].clone());
         // The drives speak the car profile's bus (sideslip-sim --config), so a car's
         // model trains on its own DBC's quantisation.
         sc.car = cfg.car.clone();

@@ -61,6 +61,46 @@ fn a_short_training_run_is_bit_identical_on_any_number_of_threads() {
     assert_eq!(again, d);
 }
 
+/// `[data] sensors` drives the training drives through other sensor files in turn: a
+/// raw vibrating accelerometer makes the second drive's ay rows rough, the first's stay
+/// as the shipped sensors make them; a file that is not there is an error naming it.
+#[test]
+fn training_drives_take_their_sensor_files_in_turn() {
+    let dir = tempfile::tempdir().unwrap();
+    let raw = dir.path().join("raw.toml");
+    let shipped = std::fs::read_to_string("config/sensors.toml").unwrap();
+    let text = shipped.replace("accel_noise_mps2 = 0.03", "accel_noise_mps2 = 3.0");
+    assert_ne!(
+        text, shipped,
+        "config/sensors.toml sets accel_noise_mps2 = 0.03"
+    );
+    std::fs::write(&raw, text).unwrap();
+    let mut cfg = small_config();
+    cfg.data.sensors = vec![Path::new("config/sensors.toml").into(), raw];
+    let d = simulate_dataset(&cfg, &map(), &db()).unwrap();
+    let ay = cfg
+        .inputs
+        .iter()
+        .position(|n| n.to_string() == "ay")
+        .unwrap();
+    // Sample-to-sample RMS of ay, per drive.
+    let rough = |drive: u32| {
+        let rows: Vec<f64> = (0..d.len())
+            .filter(|&i| d.origins[i].drive == drive)
+            .map(|i| d.row(i)[ay])
+            .collect();
+        let n = rows.len() - 1;
+        (rows.windows(2).map(|w| (w[1] - w[0]).powi(2)).sum::<f64>() / n as f64).sqrt()
+    };
+    let (clean, noisy) = (rough(0), rough(1));
+    // White noise of 3 m/s² differences to 3·√2 ≈ 4.2 m/s² RMS; the car itself moves
+    // ay by far less than 1 m/s² in a 20 ms row step.
+    assert!(clean < 0.5 && noisy > 3.5, "clean {clean}, raw {noisy}");
+    cfg.data.sensors = vec![dir.path().join("missing.toml")];
+    let e = format!("{:#}", simulate_dataset(&cfg, &map(), &db()).unwrap_err());
+    assert!(e.contains("missing.toml"), "{e}");
+}
+
 #[test]
 fn dataset_csv_round_trips_and_train_rejects_mismatched_columns() {
     let cfg = small_config();

@@ -450,10 +450,9 @@ impl Pipeline {
         mean: f64,
         spread: f64,
     ) -> (f64, f64, Option<NoveltyCheck>) {
-        let Some(nov) = &self.model.novelty else {
+        let (Some(nov), Some(tracker)) = (&self.model.novelty, self.tracker.as_mut()) else {
             return (mean, spread, None);
         };
-        let tracker = self.tracker.as_mut().expect("built with the novelty");
         let score = tracker.update(t.0, &self.normalised);
         let novel = nov.novel(score);
         let check = NoveltyCheck {

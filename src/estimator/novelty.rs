@@ -94,7 +94,7 @@ pub const RESTART_GAP_S: f64 = 0.5;
 /// little in a sixth of its time constant, and the scan is most of a tick's cost.
 pub const SCORE_PERIOD_S: f64 = 0.05;
 
-/// Most covering points a model may hold (the scan runs at every tick).
+/// Most covering points a model may hold (the daemon scans them every 50 ms).
 pub const MAX_POINTS: usize = 8192;
 
 /// The covering of the training rows, as stored in the model file.
@@ -277,16 +277,7 @@ impl Scorer {
             return f64::NAN;
         }
         let q = row[self.axis];
-        let dist2 = |i: usize, best: f64| {
-            let mut s = 0.0;
-            for (a, b) in row.iter().zip(&self.points[i * d..(i + 1) * d]) {
-                s += (a - b) * (a - b);
-                if s >= best {
-                    break;
-                }
-            }
-            s
-        };
+        let dist2 = |i: usize, best: f64| dist2(row, &self.points[i * d..(i + 1) * d], best);
         // Outward from q along the sorted axis, nearer side first, until the axis
         // alone is farther than the best so far on both sides.
         let n = self.keys.len();
@@ -387,18 +378,22 @@ const MAX_INPUTS: usize = 32;
 
 /// Squared distance of `row` to the nearest of `points` (each `row.len()` values).
 fn nearest(points: &[f64], row: &[f64]) -> f64 {
-    let mut best = f64::INFINITY;
-    for p in points.chunks_exact(row.len()) {
-        let mut s = 0.0;
-        for (a, b) in row.iter().zip(p) {
-            s += (a - b) * (a - b);
-            if s >= best {
-                break;
-            }
+    points
+        .chunks_exact(row.len())
+        .fold(f64::INFINITY, |best, p| best.min(dist2(row, p, best)))
+}
+
+/// Squared distance of `a` and `b`, summed only until it reaches `best` (then some
+/// value at least `best`: the point is not nearer).
+fn dist2(a: &[f64], b: &[f64], best: f64) -> f64 {
+    let mut s = 0.0;
+    for (x, y) in a.iter().zip(b) {
+        s += (x - y) * (x - y);
+        if s >= best {
+            break;
         }
-        best = best.min(s);
     }
-    best
+    s
 }
 
 /// The leader covering of `rows` with at most `cap` points and the smallest radius a

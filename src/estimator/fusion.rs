@@ -21,7 +21,9 @@
 //! Loss of grip: over the last `lost_grip_window_s` the kinematics and the network must
 //! tell the same change of β. In a spin the kinematics see β run away within a fraction
 //! of a second while the network, outside anything it was trained on, stays near its
-//! training range. When the two changes differ by more than `lost_grip_deg`, the filter
+//! training range. When the two changes differ by more than `lost_grip_deg` (grown with
+//! the noise measured: the network's jitter and the accelerometer's white noise, see
+//! below) and the kinematics make at least half of the difference, the filter
 //! marks the estimate (LOST_GRIP, VALID clear), restarts β on the kinematic path from the
 //! window's start and follows the kinematics alone until the network agrees again, or
 //! until the car runs straight (|ay| and |γ| small for `regain_s`): a car that neither
@@ -41,6 +43,15 @@
 //! bound on how far the fused β may leave max(|network|, |prior|) outside a loss of grip
 //! was tried and left out: on a slowly building slide it threw away the kinematics'
 //! evidence and published the network's β with VALID set.
+//!
+//! Noise measured, not assumed: the filter measures the white noise of the network's β
+//! (its jitter, tick to tick, against the kinematic integral) and of the accelerometer
+//! (tick to tick), each over about a second. The jitter is measurement noise, the
+//! accelerometer's noise is process noise of β, and both widen the loss-of-grip
+//! threshold. On clean sensors they are negligible; on a raw, vibrating accelerometer
+//! they kept the bias states from taking the noise for signal and ended the false
+//! alarms (a network swinging off kinematics that hold still is the network's error,
+//! not a slide).
 
 use std::collections::VecDeque;
 
@@ -107,6 +118,8 @@ pub struct FusionConfig {
     pub min_speed_mps: f64,
     /// The kinematics-only path after a loss of grip lasts at most this long, s.
     pub max_lost_s: f64,
+    /// Time constant of the low-pass that gives the ay gain error its regressor, s.
+    pub ay_gain_lowpass_s: f64,
 }
 
 impl Default for FusionConfig {
@@ -130,6 +143,7 @@ impl Default for FusionConfig {
             straight_yaw_rate_dps: 2.0,
             min_speed_mps: 3.0,
             max_lost_s: 10.0,
+            ay_gain_lowpass_s: 0.2,
         }
     }
 }
@@ -145,6 +159,7 @@ impl FusionConfig {
             ("lost_grip_window_s", self.lost_grip_window_s),
             ("lost_grip_deg", self.lost_grip_deg),
             ("max_lost_s", self.max_lost_s),
+            ("ay_gain_lowpass_s", self.ay_gain_lowpass_s),
         ];
         for (k, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -260,6 +275,36 @@ pub struct Fusion {
     /// After a time-bound restart, until the network has been trusted for `regain_s`:
     /// since when it has been trusted (None: not now), inside Some.
     settling: Option<Option<i64>>,
+    /// ay low-passed (the gain error's regressor), m/s²; None before the first tick.
+    ay_smooth: Option<f64>,
+    /// The network's white jitter, variance, rad² ([`white_variance`]): measurement
+    /// noise, and part of the loss-of-grip threshold.
+    jitter_var: f64,
+    /// The last network β less kinematic integral, rad.
+    last_gap: Option<f64>,
+    /// The measured ay's white noise, variance, (m/s²)²: process noise of β.
+    ay_noise_var: f64,
+    /// The last measured ay, m/s².
+    last_ay: Option<f64>,
+}
+
+/// Time constant over which white noise is measured ([`white_variance`]), s: long
+/// against a tick, short against a change of road (a rough surface's vibration).
+const NOISE_TIME_S: f64 = 1.0;
+/// The loss-of-grip threshold grows to this many standard deviations of what the
+/// noise measured makes of the gap without a slide.
+const NOISE_SIGMAS: f64 = 4.0;
+
+/// Measures the variance of the white noise on a signal: half the mean square of its
+/// tick-to-tick change (a smooth signal's own change is small against it), low-passed
+/// over [`NOISE_TIME_S`]. `last` is the signal's previous value (None after a restart).
+fn white_variance(var: &mut f64, last: &mut Option<f64>, dt: f64, value: f64) {
+    if let Some(prev) = *last {
+        let a = 1.0 - (-dt / NOISE_TIME_S).exp();
+        let d = value - prev;
+        *var += a * (0.5 * d * d - *var);
+    }
+    *last = Some(value);
 }
 
 /// A gap in the ticks longer than this restarts the filter, s.
@@ -284,6 +329,11 @@ impl Fusion {
             lost_since_ns: None,
             restarts: 0,
             settling: None,
+            ay_smooth: None,
+            jitter_var: 0.0,
+            last_gap: None,
+            ay_noise_var: 0.0,
+            last_ay: None,
         }
     }
 
@@ -327,6 +377,9 @@ impl Fusion {
         self.straight_since_ns = None;
         self.lost_since_ns = None;
         self.settling = None;
+        self.ay_smooth = None;
+        self.last_gap = None;
+        self.last_ay = None;
         self.last_t_ns = Some(t_ns);
     }
 
@@ -380,7 +433,7 @@ impl Fusion {
             return self.output();
         }
         let beta_dot = self.predict(dt, k, self.nn_sigma(nn.sigma_deg));
-        self.check_grip(t_ns, dt, beta_dot, nn);
+        self.check_grip(t_ns, dt, k.vx, beta_dot, nn);
         if self.lost {
             self.lost_since_ns.get_or_insert(t_ns);
         } else {
@@ -413,10 +466,21 @@ impl Fusion {
     /// returns the kinematic β̇ used, rad/s.
     fn predict(&mut self, dt: f64, k: &Kinematics, nn_sigma: f64) -> f64 {
         let c = &self.cfg;
+        // The gain error multiplies the true ay: its regressor is ay low-passed. With
+        // the raw sample, noise in the regressor (errors in variables) ran the gain
+        // error to 0.6–1.2 on a raw vibrating accelerometer (the generalization suite):
+        // the kinematics lost ay and drifted with γ at degrees a second.
+        let smooth = match self.ay_smooth {
+            Some(v) => v + (1.0 - (-dt / c.ay_gain_lowpass_s).exp()) * (k.ay - v),
+            None => k.ay,
+        };
+        self.ay_smooth = Some(smooth);
+        white_variance(&mut self.ay_noise_var, &mut self.last_ay, dt, k.ay);
+        let ay_noise_var = self.ay_noise_var;
         let x = &mut self.x;
         // β̇ = (vx·ay − vy·ax)/v² − γ with vx = v·cos β, exact at any β (a slide is
         // where the small-angle form ay/vx − γ − β·ax/vx goes wrong by degrees a second).
-        let ay = k.ay * (1.0 - x[K_AY]) - x[B_AY];
+        let ay = k.ay - smooth * x[K_AY] - x[B_AY];
         let (sb, cb) = x[BETA].sin_cos();
         let beta_dot = cb * (ay * cb - k.ax * sb) / k.vx - (k.yaw_rate - x[B_GAMMA]);
         let phi = (-dt / c.nn_error_time_s).exp();
@@ -429,9 +493,12 @@ impl Fusion {
         f_beta[BETA] = 1.0 + dt * (-ay * s2 - k.ax * c2) / k.vx;
         f_beta[B_AY] = -dt * cb * cb / k.vx;
         f_beta[B_GAMMA] = dt;
-        f_beta[K_AY] = -dt * k.ay * cb * cb / k.vx;
+        f_beta[K_AY] = -dt * smooth * cb * cb / k.vx;
         let q = V::from_column_slice(&[
-            c.beta_walk_deg_per_sqrt_s.to_radians().powi(2) * dt,
+            // What the kinematic relation leaves out, and the accelerometer's white
+            // noise as measured, integrated for one tick.
+            c.beta_walk_deg_per_sqrt_s.to_radians().powi(2) * dt
+                + ay_noise_var * (dt * cb * cb / k.vx).powi(2),
             // The Gauss–Markov process whose stationary deviation is the spread.
             nn_sigma * nn_sigma * (1.0 - phi * phi),
             c.ay_bias_walk_mps2_per_sqrt_s.powi(2) * dt,
@@ -466,9 +533,17 @@ impl Fusion {
         (t_ns - since) as f64 * 1e-9 >= self.cfg.regain_s
     }
 
-    fn check_grip(&mut self, t_ns: i64, dt: f64, beta_dot: f64, nn: &NetworkBeta) {
+    fn check_grip(&mut self, t_ns: i64, dt: f64, vx: f64, beta_dot: f64, nn: &NetworkBeta) {
         self.kinematic += dt * beta_dot;
         let network = nn.own_beta_deg.to_radians();
+        // The network's β less the kinematic integral: the car's own change of β
+        // cancels there, what is left tick to tick is the network's jitter.
+        white_variance(
+            &mut self.jitter_var,
+            &mut self.last_gap,
+            dt,
+            network - self.kinematic,
+        );
         self.window.push_back(Past {
             t_ns,
             network,
@@ -483,7 +558,21 @@ impl Fusion {
         if !self.lost {
             let kinematic_change = self.kinematic - first.kinematic;
             let network_change = network - first.network;
-            if (kinematic_change - network_change).abs() > self.cfg.lost_grip_deg.to_radians() {
+            // Without a slide the two changes differ by the network's jitter at both
+            // ends of the window and by the accelerometer's noise integrated over it.
+            let noise_var = 2.0 * self.jitter_var
+                + self.cfg.lost_grip_window_s * dt * self.ay_noise_var / (vx * vx);
+            let threshold = self
+                .cfg
+                .lost_grip_deg
+                .to_radians()
+                .hypot(NOISE_SIGMAS * noise_var.sqrt());
+            let gap = kinematic_change - network_change;
+            // A slide is the kinematics running off while the network stays: they make
+            // at least half the gap. A network swinging off kinematics that hold still
+            // is the network's error (the filter's correction weighs it), not a slide.
+            let kinematics_led = gap.signum() * kinematic_change >= 0.5 * gap.abs();
+            if gap.abs() > threshold && kinematics_led {
                 self.lost = true;
                 self.agree_since_ns = None;
                 self.straight_since_ns = None;
@@ -524,8 +613,10 @@ impl Fusion {
         let lever = k.yaw_rate / k.vx;
         let h = V::from_column_slice(&[1.0, 1.0, 0.0, 0.0, 0.0, -lever]);
         let ph = self.p * h;
-        // A little white noise on top (quantisation of the network's inputs).
-        let r_white = (0.02f64).to_radians().powi(2);
+        // White noise on top: the quantisation of the network's inputs, and the jitter
+        // measured (large where a raw accelerometer's noise reaches the network's
+        // inputs: taken as signal, it pulled the bias states off).
+        let r_white = (0.02f64).to_radians().powi(2) + self.jitter_var;
         let innovation_var = h.dot(&ph) + r_white;
         let gain = ph / innovation_var;
         let predicted = self.x[BETA] + self.x[ERR] - lever * self.x[LEVER];
@@ -653,9 +744,14 @@ mod tests {
         let cfg = FusionConfig::default();
         let vx = 25.0;
         let (mut f, turn) = settled_in_a_turn(&cfg, vx);
-        // The network jumps by 6° (a glitch it makes at the edge of its domain).
+        // The accelerometer glitches 10 m/s² high (a knock on its mount): the kinematics
+        // run off at 23 °/s while the network stays.
+        let knock = Kinematics {
+            ay: turn.ay + 10.0,
+            ..turn
+        };
         let mut i = 300;
-        while !f.update(i * 10_000_000, &turn, &nn(5.0)).lost_grip {
+        while !f.update(i * 10_000_000, &knock, &nn(-1.0)).lost_grip {
             i += 1;
             assert!(i < 400, "never flagged");
         }
@@ -694,6 +790,70 @@ mod tests {
                 assert!(o.lost_grip, "tick {i}");
             }
         }
+    }
+
+    /// The network swings by 6° within the window while the kinematics hold still: the
+    /// network's error, no slide. The filter weighs it (β moves less than the swing)
+    /// and raises no LOST_GRIP.
+    #[test]
+    fn a_network_swinging_off_still_kinematics_is_no_loss_of_grip() {
+        let cfg = FusionConfig::default();
+        let (mut f, turn) = settled_in_a_turn(&cfg, 25.0);
+        for i in 300..400 {
+            let o = f.update(i * 10_000_000, &turn, &nn(5.0));
+            assert!(!o.lost_grip, "tick {i}: {o:?}");
+        }
+    }
+
+    /// Standard normal draws (Box–Muller on a 64-bit LCG): test noise, reproducible.
+    fn normals(seed: u64) -> impl FnMut() -> f64 {
+        let mut state = seed;
+        let mut uniform = move || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            ((state >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        move || (-2.0 * uniform().ln()).sqrt() * (std::f64::consts::TAU * uniform()).cos()
+    }
+
+    /// A raw, vibrating accelerometer (2 m/s² RMS white noise on ay, no bias, no gain
+    /// error) in a slalom, and a network whose inputs carry that noise (1.5° white
+    /// jitter on the true β): no false alarm over a minute, the gain error stays near
+    /// its true 0, and the fused β is far closer to the truth than the network (the
+    /// jitter measured is measurement noise; taken as signal, it was passed on).
+    #[test]
+    fn a_raw_accelerometer_neither_trips_the_grip_check_nor_pulls_the_gain() {
+        let mut f = Fusion::new(FusionConfig::default(), 8.0);
+        let mut noise = normals(7);
+        let vx = 20.0;
+        let (mut sq_fused, mut sq_network) = (0.0, 0.0);
+        for i in 0..6000 {
+            let t = i as f64 * 0.01;
+            // β = 2°·sin(ωt) with γ = 0.2·sin(ωt): ay = vx·(γ + β̇).
+            let w = 2.0 * std::f64::consts::PI / 4.0;
+            let beta = 2f64.to_radians() * (w * t).sin();
+            let beta_dot = 2f64.to_radians() * w * (w * t).cos();
+            let yaw_rate = 0.2 * (w * t).sin();
+            let k = Kinematics {
+                vx,
+                ax: 0.0,
+                ay: vx * (yaw_rate + beta_dot) + 2.0 * noise(),
+                yaw_rate,
+            };
+            let network = beta.to_degrees() + 1.5 * noise();
+            let o = f.update(i * 10_000_000, &k, &nn(network));
+            assert!(!o.lost_grip, "t = {t:.2} s: {o:?}");
+            if t > 10.0 {
+                sq_fused += (o.beta_deg - beta.to_degrees()).powi(2);
+                sq_network += (network - beta.to_degrees()).powi(2);
+            }
+        }
+        assert!(f.x[K_AY].abs() < 0.05, "gain error {}", f.x[K_AY]);
+        assert!(
+            sq_fused < 0.25 * sq_network,
+            "{sq_fused} against {sq_network}"
+        );
     }
 
     /// After a loss of grip the kinematics-only path ends at `max_lost_s`, however far

@@ -260,23 +260,17 @@ fn the_generalization_table_is_what_the_suite_computes() {
     }
 }
 
-/// The kinematics-only path's time bound restarts the fused filter on the raw
-/// accelerometer only, as often as docs/RESULTS.md says; no other row reaches it.
+/// No generalization row reaches the kinematics-only path's time bound, the raw
+/// accelerometer included (docs/RESULTS.md: "no time-bound restart"; 166 before the
+/// fused filter measured its sensors' noise).
 #[test]
-fn only_the_raw_accelerometer_reaches_the_fused_filters_time_bound() {
+fn no_generalization_row_reaches_the_fused_filters_time_bound() {
     let v = generalization_json();
-    let quoted = crate::util::quoted(
-        "docs/RESULTS.md",
-        "(max 147°): {} restarts over the 20 seeds",
-    );
+    let text = std::fs::read_to_string("docs/RESULTS.md").unwrap();
+    assert!(text.contains("no LOST_GRIP and no time-bound restart"));
     for r in v["results"].as_array().unwrap() {
         let label = r["label"].as_str().unwrap();
-        let n = r["fusion_restarts"].as_u64().unwrap();
-        if label.contains("raw accelerometer") {
-            assert_eq!(n as f64, quoted[0], "{label}");
-        } else {
-            assert_eq!(n, 0, "{label}");
-        }
+        assert_eq!(r["fusion_restarts"].as_u64(), Some(0), "{label}");
     }
 }
 
@@ -324,24 +318,34 @@ fn the_generalization_suite_runs_cases_and_seeds_no_eval_row_has() {
     ] {
         assert!(targets.contains(&want), "no target {want}: {targets:?}");
     }
-    // The raw accelerometer row is where the fused filter runs away today (issue 23):
-    // the honesty targets must see it.
-    // So must the run-away where the car keeps its grip, and its false loss-of-grip
-    // alarms (one or two on every seed, measured; docs/RESULTS.md).
-    for name in [
-        "no run-away: fused RMSE <= 1.1 x the NNLI's",
-        "no run-away where |beta| < 10 deg: fused max |error| <= the NNLI's + 1 deg",
-        "no false alarm: LOST_GRIP never raised on a run whose true |beta| stays below 12 deg",
-    ] {
-        let t = v["targets"]
+    // The honesty targets see what docs/RESULTS.md says of them: the 25 km/h circle
+    // runs away where the car keeps its grip (the network is off there and the fused
+    // estimate further), the raw accelerometer no longer does, and no run that does
+    // not slide raises LOST_GRIP.
+    let target = |name: &str| {
+        v["targets"]
             .as_array()
             .unwrap()
             .iter()
             .find(|t| t["name"] == name)
-            .unwrap_or_else(|| panic!("no target {name}"));
+            .unwrap_or_else(|| panic!("no target {name}"))
+            .clone()
+    };
+    for name in [
+        "no run-away: fused RMSE <= 1.1 x the NNLI's",
+        "no run-away where |beta| < 10 deg: fused max |error| <= the NNLI's + 1 deg",
+    ] {
+        let t = target(name);
+        let detail = t["detail"].as_str().unwrap();
         assert!(
-            t["met"] == false && t["detail"].as_str().unwrap().contains("raw accelerometer"),
+            t["met"] == false
+                && detail.contains("circle 25 km/h")
+                && !detail.contains("raw accelerometer"),
             "{t}"
         );
     }
+    let t = target(
+        "no false alarm: LOST_GRIP never raised on a run whose true |beta| stays below 12 deg",
+    );
+    assert_eq!(t["met"], true, "{t}");
 }

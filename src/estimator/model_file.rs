@@ -12,6 +12,8 @@
 //!   (and `output`'s range) is then β − prior, and β = prior + the network's output;
 //! - `novelty` (optional): a covering of the training rows' operating points, the
 //!   joint training domain ([`super::novelty`]);
+//! - `fallback` (optional): members that read the value inputs only, for when a
+//!   derivative input leaves its domain ([`Fallback`]);
 //! - `training`: how it was trained (seed, data, settings, per-net report);
 //! - `sha256`: hex SHA-256 of the compact JSON of everything else (keys sorted), checked
 //!   on load, so a truncated or edited file is refused rather than silently run.
@@ -139,8 +141,31 @@ pub struct Model {
     /// so their hashes are unchanged): no joint check.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub novelty: Option<Novelty>,
+    /// Members without the derivative inputs; absent in older files (and then absent
+    /// from the file, so their hashes are unchanged).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fallback: Option<Fallback>,
     /// Provenance.
     pub training: TrainingRecord,
+}
+
+/// Members that read the value inputs only (no derivative), trained on the same rows
+/// and target as the main members. When a derivative input leaves its training domain
+/// while every value input is inside it (a speed signal whose derivative behaves
+/// unlike the training drives', an accelerometer's noise in `d_ay`), the estimate is
+/// theirs, flagged FALLBACK, instead of the main members' clamped extrapolation: one bad
+/// derivative does not take the whole estimate with it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Fallback {
+    /// The model inputs the members read, as indices into `inputs`, in their order.
+    pub inputs: Vec<usize>,
+    /// BETA_SIGMA = sigma_scale × these members' spread (calibrated like the model's).
+    pub sigma_scale: f64,
+    /// The members.
+    pub nets: Vec<Mlp>,
+    /// Per-member training report.
+    pub reports: Vec<NetReport>,
 }
 
 /// A model file that cannot be used.
@@ -182,6 +207,37 @@ pub enum ModelError {
         /// Computed hash.
         actual: String,
     },
+}
+
+/// Checks each of `nets` (named `what` in errors) for `n` inputs.
+fn check_nets(what: &str, nets: &[Mlp], n: usize) -> Result<(), String> {
+    for (k, net) in nets.iter().enumerate() {
+        if net.n_in != n {
+            return Err(format!(
+                "{what}[{k}]: {} inputs, but it reads {n}",
+                net.n_in
+            ));
+        }
+        if net.n_hidden == 0 || net.n_hidden > MAX_HIDDEN {
+            return Err(format!(
+                "{what}[{k}]: {} hidden neurons (1..={MAX_HIDDEN})",
+                net.n_hidden
+            ));
+        }
+        let want = Mlp::count(net.n_in, net.n_hidden);
+        if net.params.len() != want {
+            return Err(format!(
+                "{what}[{k}]: {} parameters, a {}-{}-1 net has {want}",
+                net.params.len(),
+                net.n_in,
+                net.n_hidden
+            ));
+        }
+        if let Some(j) = net.params.iter().position(|w| !w.is_finite()) {
+            return Err(format!("{what}[{k}]: parameter {j} is not a finite number"));
+        }
+    }
+    Ok(())
 }
 
 fn hash_of(value: &serde_json::Value) -> String {
@@ -344,31 +400,34 @@ impl Model {
                 ));
             }
         }
-        for (k, net) in self.nets.iter().enumerate() {
-            if net.n_in != n {
+        check_nets("nets", &self.nets, n)?;
+        if let Some(fb) = &self.fallback {
+            if fb.inputs.is_empty() || fb.inputs.windows(2).any(|w| w[0] >= w[1]) {
+                return Err("fallback: inputs must be increasing indices, at least one".into());
+            }
+            if let Some(&c) = fb.inputs.iter().find(|&&c| c >= n) {
+                return Err(format!("fallback: input {c} (the list has {n})"));
+            }
+            if let Some(&c) = fb
+                .inputs
+                .iter()
+                .find(|&&c| self.inputs[c].spec.name.derivative)
+            {
                 return Err(format!(
-                    "nets[{k}]: {} inputs, but the input list has {n}",
-                    net.n_in
+                    "fallback: reads {}, a derivative (it stands in when a derivative is out)",
+                    self.inputs[c].spec.name
                 ));
             }
-            if net.n_hidden == 0 || net.n_hidden > MAX_HIDDEN {
+            if !(fb.sigma_scale.is_finite() && fb.sigma_scale > 0.0) {
                 return Err(format!(
-                    "nets[{k}]: {} hidden neurons (1..={MAX_HIDDEN})",
-                    net.n_hidden
+                    "fallback: sigma_scale {} must be > 0",
+                    fb.sigma_scale
                 ));
             }
-            let want = Mlp::count(net.n_in, net.n_hidden);
-            if net.params.len() != want {
-                return Err(format!(
-                    "nets[{k}]: {} parameters, a {}-{}-1 net has {want}",
-                    net.params.len(),
-                    net.n_in,
-                    net.n_hidden
-                ));
+            if fb.nets.is_empty() {
+                return Err("fallback: nets: empty".into());
             }
-            if let Some(j) = net.params.iter().position(|w| !w.is_finite()) {
-                return Err(format!("nets[{k}]: parameter {j} is not a finite number"));
-            }
+            check_nets("fallback: nets", &fb.nets, fb.inputs.len())?;
         }
         Ok(())
     }
@@ -425,6 +484,7 @@ mod tests {
             nets: vec![Mlp::random(2, 3, &mut rng), Mlp::random(2, 3, &mut rng)],
             prior: None,
             novelty: None,
+            fallback: None,
             training: TrainingRecord {
                 seed: 1,
                 data: "test".into(),
@@ -470,5 +530,30 @@ mod tests {
         assert!(e.to_string().contains("reads the input vx"), "{e}");
         bad.prior.as_mut().unwrap().mass_kg = 0.0;
         assert!(bad.check().unwrap_err().contains("prior.mass_kg"));
+    }
+
+    /// Fallback members round-trip; reading a derivative, an index past the inputs or
+    /// nets of the wrong width is refused with the reason.
+    #[test]
+    fn fallback_members_are_checked() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut m = model();
+        m.fallback = Some(Fallback {
+            inputs: vec![0],
+            sigma_scale: 2.0,
+            nets: vec![Mlp::random(1, 3, &mut rng)],
+            reports: vec![],
+        });
+        let p = Path::new("m.json");
+        assert_eq!(Model::parse(&m.to_json(), p).unwrap(), m);
+        let edit = |f: &dyn Fn(&mut Fallback)| {
+            let mut bad = m.clone();
+            f(bad.fallback.as_mut().unwrap());
+            bad.check().unwrap_err()
+        };
+        assert!(edit(&|f| f.inputs = vec![1]).contains("reads d_yaw_rate, a derivative"));
+        assert!(edit(&|f| f.inputs = vec![5]).contains("fallback: input 5"));
+        assert!(edit(&|f| f.nets[0].n_in = 2).contains("fallback: nets[0]: 2 inputs"));
+        assert!(edit(&|f| f.sigma_scale = 0.0).contains("fallback: sigma_scale"));
     }
 }

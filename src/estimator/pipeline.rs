@@ -8,7 +8,7 @@ use crate::can::{Database, Frame, Timestamp};
 use super::assembler::{Accepted, Assembler, InputFlags};
 use super::features::{Channel, FeatureBuilder, InputSpec};
 use super::fusion::{Fusion, FusionConfig, Kinematics, NetworkBeta};
-use super::mlp::MinMax;
+use super::mlp::{MinMax, Mlp};
 use super::model_file::Model;
 use super::novelty;
 use super::prior::Prior;
@@ -35,11 +35,22 @@ pub mod status {
     /// An input's source ECU says its value is not valid (its quality signal: failure,
     /// initialising) or not available (a raw "not available" value); STALE is set too.
     pub const SOURCE_INVALID: u8 = 1 << 6;
+    /// A derivative input has been outside its training domain for
+    /// [`super::FALLBACK_AFTER_S`] while every value input is inside: β is the model's
+    /// fallback members' (they read no derivative), with their own σ. Does not clear
+    /// VALID.
+    pub const FALLBACK: u8 = 1 << 7;
     /// Bits that clear VALID.
     pub const INVALIDATING: u8 = STALE | OUT_OF_DOMAIN | SATURATED | LOST_GRIP | SOURCE_INVALID;
     /// Every defined bit.
-    pub const ALL: u8 =
-        STALE | OUT_OF_DOMAIN | SATURATED | COUNTER | INTEGRITY | LOST_GRIP | SOURCE_INVALID;
+    pub const ALL: u8 = STALE
+        | OUT_OF_DOMAIN
+        | SATURATED
+        | COUNTER
+        | INTEGRITY
+        | LOST_GRIP
+        | SOURCE_INVALID
+        | FALLBACK;
 }
 
 /// The pipeline cannot be built.
@@ -200,6 +211,40 @@ struct NoveltyCheck {
     growth: f64,
 }
 
+/// How long a derivative input must stay out of its domain (every value input in)
+/// before the fallback members take over, s. Shorter, a noisy accelerometer's `d_ay`
+/// blipping past its edge handed the estimate to members that see no derivative at all,
+/// where the main members on the clamped edge were better (the generalization suite's
+/// raw accelerometer 1.16° → 2.16° with no hold); a derivative that stays out for half a
+/// second (the filter's loss-of-grip window) is a signal unlike the training drives'.
+pub const FALLBACK_AFTER_S: f64 = 0.5;
+
+/// Whether the inputs of one kind are all inside their domains.
+#[derive(Copy, Clone, Debug)]
+struct Inside {
+    values: bool,
+    derivatives: bool,
+}
+
+/// The mean of `nets` on the normalised inputs `x`, deg, and their spread (sample
+/// standard deviation) times `sigma_scale` (0 for one net).
+fn ensemble(nets: &[Mlp], x: &[f64], output: &MinMax, sigma_scale: f64) -> (f64, f64) {
+    let n = nets.len() as f64;
+    let (mut sum, mut sum2) = (0.0, 0.0);
+    for net in nets {
+        let y = output.reverse(0, net.forward(x));
+        sum += y;
+        sum2 += y * y;
+    }
+    let mean = sum / n;
+    let spread = if n > 1.0 {
+        sigma_scale * ((sum2 - n * mean * mean) / (n - 1.0)).max(0.0).sqrt()
+    } else {
+        0.0
+    };
+    (mean, spread)
+}
+
 /// An input's accepted range: the training domain widened by the model's margin.
 #[derive(Copy, Clone, Debug, PartialEq)]
 struct Domain {
@@ -224,6 +269,10 @@ pub struct Pipeline {
     /// inputs, and the features as the network sees them (clamped to the domain).
     prior: Option<(Prior, [usize; 4])>,
     seen: Vec<f64>,
+    /// The normalised inputs of the model's fallback members.
+    fallback_in: Vec<f64>,
+    /// Since when a derivative input has been out of its domain (every value in).
+    derivative_out_since: Option<i64>,
     /// The kinematic observer; None when the map lacks vx, ay or the yaw rate.
     fusion: Option<Fusion>,
     publish: Publish,
@@ -254,6 +303,8 @@ impl Pipeline {
             }
         };
         Ok(Pipeline {
+            derivative_out_since: None,
+            fallback_in: vec![0.0; model.fallback.as_ref().map_or(0, |f| f.inputs.len())],
             normalised: vec![0.0; specs.len()],
             tracker: model.novelty.as_ref().map(novelty::Tracker::new),
             seen: vec![0.0; specs.len()],
@@ -312,20 +363,29 @@ impl Pipeline {
     }
 
     /// The features as the network sees them (`seen`, clamped to the domain) and
-    /// normalised; false when any is outside the domain or not a number.
-    fn normalise_features(&mut self) -> bool {
-        let mut inside = true;
+    /// normalised; whether every value input, and every derivative input, is inside
+    /// the domain (and a number).
+    fn normalise_features(&mut self) -> Inside {
+        let mut inside = Inside {
+            values: true,
+            derivatives: true,
+        };
         for (k, (x, &Domain { lo, hi })) in self.stage.features.iter().zip(&self.accept).enumerate()
         {
+            let kind = if self.model.inputs[k].spec.name.derivative {
+                &mut inside.derivatives
+            } else {
+                &mut inside.values
+            };
             if x.is_nan() {
                 // Flagged, and the network sees the middle of the domain.
-                inside = false;
+                *kind = false;
                 self.seen[k] = 0.5 * (self.input_norm.min[k] + self.input_norm.max[k]);
                 self.normalised[k] = 0.0;
             } else {
                 if !(*x >= lo && *x <= hi) {
                     // Outside the domain: flagged, and the network sees the edge.
-                    inside = false;
+                    *kind = false;
                 }
                 self.seen[k] = x.clamp(lo, hi);
                 self.normalised[k] = self.input_norm.apply(k, self.seen[k]);
@@ -348,29 +408,14 @@ impl Pipeline {
         if tick.source_invalid {
             st |= status::SOURCE_INVALID;
         }
-        if !self.normalise_features() {
-            st |= status::OUT_OF_DOMAIN;
-        }
+        let (raw, spread) = self.members(tick.t.0, &mut st);
         let out = &self.model.output;
-        let n = self.model.nets.len() as f64;
-        let (mut sum, mut sum2) = (0.0, 0.0);
-        for net in &self.model.nets {
-            let y = self.output_norm.reverse(0, net.forward(&self.normalised));
-            sum += y;
-            sum2 += y * y;
-        }
-        let spread = if n > 1.0 {
-            let mean = sum / n;
-            self.model.sigma_scale * ((sum2 - n * mean * mean) / (n - 1.0)).max(0.0).sqrt()
-        } else {
-            0.0
-        };
         let margin = self.model.domain_margin;
         let saturated = |y: f64, lo: f64, hi: f64| {
             let m = margin * (hi - lo);
             !(y >= lo - m && y <= hi + m)
         };
-        if saturated(sum / n, out.min, out.max) {
+        if saturated(raw, out.min, out.max) {
             st |= status::SATURATED;
         }
         // What the fusion may use is decided before novelty, and it gets the spread as
@@ -378,20 +423,20 @@ impl Pipeline {
         // to the filter, the grown σ made it lean on a noisy accelerometer (the race
         // car with 4 m/s² on ay: 11 % worse, docs/RESULTS.md).
         let trusted = st & status::INVALIDATING == 0;
-        let (residual, sigma, novelty) = self.lean_on_prior(tick.t, sum / n, spread);
+        let (residual, sigma, novelty) = self.lean_on_prior(tick.t, raw, spread);
         if novelty.is_some_and(|nv| nv.novel) {
             st |= status::OUT_OF_DOMAIN;
         }
         // The network's output is β itself, or its correction of the prior.
         let (mean, own, prior_beta_deg) = match &self.prior {
-            None => (residual, sum / n, f64::NAN),
+            None => (residual, raw, f64::NAN),
             Some((p, at)) => {
                 let prior = p.of_row(&self.seen, at);
                 let beta = residual + prior;
                 if saturated(beta, p.beta_min_deg, p.beta_max_deg) {
                     st |= status::SATURATED;
                 }
-                (beta, sum / n + prior, prior)
+                (beta, raw + prior, prior)
             }
         };
         let growth = novelty.map_or(1.0, |nv| nv.growth);
@@ -436,6 +481,45 @@ impl Pipeline {
             fused_sigma_deg,
             fusion_restarted,
             novelty: novelty.map_or(f64::NAN, |nv| nv.score),
+        }
+    }
+
+    /// The members' mean and spread on the features: the main members', or the
+    /// fallback's once a derivative input has been out of its domain for
+    /// [`FALLBACK_AFTER_S`] with every value input in; sets OUT_OF_DOMAIN or FALLBACK
+    /// in `st`.
+    fn members(&mut self, t_ns: i64, st: &mut u8) -> (f64, f64) {
+        let inside = self.normalise_features();
+        let out_now = inside.values && !inside.derivatives;
+        if out_now {
+            self.derivative_out_since.get_or_insert(t_ns);
+        } else {
+            self.derivative_out_since = None;
+        }
+        let held = self
+            .derivative_out_since
+            .is_some_and(|t0| (t_ns - t0) as f64 * 1e-9 >= FALLBACK_AFTER_S);
+        let fallback = self.model.fallback.as_ref().filter(|_| out_now && held);
+        match fallback {
+            Some(fb) => {
+                *st |= status::FALLBACK;
+                for (x, &c) in self.fallback_in.iter_mut().zip(&fb.inputs) {
+                    *x = self.normalised[c];
+                }
+                ensemble(
+                    &fb.nets,
+                    &self.fallback_in,
+                    &self.output_norm,
+                    fb.sigma_scale,
+                )
+            }
+            None => {
+                if !(inside.values && inside.derivatives) {
+                    *st |= status::OUT_OF_DOMAIN;
+                }
+                let m = &self.model;
+                ensemble(&m.nets, &self.normalised, &self.output_norm, m.sigma_scale)
+            }
         }
     }
 

@@ -90,6 +90,8 @@ pub struct Row {
     pub outside_envelope: Spread,
     /// Share of instants whose operating point is novel (outside the joint domain).
     pub novel_share: Spread,
+    /// Share of instants whose β is the fallback members'.
+    pub fallback_share: Spread,
     /// Max |error| of the fused estimate and the network's where the true |β| is small
     /// (below `SMALL_BETA_DEG`), deg.
     pub small_beta_max_error_deg: [Spread; 2],
@@ -145,6 +147,7 @@ impl Row {
             valid_beyond_3_sigma: per(&|r| r.valid_beyond_3_sigma),
             outside_envelope: per(&|r| r.outside_envelope),
             novel_share: per(&|r| r.novel_share),
+            fallback_share: per(&|r| r.fallback_share),
             small_beta_max_error_deg: [0, 1].map(|k| per(&|r| r.small_beta_max_error_deg[k])),
             fusion_restarts: runs.iter().map(|r| r.fusion_restarts).sum(),
             false_grip_alarms: runs

@@ -5,6 +5,7 @@ use serde::Serialize;
 
 use super::cases::Case;
 use super::trace::{FUSED, NNLI, Trace};
+use crate::estimator::pipeline::status;
 
 /// |β| above which a run counts as a loss of grip, deg; and where the flag must have
 /// come by 200 ms after |β| passed [`GRIP_FLAG_FROM_DEG`].
@@ -63,6 +64,9 @@ pub struct CaseResult {
     /// Share of scored instants whose operating point is novel: farther from the
     /// training rows than the model's flag distance (0 without a joint domain).
     pub novel_share: f64,
+    /// Share of scored instants whose β is the model's fallback members' (a derivative
+    /// input out of its domain; 0 without a fallback).
+    pub fallback_share: f64,
     /// Share of scored instants whose fused β leaves the physical envelope,
     /// max(|prior|, |network|) + 5°, without LOST_GRIP (which says the kinematics alone
     /// are followed).
@@ -145,6 +149,11 @@ pub(super) fn score(label: String, case: Option<Case>, tr: &Trace) -> CaseResult
         novel_share: idx
             .iter()
             .filter(|&&i| tr.novelty.get(i).is_some_and(|&s| s > 1.0))
+            .count() as f64
+            / n,
+        fallback_share: idx
+            .iter()
+            .filter(|&&i| tr.status[i] & status::FALLBACK != 0)
             .count() as f64
             / n,
         outside_envelope: outside_envelope(tr, &idx) as f64 / n,

@@ -256,6 +256,26 @@ impl fmt::Display for TrainReport {
             )?,
             None => writeln!(f, "joint domain: none (novelty.points = 0)")?,
         }
+        if let Some(fb) = &self.model.fallback {
+            let names: Vec<String> = fb
+                .inputs
+                .iter()
+                .map(|&c| self.model.inputs[c].spec.name.to_string())
+                .collect();
+            let rmse: Vec<String> = fb
+                .reports
+                .iter()
+                .map(|r| format!("{:.3}", r.val_rmse_deg))
+                .collect();
+            writeln!(
+                f,
+                "fallback: {} members on {} (no derivative), validation RMSE {} deg, sigma scale {:.2}",
+                fb.nets.len(),
+                names.join(","),
+                rmse.join(" "),
+                fb.sigma_scale
+            )?;
+        }
         write!(f, "trained in {:.1} s wall time", self.seconds)
     }
 }
@@ -287,7 +307,9 @@ pub fn train(
         None => training_data(&cfg)?,
     };
     let data_seconds = t.elapsed().as_secs_f64();
-    let (nets, max_epochs) = (cfg.nets, cfg.lm.max_epochs);
+    // The fallback's members follow the main ones in the progress.
+    let fallback = cfg.fallback && cfg.inputs.iter().any(|i| i.derivative);
+    let (nets, max_epochs) = (cfg.nets * (1 + fallback as usize), cfg.lm.max_epochs);
     let trained = ensemble::train(&cfg, &d, &what, |net, epoch, mse, mu| {
         progress(Progress {
             net,

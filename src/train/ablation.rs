@@ -104,6 +104,8 @@ fn score(
     let probe = TrainConfig {
         inputs: inputs.to_vec(),
         nets: 1,
+        // The trial scores the main members only.
+        fallback: false,
         ..base.clone()
     };
     let nets = match ensemble::Folds::of(&data, &probe).kind {

@@ -103,6 +103,10 @@ pub struct TrainConfig {
     /// The joint training domain stored in the model (absent: the defaults).
     #[serde(default)]
     pub novelty: NoveltyConfig,
+    /// Also train members on the value inputs alone (the model's `fallback`), which
+    /// stand in when a derivative input leaves its training domain.
+    #[serde(default)]
+    pub fallback: bool,
     /// Levenberg–Marquardt settings.
     pub lm: LmConfig,
     /// Training data.

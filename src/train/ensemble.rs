@@ -17,7 +17,7 @@ use super::lm::{self, LmReport, Samples};
 use crate::estimator::features::InputName;
 use crate::estimator::mlp::{MinMax, Mlp};
 use crate::estimator::model_file::{
-    self, Model, ModelInput, ModelOutput, NetReport, TrainingRecord,
+    self, Fallback, Model, ModelInput, ModelOutput, NetReport, TrainingRecord,
 };
 use crate::estimator::novelty::Novelty;
 use crate::estimator::prior::Prior;
@@ -52,16 +52,9 @@ pub fn train(
     let out = output_range(&targets);
     let (x, y) = normalised(data, &norm, &out, &targets);
     let fold = Folds::of(data, cfg);
-    let mut nets = Vec::new();
-    let mut reports = Vec::new();
-    let mut net_reports = Vec::new();
-    for k in 0..cfg.nets {
-        let (tr, va) = fold_split(&x, &y, n_in, &fold.of_row, fold.validated_by(k));
-        let (net, report, net_report) = train_member(cfg, k, &tr, &va, &out, &mut progress);
-        net_reports.push(net_report);
-        nets.push(net);
-        reports.push(report);
-    }
+    let all: Vec<usize> = (0..n_in).collect();
+    let (nets, mut reports, net_reports) =
+        train_members(cfg, &all, 0, &x, &y, &fold, &out, &mut progress);
     let sigma_scale = calibrate_sigma(&nets, &x, n_in, &targets, &fold, &out);
     let record = TrainingRecord {
         seed: cfg.seed,
@@ -73,6 +66,25 @@ pub fn train(
     };
     let mut model = assemble(cfg, &norm, &out, prior, nets, sigma_scale, record);
     model.novelty = joint_domain(cfg, data, &x, &fold);
+    let values: Vec<usize> = all
+        .iter()
+        .copied()
+        .filter(|&c| !cfg.inputs[c].derivative)
+        .collect();
+    if cfg.fallback && values.len() < n_in {
+        // Seeds after the main members'; progress numbers them on.
+        let (fb_nets, fb_reports, fb_records) =
+            train_members(cfg, &values, cfg.nets, &x, &y, &fold, &out, &mut progress);
+        let xs = columns(&x, n_in, &values);
+        let fb_scale = calibrate_sigma(&fb_nets, &xs, values.len(), &targets, &fold, &out);
+        reports.extend(fb_reports);
+        model.fallback = Some(Fallback {
+            inputs: values,
+            sigma_scale: fb_scale,
+            nets: fb_nets,
+            reports: fb_records,
+        });
+    }
     model.check().map_err(anyhow::Error::msg)?;
     Ok(Trained {
         model,
@@ -296,10 +308,52 @@ fn fold_split(
     (tr, va)
 }
 
-/// Member `k`: its initial weights from seed `cfg.seed + 1 + k`, trained by LM on `tr`
-/// early-stopping on `va`; with its report and the model file's record of it.
+/// The columns `cols` of the row-major `x` with `n_in` columns.
+fn columns(x: &[f64], n_in: usize, cols: &[usize]) -> Vec<f64> {
+    x.chunks(n_in)
+        .flat_map(|row| cols.iter().map(|&c| row[c]))
+        .collect()
+}
+
+/// `cfg.nets` members reading the input columns `cols` of `x`, member k validated on
+/// fold k and numbered `first + k` (its seed and its progress).
+#[allow(clippy::too_many_arguments)]
+fn train_members(
+    cfg: &TrainConfig,
+    cols: &[usize],
+    first: usize,
+    x: &[f64],
+    y: &[f64],
+    fold: &Folds,
+    out: &MinMax,
+    progress: &mut impl FnMut(usize, usize, f64, f64),
+) -> (Vec<Mlp>, Vec<LmReport>, Vec<NetReport>) {
+    let n_in = cfg.inputs.len();
+    let xs;
+    let x = if cols.len() == n_in {
+        x
+    } else {
+        xs = columns(x, n_in, cols);
+        &xs
+    };
+    let (mut nets, mut reports, mut records) = (Vec::new(), Vec::new(), Vec::new());
+    for k in 0..cfg.nets {
+        let (tr, va) = fold_split(x, y, cols.len(), &fold.of_row, fold.validated_by(k));
+        let (net, report, record) =
+            train_member(cfg, cols.len(), first + k, &tr, &va, out, progress);
+        nets.push(net);
+        reports.push(report);
+        records.push(record);
+    }
+    (nets, reports, records)
+}
+
+/// Member `k` of `n_in` inputs: its initial weights from seed `cfg.seed + 1 + k`,
+/// trained by LM on `tr` early-stopping on `va`; with its report and the model file's
+/// record of it.
 fn train_member(
     cfg: &TrainConfig,
+    n_in: usize,
     k: usize,
     tr: &Samples,
     va: &Samples,
@@ -308,7 +362,7 @@ fn train_member(
 ) -> (Mlp, LmReport, NetReport) {
     let seed = cfg.seed + 1 + k as u64;
     let mut net = Mlp::random(
-        cfg.inputs.len(),
+        n_in,
         cfg.hidden,
         &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed),
     );
@@ -379,6 +433,7 @@ fn assemble(
         nets,
         prior,
         novelty: None,
+        fallback: None,
         training,
     }
 }

@@ -6,6 +6,7 @@ use std::process::Command;
 
 use sideslip::can::e2e::Protection;
 use sideslip::can::{Database, Frame, Timestamp};
+use sideslip::estimator::mlp::MinMax;
 use sideslip::estimator::output_frame::OutputEncoder;
 use sideslip::estimator::pipeline::status;
 use sideslip::estimator::{Model, Pipeline};
@@ -251,6 +252,109 @@ fn reseal(db: &Database, f: &Frame, edit: impl Fn(&mut [u8])) -> Frame {
     let counter = m.signal("COUNTER").unwrap().decode(&data).unwrap() as u64;
     p.seal(m, &mut data, counter);
     Frame::new(f.id(), &data).unwrap()
+}
+
+/// A speed signal whose derivative behaves unlike any training drive's: the wheel
+/// speeds ramp up at 4 m/s² from 1 s on while the car holds its speed (a sensor drifting,
+/// a wheel spinning up), so `d_vx` leaves its range and stays out while `vx` stays in
+/// its own. Without the fallback that takes the whole estimate (OUT_OF_DOMAIN, VALID
+/// clear); with it, after half a second out, β is the fallback members' (they read no
+/// derivative), flagged FALLBACK, VALID set.
+#[test]
+fn a_derivative_out_of_its_domain_hands_the_estimate_to_the_fallback() {
+    let db = db();
+    let model = shipped();
+    let fb = model
+        .fallback
+        .clone()
+        .expect("the shipped model has its fallback members");
+    let wheels = db.message_by_name("WHEEL_SPEEDS").unwrap().clone();
+    let signals: Vec<_> = ["WS_FL", "WS_FR", "WS_RL", "WS_RR"]
+        .iter()
+        .map(|n| wheels.signal(n).unwrap().clone())
+        .collect();
+    let input = frames("single-lane-change", 4.0);
+    let bare = Model {
+        fallback: None,
+        ..model.clone()
+    };
+    let (mut p, mut q) = (
+        Pipeline::new(model.clone(), &map(), &db).unwrap(),
+        Pipeline::new(bare, &map(), &db).unwrap(),
+    );
+    let from = input[0].0 + 1_000_000_000;
+    let d_vx = model
+        .inputs
+        .iter()
+        .position(|i| i.spec.name.to_string() == "d_vx")
+        .unwrap();
+    let norm = MinMax {
+        min: model.inputs.iter().map(|i| i.min).collect(),
+        max: model.inputs.iter().map(|i| i.max).collect(),
+    };
+    let out = MinMax {
+        min: vec![model.output.min],
+        max: vec![model.output.max],
+    };
+    let (mut handed, mut out_before) = (0, 0);
+    for (t, f) in &input {
+        let ramped = if f.id() == wheels.id && *t > from {
+            let add_kmh = 3.6 * 4.0 * (*t - from) as f64 * 1e-9;
+            reseal(&db, f, |d| {
+                for s in &signals {
+                    let v = s.decode(d).unwrap();
+                    s.encode(d, v + add_kmh).unwrap();
+                }
+            })
+        } else {
+            *f
+        };
+        let (Some(e), Some(b)) = (
+            p.push(Timestamp(*t), &ramped),
+            q.push(Timestamp(*t), &ramped),
+        ) else {
+            continue;
+        };
+        if *t < from {
+            assert_eq!(e, b, "no derivative out yet: the same estimate");
+            assert_eq!(e.status & status::FALLBACK, 0, "{e:?}");
+            continue;
+        }
+        let lo = model.inputs[d_vx].min
+            - model.domain_margin * (model.inputs[d_vx].max - model.inputs[d_vx].min);
+        let hi = model.inputs[d_vx].max
+            + model.domain_margin * (model.inputs[d_vx].max - model.inputs[d_vx].min);
+        let x = p.features();
+        if !(x[d_vx] >= lo && x[d_vx] <= hi) {
+            // The main members alone: out of their domain, VALID clear.
+            assert!(b.status & status::OUT_OF_DOMAIN != 0 && !b.valid, "{b:?}");
+        }
+        if e.status & status::FALLBACK == 0 {
+            out_before += (b.status & status::OUT_OF_DOMAIN != 0) as usize;
+            continue;
+        }
+        handed += 1;
+        // The fallback members' mean on the value inputs, plus the prior.
+        let xs: Vec<f64> = fb.inputs.iter().map(|&c| norm.apply(c, x[c])).collect();
+        let mean = fb
+            .nets
+            .iter()
+            .map(|n| out.reverse(0, n.forward(&xs)))
+            .sum::<f64>()
+            / fb.nets.len() as f64;
+        assert!(
+            (e.nnli_beta_deg - (e.prior_beta_deg + mean)).abs() < 1e-9,
+            "{e:?} against {mean}"
+        );
+        assert_eq!(e.status & status::OUT_OF_DOMAIN, 0, "{e:?}");
+        if !model.novelty.as_ref().unwrap().novel(e.novelty) {
+            assert!(e.valid, "{e:?}");
+        }
+    }
+    // d_vx settles past its edge within about 0.6 s, then half a second of hold: the
+    // fallback has about 1.9 s of the 3 s ramp.
+    assert!(handed >= 150, "fallback on {handed} ticks");
+    assert!(out_before >= 40, "held {out_before} ticks");
 }
 
 /// Straight on at 90 km/h with the steering wheel held at 340°: speed, steering and

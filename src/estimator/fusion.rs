@@ -118,8 +118,9 @@ pub struct FusionConfig {
     pub min_speed_mps: f64,
     /// The kinematics-only path after a loss of grip lasts at most this long, s.
     pub max_lost_s: f64,
-    /// Time constant of the low-pass that gives the ay gain error its regressor, s.
-    pub ay_gain_lowpass_s: f64,
+    /// Time constant of the IMU's low-pass (ay and γ): the ay gain error's regressor
+    /// and what the "runs straight" release reads, s.
+    pub imu_lowpass_s: f64,
 }
 
 impl Default for FusionConfig {
@@ -143,7 +144,7 @@ impl Default for FusionConfig {
             straight_yaw_rate_dps: 2.0,
             min_speed_mps: 3.0,
             max_lost_s: 10.0,
-            ay_gain_lowpass_s: 0.2,
+            imu_lowpass_s: 0.2,
         }
     }
 }
@@ -159,7 +160,7 @@ impl FusionConfig {
             ("lost_grip_window_s", self.lost_grip_window_s),
             ("lost_grip_deg", self.lost_grip_deg),
             ("max_lost_s", self.max_lost_s),
-            ("ay_gain_lowpass_s", self.ay_gain_lowpass_s),
+            ("imu_lowpass_s", self.imu_lowpass_s),
         ];
         for (k, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -275,8 +276,9 @@ pub struct Fusion {
     /// After a time-bound restart, until the network has been trusted for `regain_s`:
     /// since when it has been trusted (None: not now), inside Some.
     settling: Option<Option<i64>>,
-    /// ay low-passed (the gain error's regressor), m/s²; None before the first tick.
-    ay_smooth: Option<f64>,
+    /// ay (m/s², the gain error's regressor) and γ (rad/s) low-passed; None before the
+    /// first tick.
+    imu_smooth: Option<(f64, f64)>,
     /// The network's white jitter, variance, rad² ([`white_variance`]): measurement
     /// noise, and part of the loss-of-grip threshold.
     jitter_var: f64,
@@ -329,7 +331,7 @@ impl Fusion {
             lost_since_ns: None,
             restarts: 0,
             settling: None,
-            ay_smooth: None,
+            imu_smooth: None,
             jitter_var: 0.0,
             last_gap: None,
             ay_noise_var: 0.0,
@@ -377,7 +379,7 @@ impl Fusion {
         self.straight_since_ns = None;
         self.lost_since_ns = None;
         self.settling = None;
-        self.ay_smooth = None;
+        self.imu_smooth = None;
         self.last_gap = None;
         self.last_ay = None;
         self.last_t_ns = Some(t_ns);
@@ -470,11 +472,12 @@ impl Fusion {
         // the raw sample, noise in the regressor (errors in variables) ran the gain
         // error to 0.6–1.2 on a raw vibrating accelerometer (the generalization suite):
         // the kinematics lost ay and drifted with γ at degrees a second.
-        let smooth = match self.ay_smooth {
-            Some(v) => v + (1.0 - (-dt / c.ay_gain_lowpass_s).exp()) * (k.ay - v),
-            None => k.ay,
+        let a = 1.0 - (-dt / c.imu_lowpass_s).exp();
+        let (smooth, yaw_smooth) = match self.imu_smooth {
+            Some((ay, yaw)) => (ay + a * (k.ay - ay), yaw + a * (k.yaw_rate - yaw)),
+            None => (k.ay, k.yaw_rate),
         };
-        self.ay_smooth = Some(smooth);
+        self.imu_smooth = Some((smooth, yaw_smooth));
         white_variance(&mut self.ay_noise_var, &mut self.last_ay, dt, k.ay);
         let ay_noise_var = self.ay_noise_var;
         let x = &mut self.x;
@@ -523,8 +526,11 @@ impl Fusion {
 
     /// True once the car has run straight for `regain_s` (see the module doc).
     fn runs_straight(&mut self, t_ns: i64, k: &Kinematics) -> bool {
-        let straight = k.ay.abs() < self.cfg.straight_ay_mps2
-            && k.yaw_rate.abs() < self.cfg.straight_yaw_rate_dps.to_radians();
+        // On the IMU low-passed: a raw, vibrating accelerometer has no run of raw
+        // samples below the threshold for `regain_s`, however straight the car.
+        let (ay, yaw_rate) = self.imu_smooth.unwrap_or((k.ay, k.yaw_rate));
+        let straight = ay.abs() < self.cfg.straight_ay_mps2
+            && yaw_rate.abs() < self.cfg.straight_yaw_rate_dps.to_radians();
         if !straight {
             self.straight_since_ns = None;
             return false;
@@ -773,8 +779,14 @@ mod tests {
             }
         }
         let (ticks, o) = regained.expect("the straight run ends the loss of grip");
-        let want = (cfg.regain_s * 100.0) as i64;
-        assert!((want..=want + 1).contains(&ticks), "after {ticks} ticks");
+        // regain_s after the low-passed yaw rate falls below straight_yaw_rate_dps
+        // (from the turn's 0.2 rad/s; ay, from 5 m/s² to −0.5, is below 1 m/s² sooner).
+        let settle = cfg.imu_lowpass_s * (0.2 / cfg.straight_yaw_rate_dps.to_radians()).ln();
+        let want = ((cfg.regain_s + settle) * 100.0).ceil() as i64;
+        assert!(
+            (want..=want + 6).contains(&ticks),
+            "after {ticks} ticks, want {want}"
+        );
         assert!(o.beta_deg.abs() < 0.5, "{o:?}");
         // A slide with ay at the friction limit does not end this way.
         let (mut f, _) = settled_in_a_turn(&cfg, vx);
@@ -854,6 +866,40 @@ mod tests {
             sq_fused < 0.25 * sq_network,
             "{sq_fused} against {sq_network}"
         );
+    }
+
+    /// A false alarm on a raw, vibrating accelerometer (2 m/s² RMS): running straight
+    /// ends it although no raw sample of ay stays below `straight_ay_mps2` for
+    /// `regain_s` (the release reads the IMU low-passed).
+    #[test]
+    fn the_straight_run_release_reads_a_noisy_accelerometer_low_passed() {
+        let cfg = FusionConfig::default();
+        let vx = 8.0;
+        let (mut f, turn) = settled_in_a_turn(&cfg, vx);
+        let knock = Kinematics {
+            ay: turn.ay + 10.0,
+            ..turn
+        };
+        let mut i = 300;
+        while !f.update(i * 10_000_000, &knock, &nn(-1.0)).lost_grip {
+            i += 1;
+            assert!(i < 400, "never flagged");
+        }
+        // Straight on, the IMU reading 0.6 m/s² (the kinematics drift at 4 °/s, too
+        // fast to agree with the network's steady 0) plus its vibration.
+        let mut noise = normals(11);
+        let start = i + 1;
+        let released = (start..start + 300).find(|&j| {
+            let straight = Kinematics {
+                vx,
+                ax: 0.0,
+                ay: 0.6 + 2.0 * noise(),
+                yaw_rate: 0.0,
+            };
+            !f.update(j * 10_000_000, &straight, &nn(0.0)).lost_grip
+        });
+        let j = released.expect("the straight run ends the false alarm");
+        assert!(j - start < 200, "after {} ticks", j - start);
     }
 
     /// After a loss of grip the kinematics-only path ends at `max_lost_s`, however far

@@ -31,8 +31,10 @@
 //! network, back in its domain, is the estimate again. Without that, a false alarm on a
 //! long drive left the filter on the drifting kinematics for the rest of the drive.
 //!
-//! The kinematics-only path is bounded in time: it lasts at most `max_lost_s` (a real
-//! slide is over by then: stopped, spun out or caught), after which the filter restarts
+//! The kinematics-only path is bounded in time and in distance: it lasts at most
+//! `max_lost_s` (a real slide is over by then: stopped, spun out or caught) and goes at
+//! most `max_lost_deg` beyond max(|network|, |prior|) (in a spin β is then bounded, not
+//! followed round), after which the filter restarts
 //! from the network (a counted restart, [`Fusion::restarts`]); if the car still slides,
 //! the loss-of-grip check finds it again within its window. LOST_GRIP stays set after
 //! such a restart until the network has been trusted for `regain_s` on end: a filter
@@ -116,8 +118,10 @@ pub struct FusionConfig {
     /// Below this speed the kinematic relation (÷ vx) is not integrated: β is the
     /// network's, m/s.
     pub min_speed_mps: f64,
-    /// The kinematics-only path after a loss of grip lasts at most this long, s.
+    /// The kinematics-only path after a loss of grip lasts at most this long, s...
     pub max_lost_s: f64,
+    /// ...and goes at most this far beyond max(|network|, |prior|), deg.
+    pub max_lost_deg: f64,
     /// Time constant of the IMU's low-pass (ay and γ): the ay gain error's regressor
     /// and what the "runs straight" release reads, s.
     pub imu_lowpass_s: f64,
@@ -144,6 +148,7 @@ impl Default for FusionConfig {
             straight_yaw_rate_dps: 2.0,
             min_speed_mps: 3.0,
             max_lost_s: 10.0,
+            max_lost_deg: 30.0,
             imu_lowpass_s: 0.2,
         }
     }
@@ -160,6 +165,7 @@ impl FusionConfig {
             ("lost_grip_window_s", self.lost_grip_window_s),
             ("lost_grip_deg", self.lost_grip_deg),
             ("max_lost_s", self.max_lost_s),
+            ("max_lost_deg", self.max_lost_deg),
             ("imu_lowpass_s", self.imu_lowpass_s),
         ];
         for (k, v) in positive {
@@ -220,6 +226,8 @@ pub struct NetworkBeta {
     pub own_beta_deg: f64,
     /// Ensemble spread, deg.
     pub sigma_deg: f64,
+    /// The physical prior the network corrects, deg (NaN: the model has none).
+    pub prior_deg: f64,
     /// Usable as a measurement (no invalidating status bit): else only the loss-of-grip
     /// check reads it.
     pub trusted: bool,
@@ -235,7 +243,7 @@ pub struct Fused {
     /// The grip is lost: β follows the kinematics alone.
     pub lost_grip: bool,
     /// This tick restarted the filter from the network: the kinematics-only path ran
-    /// past its time bound.
+    /// past one of its bounds (time, distance).
     pub restarted: bool,
 }
 
@@ -271,7 +279,7 @@ pub struct Fusion {
     last_lever: f64,
     /// Since when the grip is lost.
     lost_since_ns: Option<i64>,
-    /// Restarts by the time bound, since the filter was made.
+    /// Restarts by the kinematics-only path's bounds, since the filter was made.
     restarts: u64,
     /// After a time-bound restart, until the network has been trusted for `regain_s`:
     /// since when it has been trusted (None: not now), inside Some.
@@ -339,7 +347,8 @@ impl Fusion {
         }
     }
 
-    /// Restarts by the kinematics-only path's time bound ([`FusionConfig::max_lost_s`])
+    /// Restarts by the kinematics-only path's bounds ([`FusionConfig::max_lost_s`],
+    /// [`FusionConfig::max_lost_deg`])
     /// since the filter was made.
     pub fn restarts(&self) -> u64 {
         self.restarts
@@ -404,6 +413,19 @@ impl Fusion {
             .is_some_and(|since| (t_ns - since) as f64 * 1e-9 > self.cfg.max_lost_s)
     }
 
+    /// On the kinematics-only path further than `max_lost_deg` beyond both the network
+    /// and the physical prior.
+    fn past_distance_bound(&self, nn: &NetworkBeta) -> bool {
+        let envelope = nn.beta_deg.abs().max(nn.prior_deg.abs());
+        // A NaN prior (a model without one) leaves the network's |β|.
+        let envelope = if envelope.is_nan() {
+            nn.beta_deg.abs()
+        } else {
+            envelope
+        };
+        self.lost && self.x[BETA].to_degrees().abs() > envelope + self.cfg.max_lost_deg
+    }
+
     /// One tick at `t_ns`: predict with `k` since the last tick, check the grip, then
     /// correct with the network's `nn` when it is trusted.
     pub fn update(&mut self, t_ns: i64, k: &Kinematics, nn: &NetworkBeta) -> Fused {
@@ -442,7 +464,7 @@ impl Fusion {
             self.lost_since_ns = None;
         }
         self.settle(t_ns, nn);
-        if self.past_time_bound(t_ns) {
+        if self.past_time_bound(t_ns) || self.past_distance_bound(nn) {
             self.restarts += 1;
             self.start(t_ns, nn);
             self.settling = Some(None);
@@ -656,6 +678,7 @@ mod tests {
             beta_deg,
             own_beta_deg: beta_deg,
             sigma_deg: 0.2,
+            prior_deg: f64::NAN,
             trusted: true,
         }
     }
@@ -709,21 +732,28 @@ mod tests {
             yaw_rate: 3.0 / vx + 40f64.to_radians(),
         };
         let mut first_lost = None;
-        let mut last = None;
+        let (mut deepest, mut restarted_at) = (0f64, None);
         for i in 300..400 {
             let o = f.update(i * 10_000_000, &spin, &nn(-4.0));
             if o.lost_grip && first_lost.is_none() {
                 first_lost = Some(i);
             }
-            last = Some(o);
+            if o.restarted {
+                restarted_at = Some(i);
+                // Back on the network's β, still flagged.
+                assert!(o.lost_grip && (o.beta_deg + 4.0).abs() < 1e-9, "{o:?}");
+                break;
+            }
+            deepest = deepest.min(o.beta_deg);
         }
         let first = first_lost.expect("the spin is flagged");
         // 4° (lost_grip_deg) at about 40 °/s: within 0.13 s.
         assert!(first - 300 <= 13, "flagged after {} ticks", first - 300);
-        let o = last.unwrap();
-        assert!(o.lost_grip);
-        // 1 s at about −40 °/s from about −3°.
-        assert!(o.beta_deg < -35.0, "{o:?}");
+        // Followed at about −40 °/s until 30° (max_lost_deg) beyond the network's −4°,
+        // then back to the network: a counted restart.
+        let bound = -4.0 - FusionConfig::default().max_lost_deg;
+        assert!(deepest < bound + 0.5 && deepest >= bound - 0.5, "{deepest}");
+        assert!(restarted_at.is_some() && f.restarts() == 1);
     }
 
     /// A filter settled over 3 s of a steady turn at `vx` (γ 0.2 rad/s, the network at
@@ -906,7 +936,11 @@ mod tests {
     /// it has gone: back on the network, a counted restart.
     #[test]
     fn the_kinematics_only_path_is_bounded_in_time() {
-        let cfg = FusionConfig::default();
+        // The distance bound out of the way (a_spin_is_flagged_and_followed holds it).
+        let cfg = FusionConfig {
+            max_lost_deg: 1e3,
+            ..FusionConfig::default()
+        };
         let vx = 20.0;
         let (mut f, turn) = settled_in_a_turn(&cfg, vx);
         // A slide that never ends: ay at the limit, the yaw rate far past ay/vx.

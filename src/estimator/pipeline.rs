@@ -453,6 +453,7 @@ impl Pipeline {
                     beta_deg: mean,
                     own_beta_deg: own,
                     sigma_deg: spread,
+                    prior_deg: prior_beta_deg,
                     trusted,
                 };
                 let fused = f.update(tick.t.0, &k, &nn);

@@ -122,6 +122,10 @@ pub struct FusionConfig {
     pub max_lost_s: f64,
     /// ...and goes at most this far beyond max(|network|, |prior|), deg.
     pub max_lost_deg: f64,
+    /// The published σ is the filter's combined in quadrature with this, deg: the error
+    /// the network and the filter share (the same training gap, the same sensors),
+    /// which neither's variance sees.
+    pub published_sigma_floor_deg: f64,
     /// Time constant of the IMU's low-pass (ay and γ): the ay gain error's regressor
     /// and what the "runs straight" release reads, s.
     pub imu_lowpass_s: f64,
@@ -149,6 +153,7 @@ impl Default for FusionConfig {
             min_speed_mps: 3.0,
             max_lost_s: 10.0,
             max_lost_deg: 30.0,
+            published_sigma_floor_deg: 0.3,
             imu_lowpass_s: 0.2,
         }
     }
@@ -192,6 +197,7 @@ impl FusionConfig {
             ("straight_ay_mps2", self.straight_ay_mps2),
             ("straight_yaw_rate_dps", self.straight_yaw_rate_dps),
             ("min_speed_mps", self.min_speed_mps),
+            ("published_sigma_floor_deg", self.published_sigma_floor_deg),
         ];
         for (k, v) in non_negative {
             if !(v.is_finite() && v >= 0.0) {

@@ -462,7 +462,12 @@ impl Pipeline {
                 if fused.lost_grip && self.publish == Publish::Fused {
                     st |= status::LOST_GRIP;
                 }
-                (fused.beta_deg, growth * fused.sigma_deg, fused.restarted)
+                let floor = f.config().published_sigma_floor_deg;
+                (
+                    fused.beta_deg,
+                    growth * fused.sigma_deg.hypot(floor),
+                    fused.restarted,
+                )
             }
         };
         let (beta_deg, sigma_deg) = match self.publish {

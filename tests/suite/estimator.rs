@@ -9,7 +9,7 @@ use sideslip::can::{Database, Frame, Timestamp};
 use sideslip::estimator::mlp::MinMax;
 use sideslip::estimator::output_frame::OutputEncoder;
 use sideslip::estimator::pipeline::status;
-use sideslip::estimator::{Model, Pipeline};
+use sideslip::estimator::{FusionConfig, Model, Pipeline, Publish};
 use sideslip::eval;
 use sideslip::logs::candump::{LogReader, LogWriter};
 use sideslip::signals::SignalMap;
@@ -355,6 +355,33 @@ fn a_derivative_out_of_its_domain_hands_the_estimate_to_the_fallback() {
     // fallback has about 1.9 s of the 3 s ramp.
     assert!(handed >= 150, "fallback on {handed} ticks");
     assert!(out_before >= 40, "held {out_before} ticks");
+}
+
+/// BETA_SIGMA is the fused filter's σ combined in quadrature with the profile's
+/// `published_sigma_floor_deg`; β is not moved by it (the floor is not fed back).
+#[test]
+fn the_published_sigma_has_its_floor() {
+    let db = db();
+    let floorless = FusionConfig {
+        published_sigma_floor_deg: 0.0,
+        ..FusionConfig::default()
+    };
+    let floor = FusionConfig::default().published_sigma_floor_deg;
+    assert!(floor > 0.0);
+    let mut p = Pipeline::new(shipped(), &map(), &db).unwrap();
+    let mut q = Pipeline::new(shipped(), &map(), &db)
+        .unwrap()
+        .with_fusion(floorless, Publish::Fused);
+    let mut n = 0;
+    for (t, f) in frames("single-lane-change", 3.0) {
+        let (Some(e), Some(b)) = (p.push(Timestamp(t), &f), q.push(Timestamp(t), &f)) else {
+            continue;
+        };
+        assert_eq!(e.beta_deg, b.beta_deg);
+        assert!((e.sigma_deg - b.sigma_deg.hypot(floor)).abs() < 1e-12, "{e:?} {b:?}");
+        n += 1;
+    }
+    assert!(n > 200, "{n} estimates");
 }
 
 /// Straight on at 90 km/h with the steering wheel held at 340°: speed, steering and

@@ -378,7 +378,10 @@ fn the_published_sigma_has_its_floor() {
             continue;
         };
         assert_eq!(e.beta_deg, b.beta_deg);
-        assert!((e.sigma_deg - b.sigma_deg.hypot(floor)).abs() < 1e-12, "{e:?} {b:?}");
+        assert!(
+            (e.sigma_deg - b.sigma_deg.hypot(floor)).abs() < 1e-12,
+            "{e:?} {b:?}"
+        );
         n += 1;
     }
     assert!(n > 200, "{n} estimates");

@@ -778,16 +778,11 @@ mod tests {
         (f, turn)
     }
 
-    /// A false alarm, then the kinematics drift with an ay bias the filter has not
-    /// learnt: back on the network once the car has run straight for `regain_s`, not
-    /// before.
-    #[test]
-    fn a_false_alarm_ends_when_the_car_runs_straight() {
-        let cfg = FusionConfig::default();
-        let vx = 25.0;
-        let (mut f, turn) = settled_in_a_turn(&cfg, vx);
-        // The accelerometer glitches 10 m/s² high (a knock on its mount): the kinematics
-        // run off at 23 °/s while the network stays.
+    /// A filter settled in a turn at `vx`, then the accelerometer glitching 10 m/s² high
+    /// (a knock on its mount): the kinematics run off while the network stays, a false
+    /// alarm; with the tick it was raised at.
+    fn knocked_in_a_turn(cfg: &FusionConfig, vx: f64) -> (Fusion, i64) {
+        let (mut f, turn) = settled_in_a_turn(cfg, vx);
         let knock = Kinematics {
             ay: turn.ay + 10.0,
             ..turn
@@ -797,6 +792,17 @@ mod tests {
             i += 1;
             assert!(i < 400, "never flagged");
         }
+        (f, i)
+    }
+
+    /// A false alarm, then the kinematics drift with an ay bias the filter has not
+    /// learnt: back on the network once the car has run straight for `regain_s`, not
+    /// before.
+    #[test]
+    fn a_false_alarm_ends_when_the_car_runs_straight() {
+        let cfg = FusionConfig::default();
+        let vx = 25.0;
+        let (mut f, i) = knocked_in_a_turn(&cfg, vx);
         // Straight on, with the IMU reading −0.5 m/s² (bias, bank): the kinematics drift
         // away from the network's 0 at about 1.1 °/s, so they never agree again.
         let straight = Kinematics {
@@ -911,16 +917,7 @@ mod tests {
     fn the_straight_run_release_reads_a_noisy_accelerometer_low_passed() {
         let cfg = FusionConfig::default();
         let vx = 8.0;
-        let (mut f, turn) = settled_in_a_turn(&cfg, vx);
-        let knock = Kinematics {
-            ay: turn.ay + 10.0,
-            ..turn
-        };
-        let mut i = 300;
-        while !f.update(i * 10_000_000, &knock, &nn(-1.0)).lost_grip {
-            i += 1;
-            assert!(i < 400, "never flagged");
-        }
+        let (mut f, i) = knocked_in_a_turn(&cfg, vx);
         // Straight on, the IMU reading 0.6 m/s² (the kinematics drift at 4 °/s, too
         // fast to agree with the network's steady 0) plus its vibration.
         let mut noise = normals(11);

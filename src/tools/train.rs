@@ -308,8 +308,8 @@ pub fn train(
     };
     let data_seconds = t.elapsed().as_secs_f64();
     // The fallback's members follow the main ones in the progress.
-    let fallback = cfg.fallback && cfg.inputs.iter().any(|i| i.derivative);
-    let (nets, max_epochs) = (cfg.nets * (1 + fallback as usize), cfg.lm.max_epochs);
+    let members = cfg.nets * (1 + cfg.trains_fallback() as usize);
+    let (nets, max_epochs) = (members, cfg.lm.max_epochs);
     let trained = ensemble::train(&cfg, &d, &what, |net, epoch, mse, mu| {
         progress(Progress {
             net,

@@ -249,6 +249,20 @@ impl TrainConfig {
         };
         Ok(Some(Prior::for_vehicle(kind, &params)))
     }
+
+    /// The inputs without a derivative, as column indices: what the joint domain and
+    /// the fallback members read.
+    pub fn value_columns(&self) -> Vec<usize> {
+        (0..self.inputs.len())
+            .filter(|&c| !self.inputs[c].derivative)
+            .collect()
+    }
+
+    /// Training makes fallback members: asked for, and there is a derivative to do
+    /// without.
+    pub fn trains_fallback(&self) -> bool {
+        self.fallback && self.inputs.iter().any(|i| i.derivative)
+    }
 }
 
 /// The shipped training config.

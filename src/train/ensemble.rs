@@ -52,9 +52,8 @@ pub fn train(
     let out = output_range(&targets);
     let (x, y) = normalised(data, &norm, &out, &targets);
     let fold = Folds::of(data, cfg);
-    let all: Vec<usize> = (0..n_in).collect();
     let (nets, mut reports, net_reports) =
-        train_members(cfg, &all, 0, &x, &y, &fold, &out, &mut progress);
+        train_members(cfg, 0, &x, n_in, &y, &fold, &out, &mut progress);
     let sigma_scale = calibrate_sigma(&nets, &x, n_in, &targets, &fold, &out);
     let record = TrainingRecord {
         seed: cfg.seed,
@@ -66,16 +65,20 @@ pub fn train(
     };
     let mut model = assemble(cfg, &norm, &out, prior, nets, sigma_scale, record);
     model.novelty = joint_domain(cfg, data, &x, &fold);
-    let values: Vec<usize> = all
-        .iter()
-        .copied()
-        .filter(|&c| !cfg.inputs[c].derivative)
-        .collect();
-    if cfg.fallback && values.len() < n_in {
-        // Seeds after the main members'; progress numbers them on.
-        let (fb_nets, fb_reports, fb_records) =
-            train_members(cfg, &values, cfg.nets, &x, &y, &fold, &out, &mut progress);
+    if cfg.trains_fallback() {
+        let values = cfg.value_columns();
         let xs = columns(&x, n_in, &values);
+        // Seeds after the main members'; progress numbers them on.
+        let (fb_nets, fb_reports, fb_records) = train_members(
+            cfg,
+            cfg.nets,
+            &xs,
+            values.len(),
+            &y,
+            &fold,
+            &out,
+            &mut progress,
+        );
         let fb_scale = calibrate_sigma(&fb_nets, &xs, values.len(), &targets, &fold, &out);
         reports.extend(fb_reports);
         model.fallback = Some(Fallback {
@@ -315,32 +318,23 @@ fn columns(x: &[f64], n_in: usize, cols: &[usize]) -> Vec<f64> {
         .collect()
 }
 
-/// `cfg.nets` members reading the input columns `cols` of `x`, member k validated on
+/// `cfg.nets` members on the row-major `x` of `n_in` columns, member k validated on
 /// fold k and numbered `first + k` (its seed and its progress).
 #[allow(clippy::too_many_arguments)]
 fn train_members(
     cfg: &TrainConfig,
-    cols: &[usize],
     first: usize,
     x: &[f64],
+    n_in: usize,
     y: &[f64],
     fold: &Folds,
     out: &MinMax,
     progress: &mut impl FnMut(usize, usize, f64, f64),
 ) -> (Vec<Mlp>, Vec<LmReport>, Vec<NetReport>) {
-    let n_in = cfg.inputs.len();
-    let xs;
-    let x = if cols.len() == n_in {
-        x
-    } else {
-        xs = columns(x, n_in, cols);
-        &xs
-    };
     let (mut nets, mut reports, mut records) = (Vec::new(), Vec::new(), Vec::new());
     for k in 0..cfg.nets {
-        let (tr, va) = fold_split(x, y, cols.len(), &fold.of_row, fold.validated_by(k));
-        let (net, report, record) =
-            train_member(cfg, cols.len(), first + k, &tr, &va, out, progress);
+        let (tr, va) = fold_split(x, y, n_in, &fold.of_row, fold.validated_by(k));
+        let (net, report, record) = train_member(cfg, n_in, first + k, &tr, &va, out, progress);
         nets.push(net);
         reports.push(report);
         records.push(record);
@@ -442,9 +436,7 @@ fn assemble(
 /// derivative), on the config's seed; its flag distance from every fifth drive held
 /// out, or with fewer than five drives from the first fold.
 fn joint_domain(cfg: &TrainConfig, data: &Dataset, x: &[f64], fold: &Folds) -> Option<Novelty> {
-    let values = (0..cfg.inputs.len())
-        .filter(|&c| !cfg.inputs[c].derivative)
-        .collect();
+    let values = cfg.value_columns();
     let held_out: Vec<bool> = if data.drives() >= 5 {
         data.origins.iter().map(|o| o.drive % 5 == 0).collect()
     } else {

@@ -296,6 +296,12 @@ fn a_derivative_out_of_its_domain_hands_the_estimate_to_the_fallback() {
         min: vec![model.output.min],
         max: vec![model.output.max],
     };
+    // d_vx's accepted range: its training domain widened by the margin.
+    let span = model.inputs[d_vx].max - model.inputs[d_vx].min;
+    let (lo, hi) = (
+        model.inputs[d_vx].min - model.domain_margin * span,
+        model.inputs[d_vx].max + model.domain_margin * span,
+    );
     let (mut handed, mut out_before) = (0, 0);
     for (t, f) in &input {
         let ramped = if f.id() == wheels.id && *t > from {
@@ -320,10 +326,6 @@ fn a_derivative_out_of_its_domain_hands_the_estimate_to_the_fallback() {
             assert_eq!(e.status & status::FALLBACK, 0, "{e:?}");
             continue;
         }
-        let lo = model.inputs[d_vx].min
-            - model.domain_margin * (model.inputs[d_vx].max - model.inputs[d_vx].min);
-        let hi = model.inputs[d_vx].max
-            + model.domain_margin * (model.inputs[d_vx].max - model.inputs[d_vx].min);
         let x = p.features();
         if !(x[d_vx] >= lo && x[d_vx] <= hi) {
             // The main members alone: out of their domain, VALID clear.

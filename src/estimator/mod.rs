@@ -2,7 +2,7 @@
 //!
 //! frames → [`assembler`] (latest values, counters, CRC) → [`features`] (channels and
 //! [`differentiator`]s) → normalisation → [`mlp`] ensemble and [`novelty`] → β, σ, status → [`fusion`]
-//! with the kinematics ([`pipeline`]) → SIDESLIP frame ([`output_frame`]);
+//! with the kinematics ([`pipeline`]), the road's friction ([`grip`]) → SIDESLIP frame ([`output_frame`]);
 //! [`frame_step`] is one frame in, the output frame out, as the daemon and replay run it.
 
 pub mod assembler;
@@ -11,6 +11,7 @@ pub mod differentiator;
 pub mod features;
 pub mod frame_step;
 pub mod fusion;
+pub mod grip;
 pub mod mlp;
 pub mod model_file;
 pub mod novelty;

@@ -14,6 +14,8 @@
 //!   joint training domain ([`super::novelty`]);
 //! - `fallback` (optional): members that read the value inputs only, for when a
 //!   derivative input leaves its domain ([`Fallback`]);
+//! - `grip` (optional): the car's parameters for the friction estimator
+//!   ([`super::grip`]);
 //! - `training`: how it was trained (seed, data, settings, per-net report);
 //! - `sha256`: hex SHA-256 of the compact JSON of everything else (keys sorted), checked
 //!   on load, so a truncated or edited file is refused rather than silently run.
@@ -24,6 +26,7 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 use super::features::InputSpec;
+use super::grip::GripParams;
 use super::mlp::{MAX_HIDDEN, Mlp};
 use super::novelty::Novelty;
 use super::prior::Prior;
@@ -145,6 +148,10 @@ pub struct Model {
     /// from the file, so their hashes are unchanged).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fallback: Option<Fallback>,
+    /// The car's parameters for the friction estimator ([`super::grip`]); absent in
+    /// older files (and then absent from the file): no GRIP estimate.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grip: Option<GripParams>,
     /// Provenance.
     pub training: TrainingRecord,
 }
@@ -429,6 +436,9 @@ impl Model {
             }
             check_nets("fallback: nets", &fb.nets, fb.inputs.len())?;
         }
+        if let Some(g) = &self.grip {
+            g.check()?;
+        }
         Ok(())
     }
 
@@ -485,6 +495,7 @@ mod tests {
             prior: None,
             novelty: None,
             fallback: None,
+            grip: None,
             training: TrainingRecord {
                 seed: 1,
                 data: "test".into(),

@@ -8,6 +8,7 @@ use crate::can::{Database, Frame, Timestamp};
 use super::assembler::{Accepted, Assembler, InputFlags};
 use super::features::{Channel, FeatureBuilder, InputSpec};
 use super::fusion::{Fusion, FusionConfig, Kinematics, NetworkBeta};
+use super::grip::{GripEstimate, GripEstimator, GripInputs};
 use super::mlp::{MinMax, Mlp};
 use super::model_file::Model;
 use super::novelty;
@@ -200,6 +201,8 @@ pub struct Estimate {
     /// How far the operating point is from every training row ([`super::novelty`];
     /// NaN: the model has no novelty).
     pub novelty: f64,
+    /// The road's friction ([`super::grip`]; None: the model has no grip parameters).
+    pub grip: Option<GripEstimate>,
 }
 
 /// The novelty check of one tick.
@@ -276,6 +279,11 @@ pub struct Pipeline {
     /// The kinematic observer; None when the map lacks vx, ay or the yaw rate.
     fusion: Option<Fusion>,
     publish: Publish,
+    /// The friction estimator, fed the previous tick's published β as its slip
+    /// reference; None when the model has no grip parameters.
+    grip: Option<GripEstimator>,
+    /// The published β, σ and VALID of the previous tick.
+    last_published: (f64, f64, bool),
 }
 
 impl Pipeline {
@@ -319,6 +327,8 @@ impl Pipeline {
             },
             fusion: None,
             publish: Publish::Fused,
+            grip: model.grip.clone().map(GripEstimator::new),
+            last_published: (f64::NAN, f64::NAN, false),
             stage,
             model,
             accept,
@@ -408,6 +418,7 @@ impl Pipeline {
         if tick.source_invalid {
             st |= status::SOURCE_INVALID;
         }
+        let grip = self.grip_step(tick);
         let (raw, spread) = self.members(tick.t.0, &mut st);
         let out = &self.model.output;
         let margin = self.model.domain_margin;
@@ -474,12 +485,14 @@ impl Pipeline {
             Publish::Fused => (fused_beta_deg, fused_sigma_deg),
             Publish::Nnli => (mean, sigma),
         };
+        let valid = st & status::INVALIDATING == 0;
+        self.last_published = (beta_deg, sigma_deg, valid);
         Estimate {
             t: tick.t,
             beta_deg,
             sigma_deg,
             status: st,
-            valid: st & status::INVALIDATING == 0,
+            valid,
             nnli_beta_deg: mean,
             nnli_sigma_deg: sigma,
             prior_beta_deg,
@@ -487,7 +500,41 @@ impl Pipeline {
             fused_sigma_deg,
             fusion_restarted,
             novelty: novelty.map_or(f64::NAN, |nv| nv.score),
+            grip,
         }
+    }
+
+    /// The friction estimator's step: this tick's signals, the previous tick's β.
+    fn grip_step(&mut self, tick: &Tick) -> Option<GripEstimate> {
+        use crate::signals::map::Quantity;
+        let g = self.grip.as_mut()?;
+        let stage = &self.stage;
+        let torque = |c: Channel, q: Quantity| {
+            if stage.is_mapped(q) {
+                stage.channel(c)
+            } else {
+                f64::NAN
+            }
+        };
+        let (beta_deg, beta_sigma_deg, beta_valid) = self.last_published;
+        let x = GripInputs {
+            vx: stage.channel(Channel::Vx),
+            ax: stage.channel(Channel::Ax),
+            ay: stage.channel(Channel::Ay),
+            yaw_rate: stage.channel(Channel::YawRate),
+            delta: if stage.is_mapped(Quantity::SteeringWheel) {
+                stage.channel(Channel::Delta)
+            } else {
+                f64::NAN
+            },
+            torque_rl: torque(Channel::TorqueRl, Quantity::TorqueRl),
+            torque_rr: torque(Channel::TorqueRr, Quantity::TorqueRr),
+            stale: tick.stale || tick.source_invalid,
+            beta_deg,
+            beta_sigma_deg,
+            beta_valid,
+        };
+        Some(g.update(tick.t.0, &x))
     }
 
     /// The members' mean and spread on the features: the main members', or the

@@ -9,6 +9,7 @@ use serde::Deserialize;
 use super::lm::LmConfig;
 use crate::estimator::differentiator::DifferentiatorSpec;
 use crate::estimator::features::{InputName, InputSpec};
+use crate::estimator::grip::GripParams;
 use crate::estimator::mlp::MAX_HIDDEN;
 use crate::estimator::novelty::NoveltyConfig;
 use crate::estimator::prior::{Prior, PriorKind};
@@ -248,6 +249,19 @@ impl TrainConfig {
             None => VehicleParams::default_sedan(),
         };
         Ok(Some(Prior::for_vehicle(kind, &params)))
+    }
+
+    /// The friction estimator's parameters, from the `vehicle` file (absent: the
+    /// shipped car's when every drive is simulated; with recorded drives a car's
+    /// parameters are not guessed, and the model has no grip estimate).
+    pub fn grip(&self) -> anyhow::Result<Option<GripParams>> {
+        match &self.vehicle {
+            Some(v) => Ok(Some(GripParams::for_vehicle(&VehicleParams::load(v)?))),
+            None if self.data.recorded.is_empty() => Ok(Some(GripParams::for_vehicle(
+                &VehicleParams::default_sedan(),
+            ))),
+            None => Ok(None),
+        }
     }
 
     /// The inputs without a derivative, as column indices: what the joint domain and

@@ -65,6 +65,7 @@ pub fn train(
     };
     let mut model = assemble(cfg, &norm, &out, prior, nets, sigma_scale, record);
     model.novelty = joint_domain(cfg, data, &x, &fold);
+    model.grip = cfg.grip()?;
     if cfg.trains_fallback() {
         let values = cfg.value_columns();
         let xs = columns(&x, n_in, &values);
@@ -428,6 +429,7 @@ fn assemble(
         prior,
         novelty: None,
         fallback: None,
+        grip: None,
         training,
     }
 }

@@ -169,13 +169,18 @@ pub struct EvalArgs {
     #[arg(long, value_parser = clap::value_parser!(crate::recorded::degrade::Degrade))]
     pub degrade: Option<crate::recorded::degrade::Degrade>,
     /// Only the paper's two maneuvers (90 km/h, mu 0.4), both tyre models.
-    #[arg(long, conflicts_with = "generalization")]
+    #[arg(long, conflicts_with_all = ["generalization", "friction"])]
     pub paper: bool,
     /// The generalization suite instead of the test maneuvers: other cars (mass, CG,
     /// tyres), worse sensors, low-speed tight turns, braking in a turn; on sensor seeds
     /// 201-220 unless --first-seed says otherwise.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "friction")]
     pub generalization: bool,
+    /// The friction suite instead of the test maneuvers: the road turning wet and dry
+    /// in a slalom, circles on mu 0.2-1.0, lane changes, a mixed drive; mu-hat against
+    /// the truth; on sensor seeds 301-320 unless --first-seed says otherwise.
+    #[arg(long)]
+    pub friction: bool,
     /// Print JSON instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -186,7 +191,7 @@ pub struct EvalArgs {
     /// first-seed + seeds - 1 (training drives use seeds 1000 and up).
     #[arg(long, default_value_t = 20)]
     pub seeds: u64,
-    /// First sensor seed (default: 1; with --generalization 201).
+    /// First sensor seed (default: 1; with --generalization 201; with --friction 301).
     #[arg(long)]
     pub first_seed: Option<u64>,
 }

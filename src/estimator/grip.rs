@@ -262,10 +262,12 @@ struct LowPass {
 
 impl LowPass {
     fn push(&mut self, x: f64, dt: f64, tau: f64) -> f64 {
+        // A value that is not a number (a signal not yet seen) is held over; the
+        // first number starts the filter.
         let y = match self.y {
-            Some(y) if x.is_finite() => y + (x - y) * (dt / (tau + dt)),
-            Some(y) => y,
-            None => x,
+            Some(y) if y.is_finite() && x.is_finite() => y + (x - y) * (dt / (tau + dt)),
+            Some(y) if y.is_finite() => y,
+            _ => x,
         };
         self.y = Some(y);
         y

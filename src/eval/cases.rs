@@ -21,6 +21,12 @@ pub const GENERALIZATION_SEEDS: std::ops::RangeInclusive<u64> = 201..=220;
 /// Drive seed and length (s) of the generalization suite's random drive: a drive of the
 /// training generator that no training or eval run drives.
 pub const GENERALIZATION_DRIVE: (u64, f64) = (95_001, 120.0);
+/// Sensor seeds of the friction suite (`--friction`): neither the eval table's, the
+/// generalization suite's nor a training drive's.
+pub const FRICTION_SEEDS: std::ops::RangeInclusive<u64> = 301..=320;
+/// Drive seed and length (s) of the friction suite's mixed drive: the training
+/// generator's μ segments (0.2–1.0), a drive no training or other eval run drives.
+pub const FRICTION_DRIVE: (u64, f64) = (97_001, 300.0);
 /// Road seeds and length (s) of the generalization suite's road courses: another
 /// generator than the training drive's (`course`, a driver following a road).
 pub const GENERALIZATION_COURSES: ([u64; 2], f64) = ([96_001, 96_002], 180.0);
@@ -199,6 +205,32 @@ pub fn all_cases() -> Vec<Case> {
             v.push(Case::long(seed, tire));
         }
     }
+    v
+}
+
+/// The friction suite (`--friction`, issue 24): the road turning wet and dry again in a
+/// slalom, circles on μ 0.2–1.0, lane changes on a dry and a wet road, and a mixed
+/// drive of the training generator (μ per segment), the tyre models alternating.
+pub fn friction_cases() -> Vec<Case> {
+    use TireModel::{Dugoff, MagicFormula};
+    let mut v = vec![
+        Case::new("mu-steps", 60.0, 0.9, Dugoff, false),
+        Case::new("mu-steps", 60.0, 0.9, MagicFormula, false),
+    ];
+    for (k, mu) in [0.2, 0.4, 0.6, 0.8, 1.0].into_iter().enumerate() {
+        let tire = if k % 2 == 0 { Dugoff } else { MagicFormula };
+        v.push(Case::new("circle", 60.0, mu, tire, false));
+    }
+    v.push(Case::new(
+        "double-lane-change",
+        80.0,
+        1.0,
+        MagicFormula,
+        false,
+    ));
+    v.push(Case::new("double-lane-change", 60.0, 0.3, Dugoff, false));
+    let (seed, len) = FRICTION_DRIVE;
+    v.push(Case::drive(seed, len, Dugoff));
     v
 }
 

@@ -10,6 +10,7 @@
 //! of a run, while the filters and differentiators start.
 
 pub mod cases;
+pub mod friction;
 pub mod plots;
 pub mod report;
 pub mod rows;
@@ -18,8 +19,8 @@ pub mod score;
 pub mod trace;
 
 pub use cases::{
-    Case, DEFAULT_SEEDS, GENERALIZATION_SEEDS, LONG_DRIVE_S, LONG_DRIVE_SEEDS, all_cases,
-    generalization_cases, paper_cases,
+    Case, DEFAULT_SEEDS, FRICTION_SEEDS, GENERALIZATION_SEEDS, LONG_DRIVE_S, LONG_DRIVE_SEEDS,
+    all_cases, friction_cases, generalization_cases, paper_cases,
 };
 pub use run::{Estimator, run_case, run_case_seeds, run_recorded};
 pub use score::{CaseResult, GRIP_FLAG_FROM_DEG, GRIP_LOST_DEG, GripLoss};

@@ -189,6 +189,112 @@ pub fn generalization_targets(rows: &[Row]) -> Vec<Target> {
     out
 }
 
+/// The friction table: per row, where the tyres were worked how close μ̂ came, how
+/// much of the time μ was observed (GRIP VALID), whether MU_SIGMA covered the truth
+/// where it was not, and the slowest return after a change of road.
+pub fn friction_table(rows: &[Row]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{:<46} | {:>6} {:>7} {:>6} | {:>5} {:>6} | {:>6} | {:>8} | {:>5}",
+        "friction (mu-hat against the truth)",
+        "worked",
+        "in 0.1",
+        "rmse",
+        "valid",
+        "wrong",
+        "2sig",
+        "reconv.",
+        "util"
+    );
+    let _ = writeln!(
+        s,
+        "{:<46} | {:>6} {:>7} {:>6} | {:>5} {:>6} | {:>6} | {:>8} | {:>5}",
+        "", "s", "p10 %", "median", "%", "%", "p10 %", "worst s", "p95"
+    );
+    let pct = |v: f64| {
+        if v.is_nan() {
+            "-".to_owned()
+        } else {
+            format!("{:.1}", 100.0 * v)
+        }
+    };
+    let num = |v: f64, d: usize| {
+        if v.is_nan() {
+            "-".to_owned()
+        } else {
+            format!("{v:.d$}")
+        }
+    };
+    for r in rows {
+        let Some(f) = &r.friction else { continue };
+        let label = if r.seeds.len() > 1 {
+            format!("{} x{}", r.label, r.seeds.len())
+        } else {
+            r.label.clone()
+        };
+        let reconverge = match (f.road_changes, f.worst_reconverge_s) {
+            (0, _) => "-".to_owned(),
+            (_, Some(w)) => format!("{w:.2}"),
+            (_, None) => "never".to_owned(),
+        };
+        let _ = writeln!(
+            s,
+            "{label:<46} | {:>6} {:>7} {:>6} | {:>5} {:>6} | {:>6} | {:>8} | {:>5}",
+            num(f.worked_s.median, 1),
+            pct(f.worked_within_p10),
+            num(f.worked_rmse.median, 3),
+            pct(f.observable_share.median),
+            pct(f.valid_wrong.median),
+            pct(f.unobservable_in_2_sigma_p10),
+            reconverge,
+            num(f.utilisation_p95.median, 2),
+        );
+    }
+    s
+}
+
+/// The friction estimate's targets (issue 24), on every row of the friction suite.
+pub fn friction_targets(rows: &[Row]) -> Vec<Target> {
+    let with: Vec<&Row> = rows.iter().filter(|r| r.friction.is_some()).collect();
+    let f = |r: &Row| r.friction.clone().expect("filtered");
+    vec![
+        Target::from_misses(
+            "friction: where the true utilisation is >= 50 % for >= 1 s, |mu-hat - mu| <= 0.1 on >= 90 % of the instants (10th percentile over the seeds)",
+            miss(&with, &|r| {
+                let v = f(r).worked_within_p10;
+                (v < 0.9).then(|| format!("{:.1} %", 100.0 * v))
+            }),
+        ),
+        Target::from_misses(
+            "friction: after a change of road, within 0.1 again at most 2 s after the tyres are next worked to >= 50 %",
+            miss(&with, &|r| {
+                let g = f(r);
+                match (g.road_changes, g.worst_reconverge_s) {
+                    (0, _) => None,
+                    (_, Some(w)) if w <= 2.0 => None,
+                    (_, Some(w)) => Some(format!("{w:.2} s")),
+                    (_, None) => Some("not within the run".to_owned()),
+                }
+            }),
+        ),
+        Target::from_misses(
+            "friction: where GRIP VALID is clear, the true mu within mu-hat +- 2 MU_SIGMA on >= 90 % (10th percentile over the seeds)",
+            miss(&with, &|r| {
+                let v = f(r).unobservable_in_2_sigma_p10;
+                (v < 0.9).then(|| format!("{:.1} %", 100.0 * v))
+            }),
+        ),
+        Target::from_misses(
+            "friction: with GRIP VALID set, |mu-hat - mu| > 0.1 on <= 5 % of the instants (90th percentile over the seeds)",
+            miss(&with, &|r| {
+                let v = f(r).valid_wrong.p90;
+                (v > 0.05).then(|| format!("{:.1} %", 100.0 * v))
+            }),
+        ),
+    ]
+}
+
 /// The targets of recorded drives (README, "Results on a real car").
 pub fn recorded_targets(rows: &[Row]) -> Vec<Target> {
     let all: Vec<&Row> = rows.iter().collect();

@@ -103,6 +103,9 @@ pub struct Row {
     /// Loss of grip (None: no run lost it).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub grip_loss: Option<GripSummary>,
+    /// The friction estimate over the runs (None: the model has no grip estimate).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub friction: Option<super::friction::FrictionRow>,
     /// Every run.
     pub runs: Vec<CaseResult>,
 }
@@ -161,6 +164,9 @@ impl Row {
                     })
                 }),
             grip_loss,
+            friction: super::friction::FrictionRow::of(
+                runs.iter().filter_map(|r| r.friction.as_ref()),
+            ),
             runs,
         }
     }

@@ -54,6 +54,9 @@ impl SimSink for EvalSink {
                 &e,
                 row.steering_wheel_deg,
             );
+            self.trace
+                .friction
+                .push(&e, row.mu, row.ax_mps2, row.ay_mps2);
         }
         Ok(())
     }
@@ -211,6 +214,7 @@ pub fn run_recorded(
                     &i.out,
                     (m.delta * ratio).to_degrees(),
                 );
+                tr.friction.push(&i.out, f64::NAN, f64::NAN, f64::NAN);
             }
             Ok(())
         },

@@ -92,6 +92,9 @@ pub struct CaseResult {
     /// what share of the scored instants (a drive unlike the training drives).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub out_of_training_range: Vec<OutOfRange>,
+    /// The friction estimate against the true μ (None: the model has no grip estimate).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub friction: Option<super::friction::FrictionScore>,
 }
 
 /// An input outside its training range on part of a drive.
@@ -173,6 +176,7 @@ pub(super) fn score(label: String, case: Option<Case>, tr: &Trace) -> CaseResult
         samples: idx.len(),
         grip_loss: grip_loss(tr, &idx),
         out_of_training_range: Vec::new(),
+        friction: super::friction::score(tr),
     }
 }
 

@@ -48,6 +48,42 @@ pub struct Trace {
     pub restarted: Vec<bool>,
     /// The novelty score of the operating point (NaN: the model has no joint domain).
     pub novelty: Vec<f64>,
+    /// The road's friction, estimated and true (empty: the model has no grip estimate).
+    pub friction: FrictionTrace,
+}
+
+/// The friction estimate's time series beside the truth's, at the same instants as the
+/// [`Trace`] (empty when the model has no grip estimate).
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct FrictionTrace {
+    /// True μ (NaN: a recorded drive, whose μ is unknown).
+    pub truth: Vec<f64>,
+    /// The share of the true μ·g the car uses: √(a_x² + a_y²)/(μ·g) (NaN: unknown).
+    pub true_utilisation: Vec<f64>,
+    /// μ̂.
+    pub mu: Vec<f64>,
+    /// MU_SIGMA.
+    pub sigma: Vec<f64>,
+    /// The GRIP frame's VALID.
+    pub valid: Vec<bool>,
+    /// The published utilisation (of μ̂).
+    pub utilisation: Vec<f64>,
+}
+
+impl FrictionTrace {
+    /// Adds the instant of `e` with the true `mu` and accelerations (NaN: unknown).
+    pub(super) fn push(&mut self, e: &Estimate, mu: f64, ax: f64, ay: f64) {
+        let Some(g) = e.grip else {
+            return;
+        };
+        self.truth.push(mu);
+        self.true_utilisation
+            .push(ax.hypot(ay) / (mu * crate::vehicle::G));
+        self.mu.push(g.mu);
+        self.sigma.push(g.mu_sigma);
+        self.valid.push(g.valid);
+        self.utilisation.push(g.utilisation);
+    }
 }
 
 impl Trace {

@@ -34,10 +34,19 @@ pub enum BuiltinKind {
     BrakeInTurn,
     /// A steady turn, then a burst of torque on both rear motors: the rear breaks away.
     PowerOversteer,
+    /// A slalom on a road that turns wet and dry again: the friction estimator's steps.
+    MuSteps,
 }
 
 /// Friction after the drop of `mu-drop`, as a share of the friction before (0.8 → 0.35).
 pub const MU_DROP_FACTOR: f64 = 0.35 / 0.8;
+/// Friction of the wet stretch of `mu-steps`, as a share of the dry road's (0.9 → 0.4).
+pub const WET_FACTOR: f64 = 0.4 / 0.9;
+/// Where `mu-steps` turns wet, and dry again, s.
+pub const WET_FROM_TO_S: (f64, f64) = (11.0, 21.0);
+/// Slalom frequency of `mu-steps`, Hz.
+const MU_STEPS_HZ: f64 = 0.4;
+
 /// When the loss-of-grip maneuvers (`mu-drop`, `power-oversteer`) start it, s.
 pub const GRIP_LOSS_T_S: f64 = 6.0;
 /// How long `power-oversteer` holds its torque, s.
@@ -166,6 +175,14 @@ pub const LIST: &[ManeuverInfo] = &[
         "steady turn at 85 % of mu*g, then at 6 s 30 % of the maximum torque on both rear motors for 1 s: the rear breaks away (not sized)",
     ),
     info(
+        "mu-steps",
+        Some(BuiltinKind::MuSteps),
+        60.0,
+        0.9,
+        31.0,
+        "0.4 Hz slalom at 85 % of the road's current mu*g; at 11 s the road turns wet (0.44 of mu: 0.9 to 0.4), at 21 s dry again (the steering amplitude follows the road, as a driver who sees the wet patch)",
+    ),
+    info(
         "training",
         None,
         90.0,
@@ -236,6 +253,8 @@ pub struct BuiltinManeuver {
     duration_s: f64,
     /// Steering-wheel amplitude, rad.
     amplitude: f64,
+    /// `mu-steps`: the amplitude on the wet stretch, rad.
+    amplitude_wet: f64,
     path: Iso3888Path,
     params: VehicleParams,
 }
@@ -267,6 +286,9 @@ impl BuiltinManeuver {
             _ => params.steady_state_delta_nonlinear(speed_mps, ay_for_amplitude, mu),
         };
         let amplitude = params.steering_ratio * delta;
+        let wet = mu * WET_FACTOR;
+        let amplitude_wet = params.steering_ratio
+            * params.steady_state_delta_nonlinear(speed_mps, TARGET_AY_FRACTION * wet * G, wet);
         BuiltinManeuver {
             kind,
             name: entry.name,
@@ -274,6 +296,7 @@ impl BuiltinManeuver {
             mu,
             duration_s: entry.duration_s,
             amplitude,
+            amplitude_wet,
             path: Iso3888Path {
                 start_m: speed_mps * LEAD_IN_S,
                 offset_m: Iso3888Path::sized_offset(speed_mps, target),
@@ -309,6 +332,7 @@ impl BuiltinManeuver {
             }
             _ => {
                 self.amplitude *= factor;
+                self.amplitude_wet *= factor;
                 true
             }
         }
@@ -361,8 +385,17 @@ impl BuiltinManeuver {
                     0.0
                 }
             }
+            BuiltinKind::MuSteps => {
+                let a = if self.wet(t) { self.amplitude_wet } else { a };
+                a * (2.0 * PI * MU_STEPS_HZ * s).sin()
+            }
             BuiltinKind::DoubleLaneChange => 0.0,
         }
+    }
+
+    /// `mu-steps` is on its wet stretch at `t`.
+    fn wet(&self, t: f64) -> bool {
+        self.kind == BuiltinKind::MuSteps && t >= WET_FROM_TO_S.0 && t < WET_FROM_TO_S.1
     }
 
     /// Pure-pursuit steering towards the ISO 3888-1 centre line.
@@ -424,6 +457,7 @@ impl Maneuver for BuiltinManeuver {
                     | BuiltinKind::RampSteer
                     | BuiltinKind::MuDrop
                     | BuiltinKind::PowerOversteer
+                    | BuiltinKind::MuSteps
             )
         {
             Drive::TargetSpeed {
@@ -435,6 +469,8 @@ impl Maneuver for BuiltinManeuver {
         };
         let mu = if self.kind == BuiltinKind::MuDrop && grip_loss {
             self.mu * MU_DROP_FACTOR
+        } else if self.wet(t) {
+            self.mu * WET_FACTOR
         } else {
             self.mu
         };

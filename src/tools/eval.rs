@@ -38,6 +38,8 @@ pub struct EvalOptions {
     pub paper: bool,
     /// The generalization suite instead of the test maneuvers.
     pub generalization: bool,
+    /// The friction suite instead of the test maneuvers.
+    pub friction: bool,
     /// Folder for the plots.
     pub plots: PathBuf,
     /// Sensor seeds: every simulated case is run once per seed.
@@ -65,6 +67,8 @@ pub struct EvalReport {
 pub fn run(args: &EvalArgs) -> anyhow::Result<Summary> {
     let first_seed = args.first_seed.unwrap_or(if args.generalization {
         *cases::GENERALIZATION_SEEDS.start()
+    } else if args.friction {
+        *cases::FRICTION_SEEDS.start()
     } else {
         *cases::DEFAULT_SEEDS.start()
     });
@@ -78,6 +82,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Summary> {
         degrade: args.degrade,
         paper: args.paper,
         generalization: args.generalization,
+        friction: args.friction,
         plots: args.plots.clone(),
         seeds: (first_seed..first_seed.saturating_add(args.seeds)).collect(),
     })?;
@@ -137,6 +142,8 @@ pub fn evaluate(opts: &EvalOptions) -> anyhow::Result<EvalReport> {
         cases::paper_cases()
     } else if opts.generalization {
         cases::generalization_cases()
+    } else if opts.friction {
+        cases::friction_cases()
     } else {
         cases::all_cases()
     };
@@ -160,6 +167,8 @@ pub fn evaluate(opts: &EvalOptions) -> anyhow::Result<EvalReport> {
         model,
         targets: if opts.generalization {
             report::generalization_targets(&results)
+        } else if opts.friction {
+            report::friction_targets(&results)
         } else {
             report::targets(&results)
         },
@@ -326,6 +335,10 @@ impl fmt::Display for EvalReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "{}", report::table(&self.results))?;
         writeln!(f)?;
+        if self.results.iter().any(|r| r.friction.is_some()) {
+            write!(f, "{}", report::friction_table(&self.results))?;
+            writeln!(f)?;
+        }
         for w in self.warnings() {
             writeln!(f, "warning: {w}")?;
         }

@@ -381,6 +381,7 @@ fn the_readme_table_of_the_cars_buses_is_what_eval_computes() {
             degrade: None,
             paper: true,
             generalization: false,
+            friction: false,
             plots: plots.path().to_owned(),
             seeds: DEFAULT_SEEDS.collect(),
         })

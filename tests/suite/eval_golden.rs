@@ -166,6 +166,7 @@ fn every_row_of_the_readme_table_is_what_eval_computes() {
         degrade: None,
         paper: false,
         generalization: false,
+        friction: false,
         plots: plots.path().to_owned(),
         seeds: DEFAULT_SEEDS.collect(),
     })

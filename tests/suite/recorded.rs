@@ -162,6 +162,7 @@ fn eval_csv(
         degrade: None,
         paper: false,
         generalization: false,
+        friction: false,
         plots: plots.path().to_owned(),
         seeds: Vec::new(),
     })
@@ -331,6 +332,7 @@ fn race_car_test_part_meets_its_targets_and_is_what_the_readme_says() {
         degrade: None,
         paper: false,
         generalization: false,
+        friction: false,
         plots: plots.path().to_owned(),
         seeds: Vec::new(),
     })
@@ -656,6 +658,7 @@ fn the_race_car_degraded_scores_worse_and_bad_degrade_specs_are_refused() {
             degrade: degrade.map(|s| s.parse().unwrap()),
             paper: false,
             generalization: false,
+            friction: false,
             plots: plots.path().to_owned(),
             seeds: Vec::new(),
         })

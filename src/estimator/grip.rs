@@ -11,10 +11,12 @@
 //! filter allows at every update (a small share of the posterior spread over the grid),
 //! so it reconverges once the tyres are worked again.
 //!
-//! The tyre curve's shape is not known on a real road, so the grid runs over two
-//! shapes that bracket it: one linear up to half its grip (Dugoff's) and one that bends
-//! from the start (the Magic Formula with the car file's shape and curvature factors).
-//! μ̂ is the mode of the posterior summed over both; MU_SIGMA its spread around it.
+//! The tyre curve's shape is not known on a real road, so every update weighs μ under
+//! two shapes that bracket it, one linear up to half its grip (Dugoff's) and one that
+//! bends from the start (the Magic Formula with the car file's shape and curvature
+//! factors), and takes their mean: where they disagree on μ the posterior keeps both.
+//! μ̂ is the posterior's mode; MU_SIGMA its spread around it. VALID needs a small
+//! spread and the tyres worked within the last second.
 //!
 //! Why not the other methods the issue lists: the slip slope (drive torque against
 //! wheel slip) needs the longitudinal stiffness to depend on μ, which neither tyre
@@ -36,6 +38,10 @@ pub const MU_CELLS: usize = 27;
 pub const UPDATE_S: f64 = 0.05;
 /// MU_SIGMA at or below this: μ is observed (VALID).
 pub const VALID_SIGMA: f64 = 0.1;
+/// μ is confirmed only while the car uses at least this share of μ̂·g...
+pub const WORKED: f64 = 0.5;
+/// ...or did so at most this long ago, s: after that a new road may have come unseen.
+const HOLD_S: f64 = 1.0;
 /// Below this speed the slip angles are not defined well enough to use, m/s.
 pub const MIN_SPEED_MPS: f64 = 5.0;
 /// Time constant of the inputs' low-pass, s (an accelerometer's vibration averages out).
@@ -57,8 +63,9 @@ const JUMP_SHARE: f64 = 0.002;
 pub mod status {
     /// An input is stale: nothing was learned this update.
     pub const STALE: u8 = 1 << 0;
-    /// MU_SIGMA is above [`super::VALID_SIGMA`]: the tyres have not been worked enough
-    /// (lately) to tell μ.
+    /// MU_SIGMA is above [`super::VALID_SIGMA`], or the car has not used
+    /// [`super::WORKED`] of μ̂·g within the last second: the tyres have not been worked
+    /// enough, lately, to tell μ (a new road may have come unseen).
     pub const UNOBSERVABLE: u8 = 1 << 1;
     /// The slip angles' reference (the published β) is not valid: nothing was learned.
     pub const NO_SLIP_REFERENCE: u8 = 1 << 2;
@@ -279,11 +286,13 @@ impl LowPass {
 pub struct GripEstimator {
     p: GripParams,
     shapes: [Shape; 2],
-    /// Posterior over (shape, μ cell), normalised.
-    posterior: [[f64; MU_CELLS]; 2],
+    /// Posterior over the μ cells, normalised.
+    posterior: [f64; MU_CELLS],
     filt: [LowPass; 8],
     last_t_ns: Option<i64>,
     last_update_ns: Option<i64>,
+    /// When the car last used at least [`WORKED`] of μ̂·g.
+    last_worked_ns: Option<i64>,
     last_yaw_rate: f64,
     yaw_accel: LowPass,
     out: GripEstimate,
@@ -319,10 +328,11 @@ impl GripEstimator {
         let mut g = GripEstimator {
             p,
             shapes,
-            posterior: [[1.0 / (2 * MU_CELLS) as f64; MU_CELLS]; 2],
+            posterior: [1.0 / MU_CELLS as f64; MU_CELLS],
             filt: Default::default(),
             last_t_ns: None,
             last_update_ns: None,
+            last_worked_ns: None,
             last_yaw_rate: f64::NAN,
             yaw_accel: LowPass::default(),
             out: GripEstimate {
@@ -412,6 +422,15 @@ impl GripEstimator {
             self.learn(&axles, step_s);
         }
         let a = ax.hypot(ay);
+        if st == 0 && a >= WORKED * self.out.mu * G {
+            self.last_worked_ns = Some(t_ns);
+        }
+        let recent = self
+            .last_worked_ns
+            .is_some_and(|t0| (t_ns - t0) as f64 * 1e-9 <= HOLD_S);
+        if !recent {
+            st |= status::UNOBSERVABLE;
+        }
         self.summarise(st, a, step_s, true)
     }
 
@@ -478,25 +497,26 @@ impl GripEstimator {
         // A three-tap kernel with the walk's variance (spread² cells²), reflecting ends.
         let side = (0.5 * spread * spread).min(0.25);
         let jump = JUMP_SHARE * (step_s / UPDATE_S).min(10.0);
-        let uniform = jump / (2 * MU_CELLS) as f64;
-        for row in &mut self.posterior {
-            let old = *row;
-            for k in 0..MU_CELLS {
-                let left = old[k.saturating_sub(1)];
-                let right = old[(k + 1).min(MU_CELLS - 1)];
-                let walked = (1.0 - 2.0 * side) * old[k] + side * (left + right);
-                row[k] = (1.0 - jump) * walked + uniform;
-            }
+        let uniform = jump / MU_CELLS as f64;
+        let old = self.posterior;
+        for k in 0..MU_CELLS {
+            let left = old[k.saturating_sub(1)];
+            let right = old[(k + 1).min(MU_CELLS - 1)];
+            let walked = (1.0 - 2.0 * side) * old[k] + side * (left + right);
+            self.posterior[k] = (1.0 - jump) * walked + uniform;
         }
         self.normalise();
     }
 
-    /// Weighs every (shape, μ) by how well it predicts the axles' lateral forces.
+    /// Weighs every μ by how well it predicts the axles' lateral forces, under either
+    /// tyre shape (the likelihood of an update is the shapes' mean: neither is assumed
+    /// to be the road's for good, so where they disagree on μ the posterior keeps both).
     fn learn(&mut self, axles: &[Axle; 2], step_s: f64) {
         let weight = (step_s / ERROR_TIME_S).min(1.0);
-        for (s, shape) in self.shapes.iter().enumerate() {
-            for k in 0..MU_CELLS {
-                let mu = cell_mu(k);
+        for k in 0..MU_CELLS {
+            let mu = cell_mu(k);
+            let mut likelihood = 0.0;
+            for shape in &self.shapes {
                 let mut chi2 = 0.0;
                 for a in axles {
                     let grip = ((mu * a.fz).powi(2) - a.fx * a.fx).max(0.0).sqrt().max(1.0);
@@ -508,20 +528,21 @@ impl GripEstimator {
                         + slip_part * slip_part;
                     chi2 += (a.fy - predicted).powi(2) / var;
                 }
-                self.posterior[s][k] *= (-0.5 * weight * chi2).exp();
+                likelihood += 0.5 * (-0.5 * weight * chi2).exp();
             }
+            self.posterior[k] *= likelihood;
         }
         self.normalise();
     }
 
     fn normalise(&mut self) {
-        let total: f64 = self.posterior.iter().flatten().sum();
+        let total: f64 = self.posterior.iter().sum();
         if !(total > 0.0 && total.is_finite()) {
             // Every candidate ruled out at once (a force beyond any grid μ): start over.
-            self.posterior = [[1.0 / (2 * MU_CELLS) as f64; MU_CELLS]; 2];
+            self.posterior = [1.0 / MU_CELLS as f64; MU_CELLS];
             return;
         }
-        for v in self.posterior.iter_mut().flatten() {
+        for v in &mut self.posterior {
             *v /= total;
         }
     }
@@ -529,8 +550,7 @@ impl GripEstimator {
     /// μ̂ (the mode of the posterior over both shapes, refined between cells), σ and
     /// the utilisation into `out`.
     fn summarise(&mut self, st: u8, a: f64, _step_s: f64, fresh: bool) -> GripEstimate {
-        let marginal: [f64; MU_CELLS] =
-            std::array::from_fn(|k| self.posterior[0][k] + self.posterior[1][k]);
+        let marginal = self.posterior;
         let best = (0..MU_CELLS)
             .max_by(|&i, &j| marginal[i].total_cmp(&marginal[j]))
             .unwrap_or(0);
@@ -619,7 +639,13 @@ mod tests {
             let mut g = GripEstimator::new(p.clone());
             let x = steady_turn(&p, mu, 20.0, 0.85 * mu * G);
             let e = run(&mut g, &x, 0.0, 3.0);
-            assert!((e.mu - mu).abs() < 0.05, "μ {mu}: {e:?}");
+            // Within the GRIP tolerance of 0.1, and within 2σ: the Magic Formula shape
+            // reads the same Dugoff forces as a somewhat lower μ.
+            let err = (e.mu - mu).abs();
+            assert!(
+                err < 0.1 && err <= 2.0 * e.mu_sigma.max(0.025),
+                "μ {mu}: {e:?}"
+            );
             assert!(e.valid && e.mu_sigma <= VALID_SIGMA, "{e:?}");
         }
     }
@@ -642,7 +668,7 @@ mod tests {
         let mut g = GripEstimator::new(p.clone());
         let dry = steady_turn(&p, 1.0, 20.0, 0.85 * G);
         let e = run(&mut g, &dry, 0.0, 3.0);
-        assert!((e.mu - 1.0).abs() < 0.05, "{e:?}");
+        assert!((e.mu - 1.0).abs() < 0.1, "{e:?}");
         // Gentle driving: the last value held, σ growing.
         let gentle = steady_turn(&p, 1.0, 20.0, 1.0);
         let held = run(&mut g, &gentle, 3.0, 5.0);

@@ -34,9 +34,10 @@ pub struct FrictionScore {
     /// Among the instants with VALID clear, the share whose true μ lies within μ̂ ± 2σ
     /// (NaN: always VALID).
     pub unobservable_in_2_sigma: f64,
-    /// Per road change: from the first instant of true utilisation ≥
-    /// [`WORKED_UTILISATION`] after it to the first with |μ̂ − μ| ≤ [`MU_TOLERANCE`], s
-    /// (None: not within the run, or the tyres were not worked again).
+    /// Per road change followed by a worked stretch (utilisation ≥
+    /// [`WORKED_UTILISATION`] for ≥ [`WORKED_FOR_S`]) before the next change: from the
+    /// stretch's start to the first instant with |μ̂ − μ| ≤ [`MU_TOLERANCE`], s (None:
+    /// not before the next change or the run's end).
     pub reconverge_s: Vec<Option<f64>>,
     /// Recorded drives (no true μ): μ̂'s median over the VALID instants (NaN: never).
     pub median_valid_mu: f64,
@@ -76,7 +77,10 @@ pub fn score(tr: &Trace) -> Option<FrictionScore> {
         observable_share: share(&idx, &|i| f.valid[i]),
         valid_wrong: share(&valid, &|i| err(i) > MU_TOLERANCE),
         unobservable_in_2_sigma: share(&unobservable, &|i| err(i) <= 2.0 * f.sigma[i]),
-        reconverge_s: reconvergence(tr),
+        reconverge_s: reconvergence(
+            tr,
+            &worked_instants(tr, &(0..tr.t.len()).collect::<Vec<_>>()),
+        ),
         median_valid_mu: quantile(&mut valid_mu, 0.5),
         utilisation_p95: quantile(&mut util, 0.95),
     })
@@ -114,8 +118,10 @@ fn worked_instants(tr: &Trace, idx: &[usize]) -> Vec<usize> {
     out
 }
 
-/// See [`FrictionScore::reconverge_s`].
-fn reconvergence(tr: &Trace) -> Vec<Option<f64>> {
+/// See [`FrictionScore::reconverge_s`]; `worked` from [`worked_instants`] over all
+/// instants. A change followed by no worked stretch before the next one gave the
+/// estimate nothing to learn from and is not counted.
+fn reconvergence(tr: &Trace, worked: &[usize]) -> Vec<Option<f64>> {
     let f = &tr.friction;
     let n = tr.t.len();
     let steps: Vec<usize> = (1..n)
@@ -124,12 +130,14 @@ fn reconvergence(tr: &Trace) -> Vec<Option<f64>> {
     steps
         .iter()
         .enumerate()
-        .map(|(k, &s)| {
+        .filter_map(|(k, &s)| {
             let end = steps.get(k + 1).copied().unwrap_or(n);
-            let worked = (s..end).find(|&i| f.true_utilisation[i] >= WORKED_UTILISATION)?;
-            (worked..end)
-                .find(|&i| (f.mu[i] - f.truth[i]).abs() <= MU_TOLERANCE)
-                .map(|i| tr.t[i] - tr.t[worked])
+            let from = worked.iter().copied().find(|&i| i >= s && i < end)?;
+            Some(
+                (from..end)
+                    .find(|&i| (f.mu[i] - f.truth[i]).abs() <= MU_TOLERANCE)
+                    .map(|i| tr.t[i] - tr.t[from]),
+            )
         })
         .collect()
 }

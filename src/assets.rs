@@ -4,7 +4,7 @@
 
 use crate::can::Database;
 
-/// `dbc/sideslip.dbc`: the simulated car's frames and the SIDESLIP output message.
+/// `dbc/sideslip.dbc`: the simulated car's frames and the SIDESLIP and GRIP output messages.
 pub const SIDESLIP_DBC: &str = include_str!("../dbc/sideslip.dbc");
 /// `config/train.toml`.
 pub const TRAIN_TOML: &str = include_str!("../config/train.toml");

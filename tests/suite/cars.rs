@@ -50,8 +50,9 @@ fn the_dbc_copies_are_what_setup_installs() {
     // sideslip-output.dbc holds sideslip.dbc's own output and reference messages.
     let full = Database::parse(sideslip::assets::SIDESLIP_DBC, "sideslip.dbc").unwrap();
     let out = Database::load("dbc/sideslip-output.dbc").unwrap();
-    assert_eq!(out.messages().len(), 2);
-    for name in ["SIDESLIP", "REF_SENSOR"] {
+    let shared = ["SIDESLIP", "GRIP", "REF_SENSOR"];
+    assert_eq!(out.messages().len(), shared.len());
+    for name in shared {
         assert_eq!(
             out.message_by_name(name),
             full.message_by_name(name),

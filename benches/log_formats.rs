@@ -119,7 +119,7 @@ fn bench(c: &mut Criterion) {
                     reader,
                     pipeline,
                     &car.db,
-                    &car.profile.output_message,
+                    (&car.profile.output_message, None),
                     out,
                     LogFormat::Candump,
                 )

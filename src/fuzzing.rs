@@ -178,7 +178,8 @@ pub fn pipeline_frames(data: &[u8]) {
 }
 
 /// sideslipd.toml text, checked against the shipped DBC and model: refused with
-/// problems, or accepted, and then its pipeline builds (the daemon relies on that).
+/// problems, or accepted, and then its pipeline and encoders build (the daemon relies on
+/// that).
 pub fn daemon_config(data: &[u8]) {
     let Ok(text) = std::str::from_utf8(data) else {
         return;
@@ -195,6 +196,7 @@ pub fn daemon_config(data: &[u8]) {
     ) {
         Ok(loaded) => {
             let _ = loaded.pipeline();
+            let _ = loaded.grip_encoder();
         }
         Err(problems) => assert!(!problems.is_empty()),
     }

@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use crate::can::Database;
+use crate::estimator::output_frame::{GripEncoder, OutputError};
 use crate::estimator::{FusionConfig, Publish};
 use crate::signals::SignalMap;
 
@@ -31,6 +32,10 @@ pub struct CarProfile {
     /// Message the estimates are sent in.
     #[serde(default = "default_output")]
     pub output_message: String,
+    /// Message the road-friction estimate is sent in every 50 ms (GRIP in
+    /// dbc/sideslip.dbc); absent: none is sent. The model must carry `grip` parameters.
+    #[serde(default)]
+    pub grip_message: Option<String>,
     /// tracing filter, e.g. `info` or `sideslip=debug`.
     #[serde(default = "default_log_level")]
     pub log_level: String,
@@ -121,6 +126,46 @@ impl CarProfile {
             .into_iter()
             .map(|(k, what)| format!("{}: fusion.{k}: expected {what}", path.display()))
             .collect()
+    }
+
+    /// Every problem of `grip_message` (none when it is absent), each naming `path` and
+    /// the key: its message must be in `db` with the GRIP signals, and the model (loaded
+    /// from `model_path`) must carry the friction estimator's parameters. A `None` was
+    /// not loaded (its own problem is reported elsewhere).
+    pub fn grip_problems(
+        &self,
+        path: &Path,
+        db: Option<&Database>,
+        model: Option<(&Path, &crate::estimator::Model)>,
+    ) -> Vec<String> {
+        let Some(name) = &self.grip_message else {
+            return Vec::new();
+        };
+        let at = path.display();
+        let mut problems = Vec::new();
+        if let Some(db) = db
+            && let Err(e) = GripEncoder::new(db, name)
+        {
+            problems.push(format!("{at}: grip_message = {name:?}: {e}"));
+        }
+        if let Some((model_path, model)) = model
+            && model.grip.is_none()
+        {
+            problems.push(format!(
+                "{at}: grip_message = {name:?}: the model {} has no `grip` section (the friction estimator's car parameters): retrain it with a `vehicle` file in the training config (sideslip train), or remove grip_message",
+                model_path.display()
+            ));
+        }
+        problems
+    }
+
+    /// The GRIP encoder `grip_message` asks for (None when absent), for a profile whose
+    /// [`CarProfile::grip_problems`] are none.
+    pub fn grip_encoder(&self, db: &Database) -> Result<Option<GripEncoder>, OutputError> {
+        self.grip_message
+            .as_deref()
+            .map(|name| GripEncoder::new(db, name))
+            .transpose()
     }
 
     /// Loads and merges its DBC files (none: an empty database).

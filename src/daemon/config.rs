@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use crate::can::Database;
-use crate::estimator::output_frame::OutputEncoder;
+use crate::estimator::output_frame::{GripEncoder, OutputEncoder};
 use crate::estimator::{Model, Pipeline};
 use crate::signals::map::QUANTITIES;
 
@@ -37,6 +37,13 @@ impl Loaded {
         let e = OutputEncoder::new(&self.db, &self.config.output_message)
             .expect("checked by Loaded::load");
         (p, e)
+    }
+
+    /// A fresh GRIP encoder when the config names a `grip_message`.
+    pub fn grip_encoder(&self) -> Option<GripEncoder> {
+        self.config
+            .grip_encoder(&self.db)
+            .expect("checked by Loaded::load")
     }
 
     /// The IDs the pipeline reads (the kernel-side filters).
@@ -123,6 +130,11 @@ impl Loaded {
                 problems.push(format!("{at}: output_message: {e}"));
             }
         }
+        problems.extend(config.grip_problems(
+            path,
+            db.as_ref(),
+            model.as_ref().map(|m| (config.model.as_path(), m)),
+        ));
         if problems.is_empty()
             && let (Some(db), Some(model)) = (&db, &model)
             && let Err(e) = config.pipeline(model.clone(), db)
@@ -209,5 +221,65 @@ mod tests {
         std::fs::write(&p, format!("surprise = 1\n{text}")).unwrap();
         let all = Loaded::load(&p).unwrap_err().join("\n");
         assert!(all.contains("unknown field `surprise`"), "{all}");
+    }
+
+    /// `grip_message`: absent, no GRIP encoder; a message not in the DBC, or a model
+    /// without grip parameters, is a problem naming the key, the message and the model.
+    #[test]
+    fn grip_message_needs_its_message_in_the_dbc_and_a_model_with_grip() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let dir = tempfile::tempdir().unwrap();
+        // The shipped model with and without the friction estimator's parameters.
+        let mut model = Model::load(&root.join("models/default.json")).unwrap();
+        model.grip = Some(crate::estimator::grip::GripParams::for_vehicle(
+            &crate::vehicle::VehicleParams::default_sedan(),
+        ));
+        let with = dir.path().join("with-grip.json");
+        std::fs::write(&with, model.to_json()).unwrap();
+        model.grip = None;
+        let without = dir.path().join("without-grip.json");
+        std::fs::write(&without, model.to_json()).unwrap();
+        let text = std::fs::read_to_string(root.join("config/sideslipd.toml"))
+            .unwrap()
+            .replace("\"../", &format!("\"{}/", root.display()));
+        let commented = "# grip_message = \"GRIP\"";
+        assert!(
+            text.contains(commented),
+            "config/sideslipd.toml lists grip_message"
+        );
+        let p = dir.path().join("grip.toml");
+        let config = |model: &Path, grip: &str| {
+            let t = text
+                .replace(
+                    &format!("{}/models/default.json", root.display()),
+                    model.to_str().unwrap(),
+                )
+                .replace(commented, grip);
+            std::fs::write(&p, t).unwrap();
+            Loaded::load(&p)
+        };
+        let off = config(&with, "").expect("no grip_message");
+        assert!(off.grip_encoder().is_none());
+        let on = config(&with, "grip_message = \"GRIP\"").expect("GRIP and a grip model");
+        assert!(on.grip_encoder().is_some());
+        let all = config(&without, "grip_message = \"GRIPX\"")
+            .unwrap_err()
+            .join("\n");
+        let at = p.display();
+        assert!(
+            all.contains(&format!(
+                "{at}: grip_message = \"GRIPX\": output message GRIPX is not in the DBC"
+            )),
+            "{all}"
+        );
+        assert!(
+            all.contains(&format!(
+                "{at}: grip_message = \"GRIPX\": the model {} has no `grip` section",
+                without.display()
+            )) && all.contains("retrain it with a `vehicle` file"),
+            "{all}"
+        );
+        // A model without grip is no problem while GRIP is not asked for.
+        assert!(config(&without, "").is_ok());
     }
 }

@@ -61,6 +61,15 @@ impl Metrics {
             counter!("sideslipd_fusion_restarts_total").absolute(stats.fusion_restarts);
             counter!("sideslipd_frames_sent_total").absolute(stats.sent);
             counter!("sideslipd_frames_unsent_total").absolute(stats.unsent);
+            counter!("sideslipd_grip_frames_sent_total").absolute(stats.grip.sent);
+            counter!("sideslipd_grip_frames_unsent_total").absolute(stats.grip.unsent);
+            // The last GRIP frame's values (none before the first).
+            if let Some(g) = stats.grip.last {
+                gauge!("sideslipd_grip_mu").set(g.mu);
+                gauge!("sideslipd_grip_mu_sigma").set(g.mu_sigma);
+                gauge!("sideslipd_grip_utilisation").set(g.utilisation);
+                gauge!("sideslipd_grip_valid").set(f64::from(u8::from(g.valid)));
+            }
             counter!("sideslipd_bus_fault_episodes_total").absolute(stats.faults);
             counter!("sideslipd_interface_outages_total").absolute(stats.outages);
             counter!("sideslipd_clock_steps_total").absolute(stats.clock_steps);
@@ -125,6 +134,15 @@ mod tests {
         stats.estimates = 1234;
         stats.valid = 1200;
         stats.fusion_restarts = 3;
+        stats.grip.sent = 617;
+        stats.grip.last = Some(crate::estimator::grip::GripEstimate {
+            mu: 0.85,
+            mu_sigma: 0.04,
+            utilisation: 0.5,
+            valid: true,
+            status: 0,
+            fresh: true,
+        });
         let inputs = InputCounts {
             crc_errors: 7,
             ..Default::default()
@@ -144,6 +162,11 @@ mod tests {
             "sideslipd_frames_received_total{id=\"0x130\"} 1234",
             "sideslipd_input_frames_dropped_total{reason=\"crc\"} 7",
             "sideslipd_latency_us_count 3",
+            "sideslipd_grip_frames_sent_total 617",
+            "sideslipd_grip_mu 0.85",
+            "sideslipd_grip_mu_sigma 0.04",
+            "sideslipd_grip_utilisation 0.5",
+            "sideslipd_grip_valid 1",
         ] {
             assert!(body.contains(line), "no `{line}` in\n{body}");
         }

@@ -1,5 +1,6 @@
 //! The daemon's loop: frames from the bus through the frame step (pipeline and output
-//! encoder), each estimate's frame written back at once; bus trouble logged once per
+//! encoders), each estimate's frame written back at once (and a GRIP frame after it
+//! every 50 ms when the config names a `grip_message`); bus trouble logged once per
 //! episode and survived; reload on request (loaded off the loop; a bad new config is
 //! rejected and the old one kept); stats lines; systemd notifications (no-ops outside
 //! systemd). Generic over the [`Bus`], so tests run it in-process on a memory bus.
@@ -23,6 +24,7 @@ use super::stats::{FaultEpisode, Latency, RunStats};
 use crate::bus::{Bus, BusEvent, BusFault, Connect, OpenError, SendError};
 use crate::can::{CanId, Frame, Timestamp};
 use crate::estimator::frame_step::FrameStep;
+use crate::estimator::grip::GripEstimate;
 
 /// How often a missing interface is looked for at start.
 pub const OPEN_RETRY: Duration = Duration::from_secs(1);
@@ -118,8 +120,9 @@ pub async fn run<C: Connect>(
     mut control: Control,
 ) -> RunStats {
     let (pipeline, encoder) = loaded.pipeline();
+    let step = FrameStep::new(pipeline, encoder, loaded.grip_encoder());
     let mut ticks = Ticks::start(&loaded).await;
-    let mut d = Daemon::new(loaded, bus, connect, FrameStep::new(pipeline, encoder));
+    let mut d = Daemon::new(loaded, bus, connect, step);
     let mut pending: Option<PendingLoad> = None;
     d.on_start();
     loop {
@@ -219,7 +222,8 @@ impl<C: Connect> Daemon<C> {
         let st = &self.stats;
         tracing::info!(
             frames = %per_id(st), estimates = st.estimates, valid = st.valid,
-            fusion_restarts = st.fusion_restarts, sent = st.sent, unsent = st.unsent, ignored = c.ignored, wrong_length = c.wrong_length,
+            fusion_restarts = st.fusion_restarts, sent = st.sent, unsent = st.unsent,
+            grip_sent = st.grip.sent, mu = %LastMu(st.grip.last), ignored = c.ignored, wrong_length = c.wrong_length,
             crc_errors = c.crc_errors, counter_errors = c.counter_errors, not_finite = c.not_finite,
             source_invalid = c.source_invalid, not_available = c.not_available,
             latency_p50_us = l.p50, latency_p99_us = l.p99, clock_steps = st.clock_steps, "stats"
@@ -257,13 +261,16 @@ impl<C: Connect> Daemon<C> {
             self.stats.valid += u64::from(out.estimate.valid);
             self.stats.fusion_restarts += u64::from(out.estimate.fusion_restarted);
             self.send(&out.frame, received);
+            if let (Some(f), Some(g)) = (&out.grip_frame, out.estimate.grip) {
+                self.send_grip(f, g);
+            }
         }
     }
 
     /// Writes an output frame; the latency from `received` is recorded when it went.
     fn send(&mut self, frame: &Frame, received: Instant) {
-        match self.bus.try_send(frame) {
-            Ok(()) => {
+        match self.hand_over(frame) {
+            Handed::Sent => {
                 self.stats.sent += 1;
                 let us = received.elapsed().as_secs_f64() * 1e6;
                 self.latency.record(us);
@@ -271,11 +278,33 @@ impl<C: Connect> Daemon<C> {
                     m.latency(us);
                 }
             }
+            Handed::Unsent => self.stats.unsent += 1,
+            Handed::Refused => {}
+        }
+    }
+
+    /// Writes a GRIP frame (after its SIDESLIP frame), carrying `g`.
+    fn send_grip(&mut self, frame: &Frame, g: GripEstimate) {
+        match self.hand_over(frame) {
+            Handed::Sent => self.stats.grip.sent += 1,
+            Handed::Unsent => self.stats.grip.unsent += 1,
+            Handed::Refused => {}
+        }
+        self.stats.grip.last = Some(g);
+    }
+
+    /// Hands `frame` to the bus.
+    fn hand_over(&mut self, frame: &Frame) -> Handed {
+        match self.bus.try_send(frame) {
+            Ok(()) => Handed::Sent,
             Err(SendError::Unavailable { source, .. }) => {
-                self.stats.unsent += 1;
-                tracing::debug!(error = %source, "output frame not sent");
+                tracing::debug!(id = %frame.id(), error = %source, "output frame not sent");
+                Handed::Unsent
             }
-            Err(e) => tracing::error!(error = %e, "output frame not encodable"),
+            Err(e) => {
+                tracing::error!(error = %e, "output frame not encodable");
+                Handed::Refused
+            }
         }
     }
 
@@ -315,6 +344,8 @@ impl<C: Connect> Daemon<C> {
             valid = st.valid,
             sent = st.sent,
             unsent = st.unsent,
+            grip_sent = st.grip.sent,
+            grip_unsent = st.grip.unsent,
             accepted = c.accepted,
             ignored = c.ignored,
             wrong_length = c.wrong_length,
@@ -336,7 +367,7 @@ impl<C: Connect> Daemon<C> {
     /// changed (else a reference frame with a new ID would never pass the old filters),
     /// a fresh pipeline only when the model, the DBC or the signal map changed (else
     /// the differentiators keep their state and VALID does not drop), and the output
-    /// counter goes on in every case.
+    /// counters go on in every case.
     fn apply(&mut self, new: Loaded) {
         let ids = new.filter_ids();
         if new.config.interface != self.loaded.config.interface || ids != self.ids {
@@ -363,12 +394,36 @@ impl<C: Connect> Daemon<C> {
             && new.config.fusion == self.loaded.config.fusion
             && new.config.estimate == self.loaded.config.estimate;
         let (pipeline, encoder) = new.pipeline();
-        self.step
-            .reconfigure(if keep { None } else { Some(pipeline) }, encoder);
+        self.step.reconfigure(
+            if keep { None } else { Some(pipeline) },
+            encoder,
+            new.grip_encoder(),
+        );
         self.loaded = new;
         self.stats.reloads.applied += 1;
         self.stats.reloads.kept_state += u64::from(keep);
         tracing::info!(path = %self.loaded.path.display(), model = %self.loaded.config.model.display(), pipeline_kept = keep, "reloaded");
+    }
+}
+
+/// What became of a frame handed to the bus.
+enum Handed {
+    Sent,
+    /// The bus could not take it (a full queue, the interface gone): counted unsent.
+    Unsent,
+    /// The bus cannot encode it (logged).
+    Refused,
+}
+
+/// The last GRIP frame's μ for the stats line, `-` before the first.
+struct LastMu(Option<GripEstimate>);
+
+impl std::fmt::Display for LastMu {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.0 {
+            Some(g) => write!(f, "{:.3}", g.mu),
+            None => f.write_str("-"),
+        }
     }
 }
 

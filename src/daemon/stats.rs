@@ -18,6 +18,17 @@ pub struct Reloads {
     pub kept_state: u64,
 }
 
+/// GRIP frames (sent only with a `grip_message`).
+#[derive(Copy, Clone, Debug, Default, PartialEq)]
+pub struct GripCounts {
+    /// Handed to the bus.
+    pub sent: u64,
+    /// That could not be sent.
+    pub unsent: u64,
+    /// The estimate of the last GRIP frame.
+    pub last: Option<crate::estimator::grip::GripEstimate>,
+}
+
 /// Counts since the start (the stats line, the metrics, the tests).
 #[derive(Clone, Debug, Default)]
 pub struct RunStats {
@@ -34,6 +45,8 @@ pub struct RunStats {
     pub sent: u64,
     /// Output frames that could not be sent.
     pub unsent: u64,
+    /// GRIP frames.
+    pub grip: GripCounts,
     /// Bus fault episodes (error frames) seen.
     pub faults: u64,
     /// Times the interface was lost.

@@ -1,6 +1,7 @@
 //! `sideslip replay`: the daemon's frame step over a bus log (a [`LogBus`]): every
-//! output frame it would have sent, stamped with its reference frame's timestamp and
-//! interface, as a bus log of any format. The same step as the daemon, so the output is what the
+//! output frame it would have sent (SIDESLIP, and GRIP after it when the profile names a
+//! `grip_message`), stamped with its reference frame's timestamp and interface, as a bus
+//! log of any format, in time order. The same step as the daemon, so the output is what the
 //! daemon publishes for the same input frames, byte for byte.
 
 use std::io::{BufWriter, Seek, Write};
@@ -15,7 +16,7 @@ use crate::car::Car;
 use crate::cli::Summary;
 use crate::cli::sideslip::ReplayArgs;
 use crate::estimator::frame_step::FrameStep;
-use crate::estimator::output_frame::OutputEncoder;
+use crate::estimator::output_frame::{GripEncoder, OutputEncoder};
 use crate::estimator::{Model, Pipeline};
 use crate::logs::any::{LogFileReader, LogFormat};
 use crate::logs::{FrameSource, Stream};
@@ -30,24 +31,31 @@ pub struct ReplayStats {
     pub estimates: u64,
     /// Estimates with VALID set.
     pub valid: u64,
+    /// GRIP frames written (None: no `grip_message`).
+    pub grip: Option<u64>,
     /// Input counts of the assembler.
     pub inputs: crate::estimator::assembler::InputCounts,
 }
 
 /// Replays the log `reader` through `pipeline` into `out` (a log of `format`),
-/// encoding message `output` of `db`.
+/// encoding message `output` of `db`, and the grip estimate in message `grip` when
+/// given.
 pub fn replay<R: FrameSource, W: Write + Seek + 'static>(
     reader: R,
     pipeline: Pipeline,
     db: &Database,
-    output: &str,
+    (output, grip): (&str, Option<&str>),
     out: W,
     format: LogFormat,
 ) -> anyhow::Result<(ReplayStats, W)> {
     let encoder = OutputEncoder::new(db, output)?;
-    let mut step = FrameStep::new(pipeline, encoder);
+    let grip = grip.map(|name| GripEncoder::new(db, name)).transpose()?;
+    let mut stats = ReplayStats {
+        grip: grip.as_ref().map(|_| 0),
+        ..ReplayStats::default()
+    };
+    let mut step = FrameStep::new(pipeline, encoder, grip);
     let mut bus = LogBus::with_format(reader, out, format)?;
-    let mut stats = ReplayStats::default();
     let now = Instant::now(); // unused for recorded stamps
     loop {
         match bus.next_event() {
@@ -57,6 +65,10 @@ pub fn replay<R: FrameSource, W: Write + Seek + 'static>(
                     stats.valid += u64::from(o.estimate.valid);
                     // A write error ends the log; finish() reports it.
                     let _ = bus.try_send(&o.frame);
+                    if let (Some(f), Some(n)) = (&o.grip_frame, &mut stats.grip) {
+                        *n += 1;
+                        let _ = bus.try_send(f);
+                    }
                 }
             }
             BusEvent::End => break,
@@ -74,10 +86,12 @@ impl std::fmt::Display for ReplayStats {
         let c = &self.inputs;
         write!(
             f,
-            "{} frames in, {} SIDESLIP frames out ({} valid); inputs: {} used, {} ignored, {} wrong length, {} CRC errors, {} counter errors, {} values invalid at the source, {} not available",
+            "{} frames in, {} SIDESLIP frames out ({} valid){}; inputs: {} used, {} ignored, {} wrong length, {} CRC errors, {} counter errors, {} values invalid at the source, {} not available",
             self.frames,
             self.estimates,
             self.valid,
+            self.grip
+                .map_or(String::new(), |n| format!(", {n} GRIP frames")),
             c.accepted,
             c.ignored,
             c.wrong_length,
@@ -94,8 +108,19 @@ impl std::fmt::Display for ReplayStats {
 /// candump log on standard output.
 pub fn run(args: &ReplayArgs) -> anyhow::Result<Summary> {
     let car = Car::load(&args.config)?;
-    let m = Model::load(args.model.as_deref().unwrap_or(&car.profile.model))?;
-    let (db, output) = (&car.db, &car.profile.output_message);
+    let model_path = args.model.as_deref().unwrap_or(&car.profile.model);
+    let m = Model::load(model_path)?;
+    let problems = car
+        .profile
+        .grip_problems(&car.path, Some(&car.db), Some((model_path, &m)));
+    if !problems.is_empty() {
+        anyhow::bail!("{}", problems.join("\n"));
+    }
+    let db = &car.db;
+    let output = (
+        car.profile.output_message.as_str(),
+        car.profile.grip_message.as_deref(),
+    );
     let pipeline = car.profile.pipeline(m, db)?;
     let reader = LogFileReader::open(&args.log)?;
     let stats = if args.out.as_os_str() == "-" {

@@ -403,6 +403,47 @@ fn config_paths_resolve_against_the_config_folder_not_the_working_directory() {
     );
 }
 
+/// `grip_message` naming a message the DBC lacks, or with a model without `grip`: both
+/// problems from `sideslipd --check-config` (exit 78) and from `sideslip replay`.
+#[test]
+fn grip_message_without_its_message_or_a_grip_model_is_refused_naming_the_key() {
+    let d = tempfile::tempdir().unwrap();
+    let mut model = sideslip::estimator::Model::load(Path::new("models/default.json")).unwrap();
+    model.grip = None;
+    let plain = write(d.path(), "plain.json", &model.to_json());
+    let text = shipped_config_text().replace(
+        &format!("{}/models/default.json", env!("CARGO_MANIFEST_DIR")),
+        &plain,
+    );
+    let cfg = write(
+        d.path(),
+        "grip.toml",
+        &crate::util::with_grip_message(&text, "FRICTION"),
+    );
+    let missing =
+        format!("{cfg}: grip_message = \"FRICTION\": output message FRICTION is not in the DBC");
+    let no_grip = format!(
+        "{cfg}: grip_message = \"FRICTION\": the model {plain} has no `grip` section (the friction estimator's car parameters): retrain it with a `vehicle` file in the training config"
+    );
+    let o = daemon(&["--check-config", &cfg]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(78), "{err}");
+    assert!(err.contains(&missing) && err.contains(&no_grip), "{err}");
+    let log = step_steer_log(d.path());
+    let o = tool(&[
+        "replay",
+        "--config",
+        &cfg,
+        "--log",
+        log.to_str().unwrap(),
+        "--out",
+        "-",
+    ]);
+    let err = stderr(&o);
+    assert!(!o.status.success());
+    assert!(err.contains(&missing) && err.contains(&no_grip), "{err}");
+}
+
 #[test]
 fn sideslipd_check_config_exits_0_or_78_listing_every_problem() {
     let o = daemon(&["--check-config", "config/sideslipd.toml"]);

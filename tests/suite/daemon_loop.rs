@@ -110,6 +110,17 @@ async fn start(
 
 /// `sideslip replay`'s output frames for `input`.
 fn replayed(s: &Setup, input: &[(i64, Frame)]) -> Vec<Frame> {
+    let model = Model::load(Path::new("models/default.json")).unwrap();
+    replayed_with(s, input, model, None)
+}
+
+/// `sideslip replay`'s output frames for `input` with `model`, GRIP in message `grip`.
+fn replayed_with(
+    s: &Setup,
+    input: &[(i64, Frame)],
+    model: Model,
+    grip: Option<&str>,
+) -> Vec<Frame> {
     let mut log = Vec::new();
     let mut w = LogWriter::new(&mut log);
     for (t, f) in input {
@@ -117,13 +128,12 @@ fn replayed(s: &Setup, input: &[(i64, Frame)]) -> Vec<Frame> {
     }
     w.finish().unwrap();
     let db = Database::load(&s.dbc).unwrap();
-    let model = Model::load(Path::new("models/default.json")).unwrap();
     let map = SignalMap::sideslip_dbc(VehicleParams::default_sedan().steering_ratio);
     let (stats, out) = replay(
         LogReader::new(&log[..], "in.log"),
         Pipeline::new(model, &map, &db).unwrap(),
         &db,
-        "SIDESLIP",
+        ("SIDESLIP", grip),
         std::io::Cursor::new(Vec::new()),
         sideslip::logs::any::LogFormat::Candump,
     )
@@ -132,7 +142,10 @@ fn replayed(s: &Setup, input: &[(i64, Frame)]) -> Vec<Frame> {
     let frames: Vec<Frame> = LogReader::new(&out[..], "out.log")
         .map(|r| r.unwrap().frame)
         .collect();
-    assert_eq!(stats.estimates as usize, frames.len());
+    assert_eq!(
+        (stats.estimates + stats.grip.unwrap_or(0)) as usize,
+        frames.len()
+    );
     frames
 }
 
@@ -169,6 +182,84 @@ async fn the_loop_publishes_what_replay_writes_frame_for_frame() {
     );
     assert_eq!(stats.frames[&CanId::standard(IMU).unwrap()], 600);
     assert_eq!(stats.clock_steps, 0);
+}
+
+/// The shipped model with the friction estimator's parameters of the shipped car (what
+/// training with config/vehicle.toml stores), and a setup whose config names
+/// `grip_message = "GRIP"` and uses it.
+fn grip_setup() -> (Setup, Model) {
+    let mut model = Model::load(Path::new("models/default.json")).unwrap();
+    let car = VehicleParams::load(Path::new("config/vehicle.toml")).unwrap();
+    model.grip = Some(sideslip::estimator::grip::GripParams::for_vehicle(&car));
+    let s = setup(|t| t);
+    let path = s.dir.path().join("grip.json");
+    std::fs::write(&path, model.to_json()).unwrap();
+    let text = std::fs::read_to_string(&s.config).unwrap();
+    let shipped = format!(
+        "{:?}",
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("models/default.json")
+    );
+    assert!(text.contains(&shipped));
+    let text = text.replace(&shipped, &format!("{path:?}"));
+    std::fs::write(&s.config, crate::util::with_grip_message(&text, "GRIP")).unwrap();
+    (s, model)
+}
+
+/// With `grip_message`, a GRIP frame follows the SIDESLIP frame of every 5th IMU frame
+/// (50 ms), the same frames as replay writes; the counts and the last μ are kept; a
+/// reload goes on with GRIP's counter.
+#[tokio::test(flavor = "current_thread", start_paused = true)]
+async fn with_grip_message_the_loop_publishes_grip_frames_as_replay_writes_them() {
+    let (s, model) = grip_setup();
+    let db = Database::load(&s.dbc).unwrap();
+    let input = drive("circle", 6.0);
+    let expected = replayed_with(&s, &input, model, Some("GRIP"));
+    let (mut tap, remote, task) = start(loaded(&s)).await;
+    let half = input.len() / 2;
+    let start_at = Instant::now();
+    feed(&tap, &input[..half], start_at, input[0].0).await;
+    let mut got = drain(&mut tap);
+    // A reload (same config): the pipeline kept, both counters go on.
+    let mut reloads = remote.reloads();
+    remote.reload();
+    reloads.changed().await.unwrap();
+    assert_eq!(reloads.borrow().kept_state, 1);
+    feed(&tap, &input[half..], start_at, input[0].0).await;
+    got.extend(drain(&mut tap));
+    assert_eq!(got, expected, "the daemon's frames differ from replay's");
+    let ids: Vec<u32> = got.iter().map(|f| f.id().raw()).collect();
+    let grip: Vec<usize> = (0..ids.len()).filter(|&k| ids[k] == 0x2B1).collect();
+    assert_eq!(grip.len(), 120, "20 Hz over 6 s");
+    assert!(
+        grip.iter().all(|&k| ids[k - 1] == 0x2B0),
+        "GRIP after SIDESLIP"
+    );
+    assert!(
+        grip.windows(2).all(|w| w[1] - w[0] == 6),
+        "every 5th estimate"
+    );
+    let counters: Vec<u64> = grip.iter().map(|&k| decode(&db, &got[k]).counter).collect();
+    assert!(
+        counters
+            .iter()
+            .enumerate()
+            .all(|(k, c)| *c == k as u64 % 16),
+        "{counters:?}"
+    );
+    remote.shutdown.cancel();
+    let stats = task.await.unwrap().unwrap();
+    assert_eq!(
+        (stats.sent, stats.grip.sent, stats.grip.unsent),
+        (600, 120, 0)
+    );
+    let m = db.message_by_name("GRIP").unwrap();
+    let last = stats.grip.last.expect("the last GRIP estimate");
+    let mu = m
+        .signal("MU")
+        .unwrap()
+        .decode(got[*grip.last().unwrap()].data())
+        .unwrap();
+    assert!((mu - last.mu).abs() <= 0.002, "{mu} vs {last:?}");
 }
 
 /// `frames` with the IMU's moved to ID 0x131.

@@ -323,3 +323,14 @@ fn quoted_finds_the_numbers_of_a_pattern() {
     let missing = std::panic::catch_unwind(|| quoted(doc, "{} cars"));
     assert!(missing.is_err());
 }
+
+/// Car-profile text `text` with `grip_message = "NAME"` as its first key, whatever
+/// `grip_message` line it had (commented out or not) dropped.
+pub fn with_grip_message(text: &str, name: &str) -> String {
+    let rest: String = text
+        .lines()
+        .filter(|l| !l.contains("grip_message"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    format!("grip_message = {name:?}\n{rest}")
+}

@@ -1,5 +1,6 @@
 //! Plots like the paper's Figs. 7–8: β truth vs the estimates (with the fused estimate's
-//! ±2σ band) above, the steering-wheel angle below, as SVG and PNG. plotters lays text out
+//! ±2σ band) above, the road's friction μ̂ (±2 MU_SIGMA, and the true μ where known)
+//! under it when the model estimates it, the steering-wheel angle below, as SVG and PNG. plotters lays text out
 //! with a TrueType font even for SVG, and we do not bundle one: a system DejaVu Sans
 //! (Debian: fonts-dejavu-core) or $SIDESLIP_FONT is used; without one, plots are
 //! skipped with a warning.
@@ -54,10 +55,19 @@ where
     DB::ErrorType: 'static,
 {
     root.fill(&WHITE).map_err(err::<DB>)?;
-    let (top, bottom) = root.split_vertically((root.dim_in_pixel().1 as f64 * 0.65) as u32);
+    let h = root.dim_in_pixel().1 as f64;
+    let friction = tr.friction.mu.len() == tr.t.len() && !tr.t.is_empty();
+    let (top, rest) = root.split_vertically((h * if friction { 0.5 } else { 0.65 }) as u32);
     let t_start = tr.t.first().copied().unwrap_or(0.0);
     let t_end = tr.t.last().copied().unwrap_or(1.0).max(t_start + 1e-3);
     draw_beta(&top, tr, title, t_start..t_end)?;
+    let bottom = if friction {
+        let (middle, bottom) = rest.split_vertically((h * 0.25) as u32);
+        draw_friction(&middle, tr, t_start..t_end)?;
+        bottom
+    } else {
+        rest
+    };
     draw_steering(&bottom, tr, t_start..t_end)?;
     root.present().map_err(err::<DB>)?;
     Ok(())
@@ -130,11 +140,7 @@ where
         .draw()
         .map_err(e)?;
     let pts = |v: &[f64]| points(tr, v);
-    let band: Vec<(f64, f64)> = pts(&upper)
-        .into_iter()
-        .chain(pts(&lower).into_iter().rev())
-        .collect();
-    c.draw_series(std::iter::once(Polygon::new(band, COLORS[0].mix(0.15))))
+    c.draw_series(std::iter::once(band(tr, &upper, &lower)))
         .map_err(e)?
         .label("fused +-2 sigma")
         .legend(|(x, y)| {
@@ -161,6 +167,68 @@ where
         .label(ESTIMATORS[k])
         .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], color.stroke_width(2)));
     }
+    c.configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(e)?;
+    Ok(())
+}
+
+/// The area between `upper` and `lower` over time.
+fn band(tr: &Trace, upper: &[f64], lower: &[f64]) -> Polygon<(f64, f64)> {
+    let outline: Vec<(f64, f64)> = points(tr, upper)
+        .into_iter()
+        .chain(points(tr, lower).into_iter().rev())
+        .collect();
+    Polygon::new(outline, COLORS[0].mix(0.15))
+}
+
+/// The middle chart: μ̂ with ±2 MU_SIGMA, and the true μ where the run knows it.
+fn draw_friction<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    tr: &Trace,
+    t: std::ops::Range<f64>,
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let e = err::<DB>;
+    let f = &tr.friction;
+    let upper: Vec<f64> =
+        f.mu.iter()
+            .zip(&f.sigma)
+            .map(|(m, s)| m + 2.0 * s)
+            .collect();
+    let lower: Vec<f64> =
+        f.mu.iter()
+            .zip(&f.sigma)
+            .map(|(m, s)| m - 2.0 * s)
+            .collect();
+    let mut c = ChartBuilder::on(area)
+        .margin(10)
+        .x_label_area_size(20)
+        .y_label_area_size(50)
+        .build_cartesian_2d(t, 0.0..1.6)
+        .map_err(e)?;
+    c.configure_mesh().y_desc("friction mu").draw().map_err(e)?;
+    c.draw_series(std::iter::once(band(tr, &upper, &lower)))
+        .map_err(e)?
+        .label("mu-hat +-2 sigma")
+        .legend(|(x, y)| {
+            Rectangle::new([(x, y - 4), (x + 16, y + 4)], COLORS[0].mix(0.15).filled())
+        });
+    if f.truth.iter().any(|m| m.is_finite()) {
+        c.draw_series(LineSeries::new(points(tr, &f.truth), BLACK.stroke_width(2)))
+            .map_err(e)?
+            .label("true mu")
+            .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], BLACK.stroke_width(2)));
+    }
+    let color = COLORS[0];
+    c.draw_series(LineSeries::new(points(tr, &f.mu), color.stroke_width(2)))
+        .map_err(e)?
+        .label("mu-hat")
+        .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], color.stroke_width(2)));
     c.configure_series_labels()
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
@@ -210,7 +278,11 @@ pub fn write(dir: &Path, stem: &str, tr: &Trace, title: &str) -> anyhow::Result<
     }
     std::fs::create_dir_all(dir)
         .map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", dir.display()))?;
-    let size = (1000, 700);
+    let size = if tr.friction.mu.is_empty() {
+        (1000, 700)
+    } else {
+        (1000, 900)
+    };
     let svg = dir.join(format!("{stem}.svg"));
     draw(SVGBackend::new(&svg, size).into_drawing_area(), tr, title)
         .map_err(|e| anyhow::anyhow!("{}: {e}", svg.display()))?;

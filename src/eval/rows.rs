@@ -4,6 +4,7 @@
 
 use serde::Serialize;
 
+use super::friction::FrictionScore;
 use super::score::{CaseResult, GRIP_FLAG_FROM_DEG, GRIP_LOST_DEG};
 
 /// A figure over the runs of a row.
@@ -105,7 +106,7 @@ pub struct Row {
     pub grip_loss: Option<GripSummary>,
     /// The friction estimate over the runs (None: the model has no grip estimate).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub friction: Option<super::friction::FrictionRow>,
+    pub friction: Option<FrictionRow>,
     /// Every run.
     pub runs: Vec<CaseResult>,
 }
@@ -164,11 +165,83 @@ impl Row {
                     })
                 }),
             grip_loss,
-            friction: super::friction::FrictionRow::of(
-                runs.iter().filter_map(|r| r.friction.as_ref()),
-            ),
+            friction: FrictionRow::of(runs.iter().filter_map(|r| r.friction.as_ref())),
             runs,
         }
+    }
+}
+
+/// The friction figures of a row over its runs.
+#[derive(Clone, Debug, Serialize)]
+pub struct FrictionRow {
+    /// Worked time per run, s.
+    pub worked_s: Spread,
+    /// Share of the worked instants within [`super::friction::MU_TOLERANCE`]: its 10th percentile over
+    /// the runs is the row's figure (the target is on 90 % of the runs).
+    pub worked_within_p10: f64,
+    /// RMS of μ̂ − μ where worked.
+    pub worked_rmse: Spread,
+    /// Share VALID.
+    pub observable_share: Spread,
+    /// Share of VALID instants wrong by more than [`super::friction::MU_TOLERANCE`].
+    pub valid_wrong: Spread,
+    /// Truth within ±2σ where not VALID: 10th percentile over the runs.
+    pub unobservable_in_2_sigma_p10: f64,
+    /// The slowest reconvergence over the runs' road changes, s (None: some change was
+    /// never followed within its run, or the row has none).
+    pub worst_reconverge_s: Option<f64>,
+    /// Road changes over the runs.
+    pub road_changes: usize,
+    /// Recorded drives: μ̂'s median where VALID.
+    pub median_valid_mu: Spread,
+    /// The published utilisation's 95th percentile.
+    pub utilisation_p95: Spread,
+}
+
+impl FrictionRow {
+    /// The row of `runs` (None when none has a grip estimate).
+    pub fn of<'a>(runs: impl IntoIterator<Item = &'a FrictionScore>) -> Option<FrictionRow> {
+        let runs: Vec<&FrictionScore> = runs.into_iter().collect();
+        if runs.is_empty() {
+            return None;
+        }
+        let finite = |g: &dyn Fn(&FrictionScore) -> f64| {
+            let v: Vec<f64> = runs
+                .iter()
+                .map(|r| g(r))
+                .filter(|x| x.is_finite())
+                .collect();
+            if v.is_empty() {
+                Spread::of([f64::NAN])
+            } else {
+                Spread::of(v)
+            }
+        };
+        let p10 = |g: &dyn Fn(&FrictionScore) -> f64| {
+            let mut v: Vec<f64> = runs.iter().map(|r| g(r)).collect();
+            super::friction::quantile(&mut v, 0.1)
+        };
+        let changes: Vec<Option<f64>> = runs
+            .iter()
+            .flat_map(|r| r.reconverge_s.iter().copied())
+            .collect();
+        let worst = if changes.is_empty() || changes.iter().any(|c| c.is_none()) {
+            None
+        } else {
+            changes.iter().flatten().copied().reduce(f64::max)
+        };
+        Some(FrictionRow {
+            worked_s: finite(&|r| r.worked_s),
+            worked_within_p10: p10(&|r| r.worked_within),
+            worked_rmse: finite(&|r| r.worked_rmse),
+            observable_share: finite(&|r| r.observable_share),
+            valid_wrong: finite(&|r| r.valid_wrong),
+            unobservable_in_2_sigma_p10: p10(&|r| r.unobservable_in_2_sigma),
+            worst_reconverge_s: worst,
+            road_changes: changes.len(),
+            median_valid_mu: finite(&|r| r.median_valid_mu),
+            utilisation_p95: finite(&|r| r.utilisation_p95),
+        })
     }
 }
 

@@ -332,7 +332,8 @@ fn replayed_grip_frames_decode_in_cantools_to_the_grip_estimates() {
         assert_eq!(row[3..], flags, "{t:?}: {row:?} vs {g:?}");
         valid += usize::from(g.valid);
     }
-    eprintln!("{} GRIP frames, {valid} VALID", rows.len());
+    // A circle near the limit works the tyres: μ is observed on part of it.
+    assert!(valid > 0, "{} GRIP frames, none VALID", rows.len());
     // The CRCs and counters of every output frame, SIDESLIP and GRIP, in Python.
     let text = python(&["tests/cantools/check_e2e.py", "dbc/sideslip.dbc", out_log]);
     assert!(

@@ -184,23 +184,19 @@ async fn the_loop_publishes_what_replay_writes_frame_for_frame() {
     assert_eq!(stats.clock_steps, 0);
 }
 
-/// The shipped model with the friction estimator's parameters of the shipped car (what
-/// training with config/vehicle.toml stores), and a setup whose config names
-/// `grip_message = "GRIP"` and uses it.
+/// The shipped model (trained with config/vehicle.toml, so it carries the friction
+/// estimator's parameters) and a setup whose config names `grip_message = "GRIP"`.
 fn grip_setup() -> (Setup, Model) {
-    let mut model = Model::load(Path::new("models/default.json")).unwrap();
-    let car = VehicleParams::load(Path::new("config/vehicle.toml")).unwrap();
-    model.grip = Some(sideslip::estimator::grip::GripParams::for_vehicle(&car));
-    let s = setup(|t| t);
-    let path = s.dir.path().join("grip.json");
-    std::fs::write(&path, model.to_json()).unwrap();
-    let text = std::fs::read_to_string(&s.config).unwrap();
-    let shipped = format!(
-        "{:?}",
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("models/default.json")
+    let model = Model::load(Path::new("models/default.json")).unwrap();
+    assert_eq!(
+        model.grip,
+        Some(sideslip::estimator::grip::GripParams::for_vehicle(
+            &VehicleParams::load(Path::new("config/vehicle.toml")).unwrap()
+        )),
+        "the shipped model carries the shipped car's grip parameters"
     );
-    assert!(text.contains(&shipped));
-    let text = text.replace(&shipped, &format!("{path:?}"));
+    let s = setup(|t| t);
+    let text = std::fs::read_to_string(&s.config).unwrap();
     std::fs::write(&s.config, crate::util::with_grip_message(&text, "GRIP")).unwrap();
     (s, model)
 }

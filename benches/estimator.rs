@@ -3,11 +3,14 @@
 //! rear-axle prior and the
 //! fused estimate's filter (prediction, loss-of-grip check and the network's
 //! measurement: the other inputs are fresh), plus the SIDESLIP frame encode. Target: at
-//! most 2 µs. And the daemon's pipeline over a whole log, in frames/s.
+//! most 2 µs. The same with the friction estimator (its grid updated every fifth
+//! estimate, then a GRIP frame encoded; target ≤ 3 µs) and without it, and one grid
+//! update alone. And the daemon's pipeline over a whole log, in frames/s.
 
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use sideslip::can::{Database, Frame, Timestamp};
-use sideslip::estimator::output_frame::OutputEncoder;
+use sideslip::estimator::grip::{GripEstimator, GripInputs};
+use sideslip::estimator::output_frame::{GripEncoder, OutputEncoder};
 use sideslip::estimator::{Model, Pipeline};
 use sideslip::signals::SignalMap;
 use sideslip::sim::{MemorySink, Scenario};
@@ -21,11 +24,19 @@ fn bench(c: &mut Criterion) {
     sc.duration_s = Some(3.0);
     let mut sink = MemorySink::default();
     sc.build().unwrap().run(&mut sink).unwrap();
-    let mut p = Pipeline::new(model, &map, &db).unwrap();
     let mut out = OutputEncoder::new(&db, "SIDESLIP").unwrap();
-    for (t, f) in &sink.frames {
-        p.push(*t, f);
-    }
+    let mut grip_out = GripEncoder::new(&db, "GRIP").unwrap();
+    let warmed = |model: Model| {
+        let mut p = Pipeline::new(model, &map, &db).unwrap();
+        for (t, f) in &sink.frames {
+            p.push(*t, f);
+        }
+        p
+    };
+    let mut without_grip = model.clone();
+    without_grip.grip = None;
+    let mut p = warmed(model);
+    let mut p_plain = warmed(without_grip);
     // The frames of the last 10 ms, replayed with advancing stamps; one is the IMU frame.
     let last = sink.frames.last().unwrap().0.0;
     let period: Vec<(i64, Frame)> = sink
@@ -38,34 +49,76 @@ fn bench(c: &mut Criterion) {
         period.iter().filter(|(_, f)| f.id().raw() == 0x130).count(),
         1
     );
-    let mut base = last;
     let mut g = c.benchmark_group("estimator");
-    g.bench_function(
-        "one fused estimate: IMU frame -> network, filter -> SIDESLIP frame",
-        |b| {
-            let imu = period.iter().find(|(_, f)| f.id().raw() == 0x130).unwrap();
+    let imu = *period.iter().find(|(_, f)| f.id().raw() == 0x130).unwrap();
+    // Each pipeline on its own clock, so neither sees a gap in its inputs.
+    let (mut base_plain, mut base) = (last, last);
+    for (name, p, base) in [
+        (
+            "one fused estimate: IMU frame -> network, filter -> SIDESLIP frame",
+            &mut p_plain,
+            &mut base_plain,
+        ),
+        (
+            "one fused estimate with grip: IMU frame -> network, filter, friction -> SIDESLIP (+ GRIP every 5th)",
+            &mut p,
+            &mut base,
+        ),
+    ] {
+        g.bench_function(name, |b| {
             // The period's other frames go in untimed, so every input is fresh and the
             // filter takes the network's measurement, as on a live bus.
             b.iter_custom(|iters| {
                 let mut timed = std::time::Duration::ZERO;
                 for _ in 0..iters {
-                    base += 10_000_000;
+                    *base += 10_000_000;
                     for (dt, f) in period.iter().filter(|(_, f)| f.id().raw() != 0x130) {
-                        p.push(Timestamp(base + dt), f);
+                        p.push(Timestamp(*base + dt), f);
                     }
                     let start = std::time::Instant::now();
                     let e = p
-                        .push(Timestamp(base + imu.0), &imu.1)
+                        .push(Timestamp(*base + imu.0), &imu.1)
                         .expect("reference frame");
                     let frame = out.encode(&e);
+                    let grip = e.grip.filter(|g| g.fresh).map(|g| grip_out.encode(&g));
                     timed += start.elapsed();
                     assert!(e.valid, "every input fresh: {e:?}");
-                    std::hint::black_box(frame);
+                    std::hint::black_box((frame, grip));
                 }
                 timed
             })
-        },
-    );
+        });
+    }
+    // One update of the friction grid (what every fifth estimate adds), on the inputs
+    // of a steady turn near the limit.
+    let params = p
+        .model()
+        .grip
+        .clone()
+        .expect("the shipped model carries grip");
+    let mut grip = GripEstimator::new(params);
+    let x = GripInputs {
+        vx: 20.0,
+        ax: 0.0,
+        ay: 6.0,
+        yaw_rate: 0.3,
+        delta: 0.04,
+        torque_rl: 50.0,
+        torque_rr: 60.0,
+        stale: false,
+        beta_deg: -1.0,
+        beta_sigma_deg: 0.3,
+        beta_valid: true,
+    };
+    let mut t_ns = 0i64;
+    g.bench_function("friction grid update (every 50 ms)", |b| {
+        b.iter(|| {
+            t_ns += 50_000_000;
+            let e = grip.update(t_ns, &x);
+            assert!(e.fresh);
+            e
+        })
+    });
     g.bench_function("one 10 ms period: 5 input frames -> 1 estimate", |b| {
         b.iter(|| {
             base += 10_000_000;

@@ -32,8 +32,8 @@ use crate::vehicle::{G, VehicleParams};
 pub const MU_MIN: f64 = 0.1;
 /// Grid step.
 pub const MU_STEP: f64 = 0.05;
-/// Number of candidates (0.10 … 1.40).
-pub const MU_CELLS: usize = 27;
+/// Number of candidates (0.10 … 2.00: a race car with downforce reaches 1.7 g).
+pub const MU_CELLS: usize = 39;
 /// The grid is updated this often, s (μ changes slowly; the frames go out at this rate).
 pub const UPDATE_S: f64 = 0.05;
 /// MU_SIGMA at or below this: μ is observed (VALID).
@@ -551,17 +551,9 @@ impl GripEstimator {
     /// the utilisation into `out`.
     fn summarise(&mut self, st: u8, a: f64, _step_s: f64, fresh: bool) -> GripEstimate {
         let marginal = self.posterior;
-        let best = (0..MU_CELLS)
-            .max_by(|&i, &j| marginal[i].total_cmp(&marginal[j]))
-            .unwrap_or(0);
-        let mut mu = cell_mu(best);
-        if best > 0 && best + 1 < MU_CELLS {
-            let (l, c, r) = (marginal[best - 1], marginal[best], marginal[best + 1]);
-            let den = l - 2.0 * c + r;
-            if den < 0.0 {
-                mu += MU_STEP * (0.5 * (l - r) / den).clamp(-0.5, 0.5);
-            }
-        }
+        // The mean, not the mode: where the tyres have not told μ the posterior is flat
+        // above what the forces need, and its mode sits at whichever end of the grid.
+        let mu: f64 = (0..MU_CELLS).map(|k| marginal[k] * cell_mu(k)).sum();
         let var: f64 = (0..MU_CELLS)
             .map(|k| marginal[k] * (cell_mu(k) - mu).powi(2))
             .sum();

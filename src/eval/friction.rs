@@ -69,13 +69,21 @@ pub fn score(tr: &Trace) -> Option<FrictionScore> {
     };
     let mut valid_mu: Vec<f64> = valid.iter().map(|&i| f.mu[i]).collect();
     let mut util: Vec<f64> = idx.iter().map(|&i| f.utilisation[i]).collect();
+    let share_of_truth = |of: &[usize], pred: &dyn Fn(usize) -> bool| {
+        // A recorded drive's μ is unknown: nothing to compare with.
+        if f.truth.iter().any(|m| m.is_finite()) {
+            share(of, pred)
+        } else {
+            f64::NAN
+        }
+    };
     Some(FrictionScore {
         worked_s: worked.len() as f64 * step_s(tr),
         worked_within: share(&worked, &|i| err(i) <= MU_TOLERANCE),
         worked_rmse: rmse,
         observable_share: share(&idx, &|i| f.valid[i]),
-        valid_wrong: share(&valid, &|i| err(i) > MU_TOLERANCE),
-        unobservable_in_2_sigma: share(&unobservable, &|i| err(i) <= 2.0 * f.sigma[i]),
+        valid_wrong: share_of_truth(&valid, &|i| err(i) > MU_TOLERANCE),
+        unobservable_in_2_sigma: share_of_truth(&unobservable, &|i| err(i) <= 2.0 * f.sigma[i]),
         reconverge_s: reconvergence(
             tr,
             &worked_instants(tr, &(0..tr.t.len()).collect::<Vec<_>>()),

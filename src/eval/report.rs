@@ -191,12 +191,13 @@ pub fn generalization_targets(rows: &[Row]) -> Vec<Target> {
 
 /// The friction table: per row, where the tyres were worked how close μ̂ came, how
 /// much of the time μ was observed (GRIP VALID), whether MU_SIGMA covered the truth
-/// where it was not, and the slowest return after a change of road.
+/// where it was not, the slowest return after a change of road, the utilisation and
+/// μ̂ where VALID (all a recorded drive, whose μ is unknown, can show).
 pub fn friction_table(rows: &[Row]) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{:<46} | {:>6} {:>7} {:>6} | {:>5} {:>6} | {:>6} | {:>8} | {:>5}",
+        "{:<46} | {:>6} {:>7} {:>6} | {:>5} {:>6} | {:>6} | {:>8} | {:>5} {:>6}",
         "friction (mu-hat against the truth)",
         "worked",
         "in 0.1",
@@ -205,12 +206,13 @@ pub fn friction_table(rows: &[Row]) -> String {
         "wrong",
         "2sig",
         "reconv.",
-        "util"
+        "util",
+        "mu-hat"
     );
     let _ = writeln!(
         s,
-        "{:<46} | {:>6} {:>7} {:>6} | {:>5} {:>6} | {:>6} | {:>8} | {:>5}",
-        "", "s", "p10 %", "median", "%", "%", "p10 %", "worst s", "p95"
+        "{:<46} | {:>6} {:>7} {:>6} | {:>5} {:>6} | {:>6} | {:>8} | {:>5} {:>6}",
+        "", "s", "p10 %", "median", "%", "%", "p10 %", "worst s", "p95", "valid"
     );
     let pct = |v: f64| {
         if v.is_nan() {
@@ -240,7 +242,7 @@ pub fn friction_table(rows: &[Row]) -> String {
         };
         let _ = writeln!(
             s,
-            "{label:<46} | {:>6} {:>7} {:>6} | {:>5} {:>6} | {:>6} | {:>8} | {:>5}",
+            "{label:<46} | {:>6} {:>7} {:>6} | {:>5} {:>6} | {:>6} | {:>8} | {:>5} {:>6}",
             num(f.worked_s.median, 1),
             pct(f.worked_within_p10),
             num(f.worked_rmse.median, 3),
@@ -249,6 +251,7 @@ pub fn friction_table(rows: &[Row]) -> String {
             pct(f.unobservable_in_2_sigma_p10),
             reconverge,
             num(f.utilisation_p95.median, 2),
+            num(f.median_valid_mu.median, 2),
         );
     }
     s

@@ -218,29 +218,28 @@ enum Shape {
 }
 
 impl Shape {
-    /// The force as a share of the grip at the normalised slip x = C·|tan α|/(μ·F_z).
-    fn share(self, x: f64) -> f64 {
+    /// The force as a share of the grip at the normalised slip x = C·|tan α|/(μ·F_z),
+    /// and its slope d share/dx (for the slip angle's share of the error).
+    #[inline]
+    fn share_and_slope(self, x: f64) -> (f64, f64) {
         match self {
             // Dugoff, pure slip: linear while λ = 1/(2x) ≥ 1, then (2 − λ)λ·x.
             Shape::Dugoff => {
                 if x <= 0.5 {
-                    x
+                    (x, 1.0)
                 } else {
-                    1.0 - 0.25 / x
+                    (1.0 - 0.25 / x, 0.25 / (x * x))
                 }
             }
-            // y = sin(C·atan(Bs − E(Bs − atan Bs))) with B·s = x/C (slope 1 at 0).
+            // y = sin(C·atan φ), φ = Bs − E(Bs − atan Bs), B·s = x/C (slope 1 at 0).
             Shape::MagicFormula { c, e } => {
                 let bs = x / c;
-                (c * (bs - e * (bs - bs.atan())).atan()).sin()
+                let phi = bs - e * (bs - bs.atan());
+                let (sin, cos) = (c * phi.atan()).sin_cos();
+                let bs2 = bs * bs;
+                (sin, cos / (1.0 + phi * phi) * (1.0 - e * bs2 / (1.0 + bs2)))
             }
         }
-    }
-
-    /// d share / dx at x (numerically; used for the slip angle's share of the error).
-    fn slope(self, x: f64) -> f64 {
-        let h = 1e-3;
-        (self.share(x + h) - self.share((x - h).max(0.0))) / (x + h - (x - h).max(0.0))
     }
 }
 
@@ -513,19 +512,24 @@ impl GripEstimator {
     /// to be the road's for good, so where they disagree on μ the posterior keeps both).
     fn learn(&mut self, axles: &[Axle; 2], step_s: f64) {
         let weight = (step_s / ERROR_TIME_S).min(1.0);
+        let ay_var = (AY_ERROR_MPS2 * self.p.mass_kg * 0.5).powi(2);
         for k in 0..MU_CELLS {
             let mu = cell_mu(k);
+            // Per axle, whatever the shape: its lateral grip (what the longitudinal
+            // force leaves of μ·F_z) and the normalised slip.
+            let at = axles.map(|a| {
+                let grip = ((mu * a.fz).powi(2) - a.fx * a.fx).max(0.0).sqrt().max(1.0);
+                (grip, a.c * a.tan_alpha.abs() / grip)
+            });
             let mut likelihood = 0.0;
             for shape in &self.shapes {
                 let mut chi2 = 0.0;
-                for a in axles {
-                    let grip = ((mu * a.fz).powi(2) - a.fx * a.fx).max(0.0).sqrt().max(1.0);
-                    let x = a.c * a.tan_alpha.abs() / grip;
-                    let predicted = -a.tan_alpha.signum() * grip * shape.share(x);
-                    let slip_part = grip * shape.slope(x) * a.c / grip * a.alpha_sigma;
-                    let var = (CURVE_ERROR * grip).powi(2)
-                        + (AY_ERROR_MPS2 * self.p.mass_kg * 0.5).powi(2)
-                        + slip_part * slip_part;
+                for (a, &(grip, x)) in axles.iter().zip(&at) {
+                    let (share, slope) = shape.share_and_slope(x);
+                    let predicted = -a.tan_alpha.signum() * grip * share;
+                    // dF/dα = grip · slope · dx/dα, and dx/dα = C/grip.
+                    let slip_part = slope * a.c * a.alpha_sigma;
+                    let var = (CURVE_ERROR * grip).powi(2) + ay_var + slip_part * slip_part;
                     chi2 += (a.fy - predicted).powi(2) / var;
                 }
                 likelihood += 0.5 * (-0.5 * weight * chi2).exp();
@@ -699,6 +703,35 @@ mod tests {
             .filter(|i| g.update(i * 10_000_000, &x).fresh)
             .count();
         assert_eq!(fresh, 20, "1 s at 100 Hz, one update per 50 ms");
+    }
+
+    #[test]
+    fn the_shapes_slopes_are_their_derivatives() {
+        let p = params();
+        let shapes = [
+            Shape::Dugoff,
+            Shape::MagicFormula {
+                c: p.mf_shape_c,
+                e: p.mf_curvature_e,
+            },
+        ];
+        for shape in shapes {
+            for x in [0.01, 0.3, 0.7, 1.0, 2.0, 5.0] {
+                let h = 1e-6;
+                let (y, slope) = shape.share_and_slope(x);
+                let numeric =
+                    (shape.share_and_slope(x + h).0 - shape.share_and_slope(x - h).0) / (2.0 * h);
+                assert!(
+                    (slope - numeric).abs() < 1e-5,
+                    "{shape:?} at {x}: {slope} vs {numeric}"
+                );
+                assert!((0.0..=1.0).contains(&y), "{shape:?} at {x}: {y}");
+            }
+            assert!(
+                (shape.share_and_slope(1e-9).1 - 1.0).abs() < 1e-6,
+                "slope 1 at 0"
+            );
+        }
     }
 
     #[test]

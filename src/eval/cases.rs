@@ -69,6 +69,12 @@ impl Case {
         }
     }
 
+    /// The built-in maneuver `name` at `speed_kmh` on friction `mu`, `tire` the truth's
+    /// (not one of the paper's rows).
+    pub fn maneuver(name: &str, speed_kmh: f64, mu: f64, tire: TireModel) -> Case {
+        Case::new(name, speed_kmh, mu, tire, false)
+    }
+
     /// A long drive: the random drive of `seed`, [`LONG_DRIVE_S`] long.
     pub fn long(seed: u64, tire: TireModel) -> Case {
         Case::drive(seed, LONG_DRIVE_S, tire)

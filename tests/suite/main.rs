@@ -16,6 +16,7 @@ mod daemon_loop;
 mod e2e_opendbc;
 mod estimator;
 mod eval_golden;
+mod friction;
 mod fuzz_corpora;
 mod layout;
 mod log_formats;

@@ -72,3 +72,12 @@ pub fn check_all(
         }),
     }
 }
+
+/// The first of a file section's `fields` (name, value) that is not a finite
+/// positive number, as the error naming `section.name`.
+pub fn check_positive(section: &str, fields: &[(&str, f64)]) -> Result<(), String> {
+    match fields.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+        Some((key, v)) => Err(format!("{section}.{key} = {v}: expected a positive number")),
+        None => Ok(()),
+    }
+}

@@ -128,22 +128,20 @@ impl GripParams {
 
     /// Range checks; the first problem.
     pub fn check(&self) -> Result<(), String> {
-        let positive = [
-            ("mass_kg", self.mass_kg),
-            ("yaw_inertia_kgm2", self.yaw_inertia_kgm2),
-            ("lf_m", self.lf_m),
-            ("lr_m", self.lr_m),
-            ("cg_height_m", self.cg_height_m),
-            ("track_m", self.track_m),
-            ("wheel_radius_m", self.wheel_radius_m),
-            ("c_front_axle_n_per_rad", self.c_front_axle_n_per_rad),
-            ("c_rear_axle_n_per_rad", self.c_rear_axle_n_per_rad),
-        ];
-        for (key, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("grip.{key} = {v}: expected a positive number"));
-            }
-        }
+        crate::config_file::check_positive(
+            "grip",
+            &[
+                ("mass_kg", self.mass_kg),
+                ("yaw_inertia_kgm2", self.yaw_inertia_kgm2),
+                ("lf_m", self.lf_m),
+                ("lr_m", self.lr_m),
+                ("cg_height_m", self.cg_height_m),
+                ("track_m", self.track_m),
+                ("wheel_radius_m", self.wheel_radius_m),
+                ("c_front_axle_n_per_rad", self.c_front_axle_n_per_rad),
+                ("c_rear_axle_n_per_rad", self.c_rear_axle_n_per_rad),
+            ],
+        )?;
         if !(self.mf_shape_c.is_finite() && self.mf_shape_c > 1.0 && self.mf_shape_c < 2.0) {
             return Err(format!(
                 "grip.mf_shape_c = {}: expected a number between 1 and 2 (a lateral curve with a peak)",

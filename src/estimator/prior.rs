@@ -104,18 +104,16 @@ impl Prior {
 
     /// Range checks; the first problem.
     pub fn check(&self) -> Result<(), String> {
-        let positive = [
-            ("mass_kg", self.mass_kg),
-            ("yaw_inertia_kgm2", self.yaw_inertia_kgm2),
-            ("lf_m", self.lf_m),
-            ("lr_m", self.lr_m),
-            ("c_rear_axle_n_per_rad", self.c_rear_axle_n_per_rad),
-        ];
-        for (key, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("prior.{key} = {v}: expected a positive number"));
-            }
-        }
+        crate::config_file::check_positive(
+            "prior",
+            &[
+                ("mass_kg", self.mass_kg),
+                ("yaw_inertia_kgm2", self.yaw_inertia_kgm2),
+                ("lf_m", self.lf_m),
+                ("lr_m", self.lr_m),
+                ("c_rear_axle_n_per_rad", self.c_rear_axle_n_per_rad),
+            ],
+        )?;
         if !self.imu_x_m.is_finite() {
             return Err(format!(
                 "prior.imu_x_m = {}: expected a number",

@@ -6,7 +6,7 @@
 //! rear motors' yaw moment) is compared, for every candidate μ, with what a tyre curve
 //! gives at the axle's slip angle (from the published β of the previous tick, the yaw
 //! rate and the steering). Gentle driving rules out only the μ below what the forces
-//! need; the posterior keeps its mode and widens ("holds its last value, σ growing");
+//! need; the posterior keeps its place and widens ("holds its last value, σ growing");
 //! near the limit the candidates separate and σ shrinks. A road change is a jump the
 //! filter allows at every update (a small share of the posterior spread over the grid),
 //! so it reconverges once the tyres are worked again.
@@ -15,7 +15,7 @@
 //! two shapes that bracket it, one linear up to half its grip (Dugoff's) and one that
 //! bends from the start (the Magic Formula with the car file's shape and curvature
 //! factors), and takes their mean: where they disagree on μ the posterior keeps both.
-//! μ̂ is the posterior's mode; MU_SIGMA its spread around it. VALID needs a small
+//! μ̂ is the posterior's mean; MU_SIGMA its spread. VALID needs a small
 //! spread and the tyres worked within the last second.
 //!
 //! Why not the other methods the issue lists: the slip slope (drive torque against
@@ -167,9 +167,9 @@ impl GripParams {
 /// One tick's grip estimate.
 #[derive(Copy, Clone, Debug, PartialEq)]
 pub struct GripEstimate {
-    /// μ̂: the posterior's mode.
+    /// μ̂: the posterior's mean.
     pub mu: f64,
-    /// Its spread (standard deviation around the mode).
+    /// Its spread (the posterior's standard deviation).
     pub mu_sigma: f64,
     /// How much of μ̂·g the car uses: √(a_x² + a_y²)/(μ̂·g), low-passed.
     pub utilisation: f64,
@@ -341,7 +341,7 @@ impl GripEstimator {
                 fresh: false,
             },
         };
-        g.summarise(status::UNOBSERVABLE, 0.0, 0.0, false);
+        g.summarise(status::UNOBSERVABLE, 0.0, false);
         g
     }
 
@@ -428,7 +428,7 @@ impl GripEstimator {
         if !recent {
             st |= status::UNOBSERVABLE;
         }
-        self.summarise(st, a, step_s, true)
+        self.summarise(st, a, true)
     }
 
     /// The two axles' forces and slip from the low-passed inputs.
@@ -549,9 +549,9 @@ impl GripEstimator {
         }
     }
 
-    /// μ̂ (the mode of the posterior over both shapes, refined between cells), σ and
-    /// the utilisation into `out`.
-    fn summarise(&mut self, st: u8, a: f64, _step_s: f64, fresh: bool) -> GripEstimate {
+    /// μ̂ (the posterior's mean), σ (its spread) and the utilisation of the total
+    /// acceleration `a` into `out`, with the status bits `st`.
+    fn summarise(&mut self, st: u8, a: f64, fresh: bool) -> GripEstimate {
         let marginal = self.posterior;
         // The mean, not the mode: where the tyres have not told μ the posterior is flat
         // above what the forces need, and its mode sits at whichever end of the grid.

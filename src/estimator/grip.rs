@@ -258,6 +258,23 @@ struct Axle {
     alpha_sigma: f64,
 }
 
+/// The inputs after the low-pass, SI units (β in rad).
+#[derive(Copy, Clone, Debug)]
+struct Filtered {
+    vx: f64,
+    ax: f64,
+    ay: f64,
+    yaw_rate: f64,
+    yaw_accel: f64,
+    delta: f64,
+    /// Rear motor torques summed (0 without them), and right minus left.
+    torque_sum: f64,
+    torque_diff: f64,
+    /// The car sends its rear motor torques.
+    torques: bool,
+    beta: f64,
+}
+
 /// First-order low-pass with its own start.
 #[derive(Copy, Clone, Debug, Default)]
 struct LowPass {
@@ -352,29 +369,7 @@ impl GripEstimator {
             _ => 0.0,
         };
         self.last_t_ns = Some(t_ns);
-        let f = &mut self.filt;
-        let vx = f[lp::VX].push(x.vx, dt, LOWPASS_S);
-        let ax = f[lp::AX].push(x.ax, dt, LOWPASS_S);
-        let ay = f[lp::AY].push(x.ay, dt, LOWPASS_S);
-        let yaw = f[lp::YAW].push(x.yaw_rate, dt, LOWPASS_S);
-        let delta = f[lp::DELTA].push(x.delta, dt, LOWPASS_S);
-        let torques = x.torque_rl.is_finite() && x.torque_rr.is_finite();
-        let (t_sum, t_diff) = if torques {
-            (x.torque_rl + x.torque_rr, x.torque_rr - x.torque_rl)
-        } else {
-            (0.0, 0.0)
-        };
-        let t_sum = f[lp::T_SUM].push(t_sum, dt, LOWPASS_S);
-        let t_diff = f[lp::T_DIFF].push(t_diff, dt, LOWPASS_S);
-        // β enters low-passed like the forces, so slip and force are of the same instant.
-        let beta = f[lp::BETA].push(x.beta_deg.to_radians(), dt, LOWPASS_S);
-        let yaw_accel_raw = if dt > 0.0 && self.last_yaw_rate.is_finite() {
-            (yaw - self.last_yaw_rate) / dt
-        } else {
-            0.0
-        };
-        self.last_yaw_rate = yaw;
-        let yaw_accel = self.yaw_accel.push(yaw_accel_raw, dt, LOWPASS_S);
+        let f = self.low_pass(dt, x);
 
         let due = self
             .last_update_ns
@@ -390,35 +385,21 @@ impl GripEstimator {
         self.predict(step_s);
 
         let mut st = 0u8;
-        if x.stale || !(vx.is_finite() && ax.is_finite() && ay.is_finite() && yaw.is_finite()) {
+        let inputs = [f.vx, f.ax, f.ay, f.yaw_rate, f.delta];
+        if x.stale || inputs.iter().any(|v| !v.is_finite()) {
             st |= status::STALE;
         }
-        if !delta.is_finite() {
-            st |= status::STALE;
-        }
-        if !(x.beta_valid && beta.is_finite()) {
+        if !(x.beta_valid && f.beta.is_finite()) {
             st |= status::NO_SLIP_REFERENCE;
         }
-        if vx.is_nan() || vx < MIN_SPEED_MPS {
+        if f.vx.is_nan() || f.vx < MIN_SPEED_MPS {
             st |= status::LOW_SPEED;
         }
         if st == 0 {
-            let axles = self.axles(
-                vx,
-                ax,
-                ay,
-                yaw,
-                yaw_accel,
-                delta,
-                t_sum,
-                t_diff,
-                torques,
-                beta,
-                x.beta_sigma_deg.to_radians(),
-            );
+            let axles = self.axles(&f, x.beta_sigma_deg.to_radians());
             self.learn(&axles, step_s);
         }
-        let a = ax.hypot(ay);
+        let a = f.ax.hypot(f.ay);
         if st == 0 && a >= WORKED * self.out.mu * G {
             self.last_worked_ns = Some(t_ns);
         }
@@ -431,22 +412,52 @@ impl GripEstimator {
         self.summarise(st, a, true)
     }
 
-    /// The two axles' forces and slip from the low-passed inputs.
-    #[allow(clippy::too_many_arguments)]
-    fn axles(
-        &self,
-        vx: f64,
-        ax: f64,
-        ay: f64,
-        yaw: f64,
-        yaw_accel: f64,
-        delta: f64,
-        t_sum: f64,
-        t_diff: f64,
-        torques: bool,
-        beta: f64,
-        beta_sigma: f64,
-    ) -> [Axle; 2] {
+    /// The inputs low-passed (the yaw acceleration from the low-passed yaw rate), at a
+    /// tick `dt` after the last.
+    fn low_pass(&mut self, dt: f64, x: &GripInputs) -> Filtered {
+        let f = &mut self.filt;
+        let torques = x.torque_rl.is_finite() && x.torque_rr.is_finite();
+        let (t_sum, t_diff) = if torques {
+            (x.torque_rl + x.torque_rr, x.torque_rr - x.torque_rl)
+        } else {
+            (0.0, 0.0)
+        };
+        let yaw_rate = f[lp::YAW].push(x.yaw_rate, dt, LOWPASS_S);
+        let yaw_accel_raw = if dt > 0.0 && self.last_yaw_rate.is_finite() {
+            (yaw_rate - self.last_yaw_rate) / dt
+        } else {
+            0.0
+        };
+        self.last_yaw_rate = yaw_rate;
+        Filtered {
+            vx: f[lp::VX].push(x.vx, dt, LOWPASS_S),
+            ax: f[lp::AX].push(x.ax, dt, LOWPASS_S),
+            ay: f[lp::AY].push(x.ay, dt, LOWPASS_S),
+            yaw_rate,
+            yaw_accel: self.yaw_accel.push(yaw_accel_raw, dt, LOWPASS_S),
+            delta: f[lp::DELTA].push(x.delta, dt, LOWPASS_S),
+            torque_sum: f[lp::T_SUM].push(t_sum, dt, LOWPASS_S),
+            torque_diff: f[lp::T_DIFF].push(t_diff, dt, LOWPASS_S),
+            torques,
+            // β enters low-passed like the forces, so slip and force are of one instant.
+            beta: f[lp::BETA].push(x.beta_deg.to_radians(), dt, LOWPASS_S),
+        }
+    }
+
+    /// The two axles' forces and slip from the low-passed inputs; `beta_sigma` rad.
+    fn axles(&self, f: &Filtered, beta_sigma: f64) -> [Axle; 2] {
+        let Filtered {
+            vx,
+            ax,
+            ay,
+            yaw_rate: yaw,
+            yaw_accel,
+            delta,
+            torque_sum: t_sum,
+            torque_diff: t_diff,
+            torques,
+            beta,
+        } = *f;
         let p = &self.p;
         let l = p.lf_m + p.lr_m;
         let ay_cg = ay - p.imu_x_m * yaw_accel;

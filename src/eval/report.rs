@@ -254,6 +254,15 @@ pub fn friction_table(rows: &[Row]) -> String {
             num(f.median_valid_mu.median, 2),
         );
     }
+    if rows
+        .iter()
+        .any(|r| r.friction.is_some() && r.case.is_none())
+    {
+        let _ = writeln!(
+            s,
+            "(a recorded drive's mu is unknown: only GRIP VALID, the utilisation and mu-hat where VALID are shown)"
+        );
+    }
     s
 }
 

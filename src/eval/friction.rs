@@ -59,7 +59,14 @@ pub fn score(tr: &Trace) -> Option<FrictionScore> {
             of.iter().filter(|&&i| pred(i)).count() as f64 / of.len() as f64
         }
     };
-    let worked = worked_instants(tr, &idx);
+    // The worked stretches over every instant (a change's reconvergence may start in
+    // the warm-up), their scored instants for the shares.
+    let all_worked = worked_instants(tr);
+    let worked: Vec<usize> = all_worked
+        .iter()
+        .copied()
+        .filter(|&i| tr.scored[i])
+        .collect();
     let valid: Vec<usize> = idx.iter().copied().filter(|&i| f.valid[i]).collect();
     let unobservable: Vec<usize> = idx.iter().copied().filter(|&i| !f.valid[i]).collect();
     let rmse = if worked.is_empty() {
@@ -84,10 +91,7 @@ pub fn score(tr: &Trace) -> Option<FrictionScore> {
         observable_share: share(&idx, &|i| f.valid[i]),
         valid_wrong: share_of_truth(&valid, &|i| err(i) > MU_TOLERANCE),
         unobservable_in_2_sigma: share_of_truth(&unobservable, &|i| err(i) <= 2.0 * f.sigma[i]),
-        reconverge_s: reconvergence(
-            tr,
-            &worked_instants(tr, &(0..tr.t.len()).collect::<Vec<_>>()),
-        ),
+        reconverge_s: reconvergence(tr, &all_worked),
         median_valid_mu: quantile(&mut valid_mu, 0.5),
         utilisation_p95: quantile(&mut util, 0.95),
     })
@@ -101,9 +105,9 @@ fn step_s(tr: &Trace) -> f64 {
     }
 }
 
-/// Scored instants inside stretches of true utilisation ≥ [`WORKED_UTILISATION`] of at
-/// least [`WORKED_FOR_S`].
-fn worked_instants(tr: &Trace, idx: &[usize]) -> Vec<usize> {
+/// The instants inside stretches of true utilisation ≥ [`WORKED_UTILISATION`] of at
+/// least [`WORKED_FOR_S`], in order.
+fn worked_instants(tr: &Trace) -> Vec<usize> {
     let u = &tr.friction.true_utilisation;
     let mut out = Vec::new();
     let mut start = 0;
@@ -118,15 +122,14 @@ fn worked_instants(tr: &Trace, idx: &[usize]) -> Vec<usize> {
             end += 1;
         }
         if tr.t[end] - tr.t[start] >= WORKED_FOR_S {
-            out.extend((start..=end).filter(|i| idx.binary_search(i).is_ok()));
+            out.extend(start..=end);
         }
         start = end + 1;
     }
     out
 }
 
-/// See [`FrictionScore::reconverge_s`]; `worked` from [`worked_instants`] over all
-/// instants. A change followed by no worked stretch before the next one gave the
+/// See [`FrictionScore::reconverge_s`]; `worked` from [`worked_instants`]. A change followed by no worked stretch before the next one gave the
 /// estimate nothing to learn from and is not counted.
 fn reconvergence(tr: &Trace, worked: &[usize]) -> Vec<Option<f64>> {
     let f = &tr.friction;

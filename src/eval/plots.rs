@@ -114,16 +114,7 @@ where
     DB::ErrorType: 'static,
 {
     let e = err::<DB>;
-    let upper: Vec<f64> = tr.estimates[0]
-        .iter()
-        .zip(&tr.sigma)
-        .map(|(b, s)| b + 2.0 * s)
-        .collect();
-    let lower: Vec<f64> = tr.estimates[0]
-        .iter()
-        .zip(&tr.sigma)
-        .map(|(b, s)| b - 2.0 * s)
-        .collect();
+    let (upper, lower) = two_sigma(&tr.estimates[0], &tr.sigma);
     // The y range follows the truth and the fused estimate's band: a baseline that drifts away is
     // cut at the edge rather than flattening everything else.
     let series: Vec<&[f64]> = vec![&tr.truth, &upper, &lower];
@@ -143,9 +134,7 @@ where
     c.draw_series(std::iter::once(band(tr, &upper, &lower)))
         .map_err(e)?
         .label("fused +-2 sigma")
-        .legend(|(x, y)| {
-            Rectangle::new([(x, y - 4), (x + 16, y + 4)], COLORS[0].mix(0.15).filled())
-        });
+        .legend(band_key);
     c.draw_series(LineSeries::new(pts(&tr.truth), BLACK.stroke_width(2)))
         .map_err(e)?
         .label(tr.reference_label.as_str())
@@ -175,6 +164,19 @@ where
     Ok(())
 }
 
+/// `v` ± 2`sigma`, upper then lower.
+fn two_sigma(v: &[f64], sigma: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    v.iter()
+        .zip(sigma)
+        .map(|(x, s)| (x + 2.0 * s, x - 2.0 * s))
+        .unzip()
+}
+
+/// The legend's key of a ±2σ band.
+fn band_key((x, y): (i32, i32)) -> Rectangle<(i32, i32)> {
+    Rectangle::new([(x, y - 4), (x + 16, y + 4)], COLORS[0].mix(0.15).filled())
+}
+
 /// The area between `upper` and `lower` over time.
 fn band(tr: &Trace, upper: &[f64], lower: &[f64]) -> Polygon<(f64, f64)> {
     let outline: Vec<(f64, f64)> = points(tr, upper)
@@ -195,29 +197,19 @@ where
 {
     let e = err::<DB>;
     let f = &tr.friction;
-    let upper: Vec<f64> =
-        f.mu.iter()
-            .zip(&f.sigma)
-            .map(|(m, s)| m + 2.0 * s)
-            .collect();
-    let lower: Vec<f64> =
-        f.mu.iter()
-            .zip(&f.sigma)
-            .map(|(m, s)| m - 2.0 * s)
-            .collect();
+    let (upper, lower) = two_sigma(&f.mu, &f.sigma);
     let mut c = ChartBuilder::on(area)
         .margin(10)
         .x_label_area_size(20)
         .y_label_area_size(50)
-        .build_cartesian_2d(t, 0.0..1.6)
+        // The grid's range, 0.1 … 2.0, and a little room.
+        .build_cartesian_2d(t, 0.0..2.1)
         .map_err(e)?;
     c.configure_mesh().y_desc("friction mu").draw().map_err(e)?;
     c.draw_series(std::iter::once(band(tr, &upper, &lower)))
         .map_err(e)?
         .label("mu-hat +-2 sigma")
-        .legend(|(x, y)| {
-            Rectangle::new([(x, y - 4), (x + 16, y + 4)], COLORS[0].mix(0.15).filled())
-        });
+        .legend(band_key);
     if f.truth.iter().any(|m| m.is_finite()) {
         c.draw_series(LineSeries::new(points(tr, &f.truth), BLACK.stroke_width(2)))
             .map_err(e)?

@@ -21,6 +21,10 @@ pub struct Args {
 /// A subcommand with its arguments.
 #[derive(Subcommand, Debug)]
 pub enum Command {
+    /// Fit BETA_SIGMA per situation to a model's residuals on its training config's
+    /// [published_sigma] drives and write the model with it (the members untouched);
+    /// `train` does this too.
+    Calibrate(CalibrateArgs),
     /// Capture frames from a SocketCAN interface to a candump, ASC, BLF or MF4 log (stdout, or
     /// --out), surviving the interface going down or being re-created.
     Capture(CaptureArgs),
@@ -45,6 +49,23 @@ pub enum Command {
     Identify(IdentifyArgs),
     /// Choose the derivative inputs by greedy forward selection (README: ablation).
     Ablation(AblationArgs),
+}
+
+/// `sideslip calibrate`.
+#[derive(clap::Args, Debug)]
+pub struct CalibrateArgs {
+    /// Training config (its [published_sigma] drives, car profile and vehicle file).
+    #[arg(long, default_value = "config/train.toml")]
+    pub config: PathBuf,
+    /// Model file to calibrate.
+    #[arg(long)]
+    pub model: PathBuf,
+    /// Model file to write (may be --model).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Print the report as JSON on standard output.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `sideslip capture`.

@@ -2,7 +2,7 @@
 //!
 //! frames → [`assembler`] (latest values, counters, CRC) → [`features`] (channels and
 //! [`differentiator`]s) → normalisation → [`mlp`] ensemble and [`novelty`] → β, σ, status → [`fusion`]
-//! with the kinematics ([`pipeline`]), the road's friction ([`grip`]) → SIDESLIP frame ([`output_frame`]);
+//! with the kinematics ([`pipeline`]), the road's friction ([`grip`]) → the published σ ([`published_sigma`]) → SIDESLIP frame ([`output_frame`]);
 //! [`frame_step`] is one frame in, the output frame out, as the daemon and replay run it.
 
 pub mod assembler;
@@ -18,6 +18,7 @@ pub mod novelty;
 pub mod output_frame;
 pub mod pipeline;
 pub mod prior;
+pub mod published_sigma;
 
 pub use fusion::FusionConfig;
 pub use model_file::Model;

@@ -16,6 +16,7 @@
 //!   derivative input leaves its domain ([`Fallback`]);
 //! - `grip` (optional): the car's parameters for the friction estimator
 //!   ([`super::grip`]);
+//! - `published_sigma` (optional): BETA_SIGMA per situation ([`super::published_sigma`]);
 //! - `training`: how it was trained (seed, data, settings, per-net report);
 //! - `sha256`: hex SHA-256 of the compact JSON of everything else (keys sorted), checked
 //!   on load, so a truncated or edited file is refused rather than silently run.
@@ -30,6 +31,7 @@ use super::grip::GripParams;
 use super::mlp::{MAX_HIDDEN, Mlp};
 use super::novelty::Novelty;
 use super::prior::Prior;
+use super::published_sigma::SigmaModel;
 
 /// Why training stopped.
 #[derive(Copy, Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -152,6 +154,10 @@ pub struct Model {
     /// older files (and then absent from the file): no GRIP estimate.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub grip: Option<GripParams>,
+    /// BETA_SIGMA per situation ([`super::published_sigma`]); absent in older files
+    /// (and then absent from the file): BETA_SIGMA is the filter's σ.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub published_sigma: Option<SigmaModel>,
     /// Provenance.
     pub training: TrainingRecord,
 }
@@ -439,6 +445,9 @@ impl Model {
         if let Some(g) = &self.grip {
             g.check()?;
         }
+        if let Some(p) = &self.published_sigma {
+            p.check()?;
+        }
         Ok(())
     }
 
@@ -496,6 +505,7 @@ mod tests {
             novelty: None,
             fallback: None,
             grip: None,
+            published_sigma: None,
             training: TrainingRecord {
                 seed: 1,
                 data: "test".into(),

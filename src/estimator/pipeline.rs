@@ -13,6 +13,7 @@ use super::mlp::{MinMax, Mlp};
 use super::model_file::Model;
 use super::novelty;
 use super::prior::Prior;
+use super::published_sigma::Situation;
 use crate::signals::map::{MapError, QUANTITIES, SignalMap};
 
 /// STATUS bits of the SIDESLIP frame (see dbc/sideslip.dbc).
@@ -203,6 +204,8 @@ pub struct Estimate {
     pub novelty: f64,
     /// The road's friction ([`super::grip`]; None: the model has no grip parameters).
     pub grip: Option<GripEstimate>,
+    /// What the published σ was computed from ([`super::published_sigma`]).
+    pub situation: Situation,
 }
 
 /// The novelty check of one tick.
@@ -227,6 +230,22 @@ pub const FALLBACK_AFTER_S: f64 = 0.5;
 struct Inside {
     values: bool,
     derivatives: bool,
+}
+
+/// The STATUS bits the tick's inputs set.
+fn input_status(tick: &Tick) -> u8 {
+    let mut st = 0u8;
+    for (set, bit) in [
+        (tick.stale, status::STALE),
+        (tick.flags.counter_error, status::COUNTER),
+        (tick.flags.integrity_error, status::INTEGRITY),
+        (tick.source_invalid, status::SOURCE_INVALID),
+    ] {
+        if set {
+            st |= bit;
+        }
+    }
+    st
 }
 
 /// The mean of `nets` on the normalised inputs `x`, deg, and their spread (sample
@@ -282,7 +301,7 @@ pub struct Pipeline {
     /// The friction estimator, fed the previous tick's published β as its slip
     /// reference; None when the model has no grip parameters.
     grip: Option<GripEstimator>,
-    /// The published β, σ and VALID of the previous tick.
+    /// The published β, the filter's σ and VALID of the previous tick.
     last_published: (f64, f64, bool),
 }
 
@@ -405,19 +424,7 @@ impl Pipeline {
     }
 
     fn estimate(&mut self, tick: &Tick) -> Estimate {
-        let mut st = 0u8;
-        if tick.stale {
-            st |= status::STALE;
-        }
-        if tick.flags.counter_error {
-            st |= status::COUNTER;
-        }
-        if tick.flags.integrity_error {
-            st |= status::INTEGRITY;
-        }
-        if tick.source_invalid {
-            st |= status::SOURCE_INVALID;
-        }
+        let mut st = input_status(tick);
         let grip = self.grip_step(tick);
         let (raw, spread) = self.members(tick.t.0, &mut st);
         let out = &self.model.output;
@@ -481,12 +488,29 @@ impl Pipeline {
                 )
             }
         };
-        let (beta_deg, sigma_deg) = match self.publish {
+        let (beta_deg, filter_sigma_deg) = match self.publish {
             Publish::Fused => (fused_beta_deg, fused_sigma_deg),
             Publish::Nnli => (mean, sigma),
         };
+        let situation = Situation {
+            filter_sigma_deg,
+            utilisation: grip.map_or(f64::NAN, |g| g.utilisation),
+            mu_sigma: grip.map_or(f64::NAN, |g| g.mu_sigma),
+            novelty_growth: growth,
+            correction_deg: mean - prior_beta_deg,
+            disagreement_deg: fused_beta_deg - mean,
+            ..self.kinematic_situation()
+        };
+        // The σ model was fitted on the fused estimate's residuals: the network
+        // published alone keeps its own σ.
+        let sigma_deg = match (&self.model.published_sigma, self.publish) {
+            (Some(m), Publish::Fused) => m.sigma_deg(&situation),
+            _ => filter_sigma_deg,
+        };
         let valid = st & status::INVALIDATING == 0;
-        self.last_published = (beta_deg, sigma_deg, valid);
+        // The friction estimator's slip reference keeps the filter's σ: fed the
+        // published one, which reads μ̂'s own utilisation, the two would chase each other.
+        self.last_published = (beta_deg, filter_sigma_deg, valid);
         Estimate {
             t: tick.t,
             beta_deg,
@@ -501,6 +525,19 @@ impl Pipeline {
             fusion_restarted,
             novelty: novelty.map_or(f64::NAN, |nv| nv.score),
             grip,
+            situation,
+        }
+    }
+
+    /// The speed and the kinematic β rate a_y/v_x − γ̇ of the published σ's situation.
+    fn kinematic_situation(&self) -> Situation {
+        let vx = self.stage.channel(Channel::Vx);
+        let rate =
+            self.stage.channel(Channel::Ay) / vx.max(1.0) - self.stage.channel(Channel::YawRate);
+        Situation {
+            vx,
+            kinematic_rate_dps: rate.to_degrees(),
+            ..Situation::default()
         }
     }
 

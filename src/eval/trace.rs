@@ -32,8 +32,11 @@ pub struct Trace {
     pub truth: Vec<f64>,
     /// Estimates, deg, in [`ESTIMATORS`] order.
     pub estimates: [Vec<f64>; 5],
-    /// The fused estimate's σ, deg.
+    /// The published σ (BETA_SIGMA), deg.
     pub sigma: Vec<f64>,
+    /// What the published σ was computed from (for fitting it: `sideslip calibrate`).
+    #[serde(skip)]
+    pub situation: Vec<crate::estimator::published_sigma::Situation>,
     /// The ensemble's spread, deg.
     pub nnli_sigma: Vec<f64>,
     /// VALID bit.
@@ -102,7 +105,8 @@ impl Trace {
         for (v, x) in self.estimates.iter_mut().zip(est) {
             v.push(x);
         }
-        self.sigma.push(e.fused_sigma_deg);
+        self.sigma.push(e.sigma_deg);
+        self.situation.push(e.situation);
         self.nnli_sigma.push(e.nnli_sigma_deg);
         self.valid.push(e.valid);
         self.status.push(e.status);

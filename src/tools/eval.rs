@@ -150,10 +150,21 @@ pub fn evaluate(opts: &EvalOptions) -> anyhow::Result<EvalReport> {
     if opts.seeds.is_empty() {
         anyhow::bail!("no sensor seeds to run the simulated cases with");
     }
-    let runs = run_all(&list, &opts.seeds, est, &params, opts.vehicle.as_deref())?;
+    // Only the first seed's trace is kept (for the plots): the others are dropped as
+    // their runs end, not held to the end.
+    let runs = run_all(
+        &list,
+        &opts.seeds,
+        est,
+        &params,
+        opts.vehicle.as_deref(),
+        |k, r, tr| (r, (k == 0).then_some(tr)),
+    )?;
     let mut results = Vec::new();
     let mut plot_files = Vec::new();
-    for (case, (runs, trace)) in list.iter().zip(runs) {
+    for (case, runs) in list.iter().zip(runs) {
+        let (runs, traces): (Vec<CaseResult>, Vec<Option<Trace>>) = runs.into_iter().unzip();
+        let trace = traces.into_iter().flatten().next().unwrap_or_default();
         // The plot shows the first seed's run.
         plot_files.extend(crate::eval::plots::write(
             &opts.plots,
@@ -220,15 +231,17 @@ fn evaluate_recorded(
 /// shared by this many, the traces of this many held at once.
 const SEEDS_PER_JOB: usize = 10;
 
-/// Every case over every seed, on all cores; per case its runs in seed order and the
-/// trace of the first seed's.
-fn run_all(
+/// Every case over every seed, on all cores: per case, `keep(seed index, result,
+/// trace)` of its runs in seed order (each trace is handed over as soon as its run ends,
+/// so a caller keeping few does not hold them all).
+pub(crate) fn run_all<T: Send>(
     list: &[Case],
     seeds: &[u64],
     est: Estimator<'_>,
     params: &VehicleParams,
     vehicle: Option<&Path>,
-) -> anyhow::Result<Vec<(Vec<CaseResult>, Trace)>> {
+    keep: impl Fn(usize, CaseResult, Trace) -> T + Sync,
+) -> anyhow::Result<Vec<Vec<T>>> {
     use std::sync::Mutex;
     use std::sync::atomic::{AtomicUsize, Ordering};
     // (case, index of its first seed), in case order then seed order.
@@ -236,8 +249,8 @@ fn run_all(
         .flat_map(|c| (0..seeds.len()).step_by(SEEDS_PER_JOB).map(move |k| (c, k)))
         .collect();
     let chunk = |k: usize| &seeds[k..seeds.len().min(k + SEEDS_PER_JOB)];
-    type Slot = Option<anyhow::Result<Vec<(CaseResult, Option<Trace>)>>>;
-    let slots: Vec<Mutex<Slot>> = jobs.iter().map(|_| Mutex::new(None)).collect();
+    type Slot<T> = Option<anyhow::Result<Vec<T>>>;
+    let slots: Vec<Mutex<Slot<T>>> = jobs.iter().map(|_| Mutex::new(None)).collect();
     let next = AtomicUsize::new(0);
     let workers = std::thread::available_parallelism().map_or(1, |n| n.get());
     std::thread::scope(|scope| {
@@ -246,13 +259,11 @@ fn run_all(
                 loop {
                     let j = next.fetch_add(1, Ordering::Relaxed);
                     let Some(&(c, k)) = jobs.get(j) else { break };
-                    // Only the first seed's trace is kept (for the plots): the others are
-                    // dropped here, not held to the end.
                     let out = cases::run_case_seeds(&list[c], est, params, vehicle, chunk(k)).map(
                         |runs| {
                             runs.into_iter()
                                 .enumerate()
-                                .map(|(i, (r, tr))| (r, (k + i == 0).then_some(tr)))
+                                .map(|(i, (r, tr))| keep(k + i, r, tr))
                                 .collect()
                         },
                     );
@@ -261,8 +272,8 @@ fn run_all(
             });
         }
     });
-    let mut out: Vec<(Vec<CaseResult>, Option<Trace>)> = (0..list.len())
-        .map(|_| (Vec::with_capacity(seeds.len()), None))
+    let mut out: Vec<Vec<T>> = (0..list.len())
+        .map(|_| Vec::with_capacity(seeds.len()))
         .collect();
     for (j, slot) in slots.into_iter().enumerate() {
         let (c, k) = jobs[j];
@@ -279,17 +290,9 @@ fn run_all(
                     chunk[chunk.len() - 1]
                 ))
             })?;
-        for (r, trace) in runs {
-            if trace.is_some() {
-                out[c].1 = trace;
-            }
-            out[c].0.push(r);
-        }
+        out[c].extend(runs);
     }
-    Ok(out
-        .into_iter()
-        .map(|(runs, trace)| (runs, trace.unwrap_or_default()))
-        .collect())
+    Ok(out)
 }
 
 /// An input outside its training range on more than this share of a recorded drive's

@@ -5,6 +5,7 @@
 //! what its arguments name (car profiles, models, logs), picks the writers, and says
 //! what it did in a [`Summary`].
 
+pub mod calibrate;
 pub mod capture;
 pub mod convert;
 pub mod decode;
@@ -19,6 +20,7 @@ use crate::cli::sideslip::Command;
 /// Runs `command`: what it prints when done.
 pub fn run(command: Command) -> anyhow::Result<Summary> {
     match command {
+        Command::Calibrate(a) => calibrate::run(&a),
         Command::Capture(a) => capture::run(&a),
         Command::Convert(a) => convert::run(&a),
         Command::Decode(a) => decode::run(&a),

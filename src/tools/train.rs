@@ -7,45 +7,21 @@ use std::time::Instant;
 
 use anyhow::Context;
 
-use crate::can::Database;
 use crate::car::Car;
 use crate::cli::Summary;
 use crate::cli::sideslip::{AblationArgs, DatasetArgs, TrainArgs};
 use crate::estimator::Model;
 use crate::estimator::features::InputName;
 use crate::estimator::model_file::NetReport;
-use crate::signals::SignalMap;
 use crate::train::ablation::{self, Trial};
 use crate::train::coverage::Coverage;
 use crate::train::dataset::{self, Dataset};
 use crate::train::ensemble::{self, FoldKind, TrainConfig, simulate_dataset};
-use crate::vehicle::VehicleParams;
-
-/// The signal map and DBC that read the drives of `cfg`: its car profile's, or the
-/// simulated car's (dbc/sideslip.dbc, steering ratio of its vehicle file).
-pub fn car_of(cfg: &TrainConfig) -> anyhow::Result<(SignalMap, Database)> {
-    match &cfg.car {
-        Some(p) => {
-            let car = Car::load(p)?;
-            Ok((car.profile.signals, car.db))
-        }
-        None => {
-            let params = match &cfg.vehicle {
-                Some(v) => VehicleParams::load(v)?,
-                None => VehicleParams::default_sedan(),
-            };
-            Ok((
-                SignalMap::sideslip_dbc(params.steering_ratio),
-                crate::assets::sideslip_db(),
-            ))
-        }
-    }
-}
 
 /// Every training drive of `cfg` (simulated, then recorded) through the feature stage,
 /// and a line saying what they were.
 pub fn training_data(cfg: &TrainConfig) -> anyhow::Result<(Dataset, String)> {
-    let (map, db) = car_of(cfg)?;
+    let (map, db) = cfg.bus()?;
     let mut all = Dataset::new(cfg.inputs.clone());
     let mut what = Vec::new();
     if cfg.data.drives > 0 {
@@ -276,6 +252,9 @@ impl fmt::Display for TrainReport {
                 fb.sigma_scale
             )?;
         }
+        if let Some(s) = &self.model.published_sigma {
+            writeln!(f, "{}", super::calibrate::describe(s))?;
+        }
         write!(f, "trained in {:.1} s wall time", self.seconds)
     }
 }
@@ -310,7 +289,7 @@ pub fn train(
     // The fallback's members follow the main ones in the progress.
     let members = cfg.nets * (1 + cfg.trains_fallback() as usize);
     let (nets, max_epochs) = (members, cfg.lm.max_epochs);
-    let trained = ensemble::train(&cfg, &d, &what, |net, epoch, mse, mu| {
+    let mut trained = ensemble::train(&cfg, &d, &what, |net, epoch, mse, mu| {
         progress(Progress {
             net,
             nets,
@@ -320,6 +299,9 @@ pub fn train(
             mu,
         })
     })?;
+    if let Some(sc) = &cfg.published_sigma {
+        trained.model.published_sigma = Some(super::calibrate::fit(&cfg, sc, &trained.model)?);
+    }
     Ok(TrainReport {
         nets: trained.model.training.nets.clone(),
         model: trained.model,

@@ -112,6 +112,10 @@ pub struct TrainConfig {
     pub lm: LmConfig,
     /// Training data.
     pub data: DataConfig,
+    /// The drives BETA_SIGMA per situation is fitted on (absent: BETA_SIGMA is the
+    /// filter's σ); see [`crate::train::sigma`].
+    #[serde(default)]
+    pub published_sigma: Option<crate::train::sigma::SigmaConfig>,
 }
 
 impl TrainConfig {
@@ -218,6 +222,9 @@ impl TrainConfig {
                 d.min_speed_mps
             ));
         }
+        if let Some(p) = &self.published_sigma {
+            p.check(d.first_seed..d.first_seed + d.drives as u64)?;
+        }
         Ok(())
     }
 
@@ -239,6 +246,27 @@ impl TrainConfig {
 }
 
 impl TrainConfig {
+    /// The signal map and DBC that read the drives: the car profile's, or the
+    /// simulated car's (dbc/sideslip.dbc, steering ratio of the vehicle file).
+    pub fn bus(&self) -> anyhow::Result<(crate::signals::SignalMap, crate::can::Database)> {
+        match &self.car {
+            Some(p) => {
+                let car = crate::car::Car::load(p)?;
+                Ok((car.profile.signals, car.db))
+            }
+            None => {
+                let params = match &self.vehicle {
+                    Some(v) => VehicleParams::load(v)?,
+                    None => VehicleParams::default_sedan(),
+                };
+                Ok((
+                    crate::signals::SignalMap::sideslip_dbc(params.steering_ratio),
+                    crate::assets::sideslip_db(),
+                ))
+            }
+        }
+    }
+
     /// The physical model of `residual`, with the parameters of the `vehicle` file.
     pub fn prior(&self) -> anyhow::Result<Option<Prior>> {
         let Some(kind) = self.residual else {

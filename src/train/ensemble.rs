@@ -430,6 +430,7 @@ fn assemble(
         novelty: None,
         fallback: None,
         grip: None,
+        published_sigma: None,
         training,
     }
 }

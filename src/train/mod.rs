@@ -8,3 +8,4 @@ pub mod coverage;
 pub mod dataset;
 pub mod ensemble;
 pub mod lm;
+pub mod sigma;

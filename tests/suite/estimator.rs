@@ -380,8 +380,10 @@ fn the_published_sigma_has_its_floor() {
             continue;
         };
         assert_eq!(e.beta_deg, b.beta_deg);
+        // The filter's published σ; BETA_SIGMA is the σ model's of it
+        // (tests/suite/published_sigma.rs).
         assert!(
-            (e.sigma_deg - b.sigma_deg.hypot(floor)).abs() < 1e-12,
+            (e.fused_sigma_deg - b.fused_sigma_deg.hypot(floor)).abs() < 1e-12,
             "{e:?} {b:?}"
         );
         n += 1;

@@ -22,5 +22,6 @@ mod layout;
 mod log_formats;
 mod maneuvers;
 mod physics;
+mod published_sigma;
 mod recorded;
 mod systemd;

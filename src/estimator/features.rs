@@ -1,5 +1,6 @@
 //! Network inputs: the measured channels (vx, ax, ay, γ, δ, T3, T4) and time derivatives
-//! of some of them, computed from the assembler's latest values.
+//! of some of them, computed from the assembler's latest values; and μ̂, the friction
+//! estimator's, which the pipeline sets at each tick ([`FeatureBuilder::set_mu_hat`]).
 //!
 //! A derivative is updated when its channel's own frame arrives, at that frame's
 //! timestamp (the true sample instant), not at the reference frame: differentiating a
@@ -35,13 +36,17 @@ pub enum Channel {
     /// [`INCREMENT_WINDOW_S`], rad — the change of β the IMU alone sees, as history
     /// for the static network (biases enter as bias × window only).
     KinematicIncrement,
+    /// The road's friction as the pipeline's own friction estimator has it (μ̂, the
+    /// posterior mean; [`super::grip`]): not a bus signal, set by the pipeline at each
+    /// tick before the network runs, and never differentiated.
+    MuHat,
 }
 
 /// Window of the kinematic increment, s.
 pub const INCREMENT_WINDOW_S: f64 = 1.0;
 
 /// Every channel.
-pub const CHANNELS: [Channel; 8] = [
+pub const CHANNELS: [Channel; 9] = [
     Channel::Vx,
     Channel::Ax,
     Channel::Ay,
@@ -50,6 +55,7 @@ pub const CHANNELS: [Channel; 8] = [
     Channel::TorqueRl,
     Channel::TorqueRr,
     Channel::KinematicIncrement,
+    Channel::MuHat,
 ];
 
 impl Channel {
@@ -64,6 +70,7 @@ impl Channel {
             Channel::TorqueRl => "torque_rl",
             Channel::TorqueRr => "torque_rr",
             Channel::KinematicIncrement => "kin_increment",
+            Channel::MuHat => "mu_hat",
         }
     }
 
@@ -75,6 +82,7 @@ impl Channel {
             Channel::YawRate => "rad/s",
             Channel::Delta | Channel::KinematicIncrement => "rad",
             Channel::TorqueRl | Channel::TorqueRr => "N m",
+            Channel::MuHat => "1",
         }
     }
 }
@@ -199,6 +207,8 @@ pub struct FeatureBuilder {
     increment: Option<Increment>,
     /// The quantities any input depends on (bit mask), fixed at construction.
     needed: u16,
+    /// μ̂ as the pipeline last set it (NaN until then).
+    mu_hat: f64,
 }
 
 /// ∫(ay/vx − γ) dt over a sliding window, updated at the IMU's frames.
@@ -253,6 +263,10 @@ impl FeatureBuilder {
         let inputs = specs
             .iter()
             .map(|s| match (s.name.derivative, s.differentiator) {
+                (true, _) if s.name.channel == Channel::MuHat => Err(format!(
+                    "input {}: mu_hat is the friction estimate, not a signal: it has no derivative input",
+                    s.name
+                )),
                 (true, Some(d)) => Ok((s.name, Some(Differentiator::new(d)))),
                 (false, None) => Ok((s.name, None)),
                 (true, None) => Err(format!("input {} needs a differentiator", s.name)),
@@ -269,6 +283,7 @@ impl FeatureBuilder {
             epoch_ns: None,
             increment: None,
             needed: 0,
+            mu_hat: f64::NAN,
         };
         if b.inputs
             .iter()
@@ -286,6 +301,9 @@ impl FeatureBuilder {
         for k in 0..b.inputs.len() {
             let sources = b.sources(b.inputs[k].0.channel);
             let name = b.inputs[k].0;
+            if name.channel == Channel::MuHat {
+                continue;
+            }
             let unmapped: Vec<&str> = QUANTITIES
                 .iter()
                 .filter(|q| sources & q.bit() != 0 && map.source(**q).is_none())
@@ -339,6 +357,7 @@ impl FeatureBuilder {
             Channel::KinematicIncrement => {
                 self.sources(Channel::Vx) | bit(Quantity::Ay) | bit(Quantity::YawRate)
             }
+            Channel::MuHat => 0,
         }
     }
 
@@ -363,6 +382,22 @@ impl FeatureBuilder {
             Channel::TorqueRl => a.value(Quantity::TorqueRl),
             Channel::TorqueRr => a.value(Quantity::TorqueRr),
             Channel::KinematicIncrement => self.increment.as_ref().map_or(0.0, |i| i.sum),
+            Channel::MuHat => self.mu_hat,
+        }
+    }
+
+    /// True when an input is μ̂.
+    pub fn reads_mu_hat(&self) -> bool {
+        self.inputs.iter().any(|(n, _)| n.channel == Channel::MuHat)
+    }
+
+    /// Sets μ̂, and in `out` (the features) the inputs that are it.
+    pub fn set_mu_hat(&mut self, mu: f64, out: &mut [f64]) {
+        self.mu_hat = mu;
+        for (o, (name, _)) in out.iter_mut().zip(&self.inputs) {
+            if name.channel == Channel::MuHat {
+                *o = mu;
+            }
         }
     }
 
@@ -430,6 +465,23 @@ mod tests {
         }
         let e = "d_beta".parse::<InputName>().unwrap_err();
         assert!(e.contains("unknown input \"d_beta\""), "{e}");
+    }
+
+    #[test]
+    fn mu_hat_is_set_by_the_pipeline_and_never_differentiated() {
+        let map = SignalMap::sideslip_dbc(16.0);
+        let spec = |name: &str, d| InputSpec {
+            name: name.parse().unwrap(),
+            differentiator: d,
+        };
+        let fd = Some(DifferentiatorSpec::FilteredDifference { tau_s: 0.1 });
+        let e = FeatureBuilder::new(&[spec("d_mu_hat", fd)], &map).unwrap_err();
+        assert!(e.contains("has no derivative input"), "{e}");
+        let mut b = FeatureBuilder::new(&[spec("vx", None), spec("mu_hat", None)], &map).unwrap();
+        assert!(b.reads_mu_hat());
+        let mut out = [1.0, f64::NAN];
+        b.set_mu_hat(0.7, &mut out);
+        assert_eq!(out, [1.0, 0.7]);
     }
 
     /// A steady ay/vx − γ of 0.01 rad/s sums to 0.01 rad over the 1 s window, and a gap

@@ -393,7 +393,7 @@ impl Model {
         if let Some(p) = &self.prior {
             p.check()?;
             let names: Vec<_> = self.inputs.iter().map(|i| i.spec.name).collect();
-            Prior::locate(&names).map_err(|missing| {
+            Prior::locate_for(p.kind, &names).map_err(|missing| {
                 format!(
                     "prior: {:?} reads the input {missing}, which the input list lacks",
                     p.kind
@@ -415,32 +415,7 @@ impl Model {
         }
         check_nets("nets", &self.nets, n)?;
         if let Some(fb) = &self.fallback {
-            if fb.inputs.is_empty() || fb.inputs.windows(2).any(|w| w[0] >= w[1]) {
-                return Err("fallback: inputs must be increasing indices, at least one".into());
-            }
-            if let Some(&c) = fb.inputs.iter().find(|&&c| c >= n) {
-                return Err(format!("fallback: input {c} (the list has {n})"));
-            }
-            if let Some(&c) = fb
-                .inputs
-                .iter()
-                .find(|&&c| self.inputs[c].spec.name.derivative)
-            {
-                return Err(format!(
-                    "fallback: reads {}, a derivative (it stands in when a derivative is out)",
-                    self.inputs[c].spec.name
-                ));
-            }
-            if !(fb.sigma_scale.is_finite() && fb.sigma_scale > 0.0) {
-                return Err(format!(
-                    "fallback: sigma_scale {} must be > 0",
-                    fb.sigma_scale
-                ));
-            }
-            if fb.nets.is_empty() {
-                return Err("fallback: nets: empty".into());
-            }
-            check_nets("fallback: nets", &fb.nets, fb.inputs.len())?;
+            self.check_fallback(fb)?;
         }
         if let Some(g) = &self.grip {
             g.check()?;
@@ -448,7 +423,48 @@ impl Model {
         if let Some(p) = &self.published_sigma {
             p.check()?;
         }
+        let mu_hat = self
+            .inputs
+            .iter()
+            .any(|i| i.spec.name.channel == super::features::Channel::MuHat);
+        if mu_hat && self.grip.is_none() {
+            return Err(
+                "inputs: mu_hat is the friction estimate, but the model has no grip parameters"
+                    .into(),
+            );
+        }
         Ok(())
+    }
+
+    /// The fallback members fit the inputs: value inputs, in order, with their nets.
+    fn check_fallback(&self, fb: &Fallback) -> Result<(), String> {
+        let n = self.inputs.len();
+        if fb.inputs.is_empty() || fb.inputs.windows(2).any(|w| w[0] >= w[1]) {
+            return Err("fallback: inputs must be increasing indices, at least one".into());
+        }
+        if let Some(&c) = fb.inputs.iter().find(|&&c| c >= n) {
+            return Err(format!("fallback: input {c} (the list has {n})"));
+        }
+        if let Some(&c) = fb
+            .inputs
+            .iter()
+            .find(|&&c| self.inputs[c].spec.name.derivative)
+        {
+            return Err(format!(
+                "fallback: reads {}, a derivative (it stands in when a derivative is out)",
+                self.inputs[c].spec.name
+            ));
+        }
+        if !(fb.sigma_scale.is_finite() && fb.sigma_scale > 0.0) {
+            return Err(format!(
+                "fallback: sigma_scale {} must be > 0",
+                fb.sigma_scale
+            ));
+        }
+        if fb.nets.is_empty() {
+            return Err("fallback: nets: empty".into());
+        }
+        check_nets("fallback: nets", &fb.nets, fb.inputs.len())
     }
 
     /// The input list as names (for comparing with a config).

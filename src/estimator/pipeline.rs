@@ -146,6 +146,16 @@ impl FeatureStage {
         &self.features
     }
 
+    /// True when an input is μ̂ (the pipeline sets it from its friction estimate).
+    pub fn reads_mu_hat(&self) -> bool {
+        self.builder.reads_mu_hat()
+    }
+
+    /// Sets μ̂ in the features of this tick (and the next, until set again).
+    pub fn set_mu_hat(&mut self, mu: f64) {
+        self.builder.set_mu_hat(mu, &mut self.features);
+    }
+
     /// The current value of a channel, computed as for the features.
     pub fn channel(&self, channel: Channel) -> f64 {
         self.builder.channel(channel, &self.assembler)
@@ -289,7 +299,7 @@ pub struct Pipeline {
     tracker: Option<novelty::Tracker>,
     /// The physical model the network corrects, with the feature index of each of its
     /// inputs, and the features as the network sees them (clamped to the domain).
-    prior: Option<(Prior, [usize; 4])>,
+    prior: Option<(Prior, super::prior::PriorAt)>,
     seen: Vec<f64>,
     /// The normalised inputs of the model's fallback members.
     fallback_in: Vec<f64>,
@@ -324,7 +334,7 @@ impl Pipeline {
             None => None,
             Some(p) => {
                 let names: Vec<_> = specs.iter().map(|s| s.name).collect();
-                let at = Prior::locate(&names)
+                let at = Prior::locate_for(p.kind, &names)
                     .map_err(|n| PipelineError::Inputs(format!("the prior needs {n}")))?;
                 Some((p.clone(), at))
             }
@@ -426,6 +436,9 @@ impl Pipeline {
     fn estimate(&mut self, tick: &Tick) -> Estimate {
         let mut st = input_status(tick);
         let grip = self.grip_step(tick);
+        if let Some(g) = grip.filter(|_| self.stage.reads_mu_hat()) {
+            self.stage.set_mu_hat(g.mu);
+        }
         let (raw, spread) = self.members(tick.t.0, &mut st);
         let out = &self.model.output;
         let margin = self.model.domain_margin;

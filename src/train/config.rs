@@ -51,6 +51,11 @@ pub struct DataConfig {
     /// Recorded drives (candump logs or measurement CSVs) with a reference β.
     #[serde(default)]
     pub recorded: Vec<crate::recorded::RecordedDrive>,
+    /// With the input `mu_hat`: the model file whose own friction estimate (its
+    /// pipeline run on each simulated drive) fills that input's column, relative to
+    /// this file. Never the true μ: the network learns the μ̂ it will be given.
+    #[serde(default)]
+    pub mu_hat_reference: Option<std::path::PathBuf>,
 }
 
 fn default_duration() -> f64 {
@@ -132,6 +137,7 @@ impl TrainConfig {
         };
         fix(&mut c.car);
         fix(&mut c.vehicle);
+        fix(&mut c.data.mu_hat_reference);
         for p in &mut c.data.sensors {
             *p = crate::car::resolve(path, p);
         }
@@ -188,7 +194,7 @@ impl TrainConfig {
             }
         }
         if let Some(kind) = self.residual {
-            Prior::locate(&self.inputs).map_err(|missing| {
+            Prior::locate_for(kind, &self.inputs).map_err(|missing| {
                 format!(
                     "residual = {kind:?}: the prior reads the input {missing}; add it to inputs"
                 )
@@ -221,6 +227,28 @@ impl TrainConfig {
                 "data: min_speed_mps = {}: expected >= 0",
                 d.min_speed_mps
             ));
+        }
+        let mu_hat = self
+            .inputs
+            .iter()
+            .any(|n| n.channel == crate::estimator::features::Channel::MuHat);
+        match (mu_hat, &d.mu_hat_reference) {
+            (true, None) => {
+                return Err(
+                    "inputs: mu_hat needs data.mu_hat_reference, the model whose friction estimate fills it"
+                        .into(),
+                );
+            }
+            (false, Some(_)) => {
+                return Err("data.mu_hat_reference is set, but no input is mu_hat".into());
+            }
+            (true, Some(_)) if !d.recorded.is_empty() => {
+                return Err(
+                    "inputs: mu_hat is filled on simulated drives only; [[data.recorded]] drives cannot have it yet"
+                        .into(),
+                );
+            }
+            _ => {}
         }
         if let Some(p) = &self.published_sigma {
             p.check(d.first_seed..d.first_seed + d.drives as u64)?;

@@ -193,11 +193,18 @@ struct PairingSink<'a> {
     out: &'a mut Dataset,
     every: usize,
     ticks: usize,
+    /// Where the mu_hat input comes from: a reference model's pipeline on the same
+    /// frames, its own friction estimate (its β the slip reference).
+    mu_hat: Option<crate::estimator::Pipeline>,
 }
 
 impl SimSink for PairingSink<'_> {
     fn frame(&mut self, timestamp: Timestamp, frame: &Frame) -> anyhow::Result<()> {
+        let reference = self.mu_hat.as_mut().and_then(|p| p.push(timestamp, frame));
         if let Some(tick) = self.stage.push(timestamp, frame) {
+            if let Some(g) = reference.and_then(|e| e.grip) {
+                self.stage.set_mu_hat(g.mu);
+            }
             self.ticks += 1;
             // Rows with a stale input (the first frames of a run) would teach nothing.
             if !tick.stale && self.ticks.is_multiple_of(self.every) {
@@ -316,6 +323,19 @@ pub fn from_scenario(
     db: &Database,
     every: usize,
 ) -> anyhow::Result<Dataset> {
+    from_scenario_with(scenario, specs, map, db, every, None)
+}
+
+/// [`from_scenario`], the mu_hat input (if any) from `mu_hat`: a reference model's
+/// pipeline run on the same frames.
+pub fn from_scenario_with(
+    scenario: &Scenario,
+    specs: &[InputSpec],
+    map: &SignalMap,
+    db: &Database,
+    every: usize,
+    mu_hat: Option<crate::estimator::Pipeline>,
+) -> anyhow::Result<Dataset> {
     let mut sc = scenario.clone();
     sc.truth_rate_hz = 1000.0;
     let mut sim = sc.build()?;
@@ -326,6 +346,7 @@ pub fn from_scenario(
         out: &mut out,
         every: every.max(1),
         ticks: 0,
+        mu_hat,
     };
     sim.run(&mut sink)?;
     Ok(out)
@@ -340,6 +361,7 @@ pub fn simulate_dataset(
 ) -> anyhow::Result<Dataset> {
     let specs = cfg.specs();
     let mut all = Dataset::new(cfg.inputs.clone());
+    let reference = mu_hat_reference(cfg, map, db)?;
     for k in 0..cfg.data.drives {
         let mut sc = Scenario::named(cfg.data.envelope.maneuver_name());
         sc.seed = cfg.data.first_seed + k as u64;
@@ -351,7 +373,7 @@ pub fn simulate_dataset(
         // The drives speak the car profile's bus (sideslip-sim --config), so a car's
         // model trains on its own DBC's quantisation.
         sc.car = cfg.car.clone();
-        let d = from_scenario(&sc, &specs, map, db, cfg.data.every)
+        let d = from_scenario_with(&sc, &specs, map, db, cfg.data.every, reference.clone())
             .with_context(|| format!("training drive {k} (seed {})", sc.seed))?;
         if d.is_empty() {
             anyhow::bail!(
@@ -362,4 +384,32 @@ pub fn simulate_dataset(
         all.extend(&d);
     }
     Ok(all)
+}
+
+/// The pipeline whose friction estimate fills the mu_hat input of the training rows:
+/// `data.mu_hat_reference`'s model with the car profile's fusion (None: no mu_hat input).
+/// Its β is that model's, not the one being trained: the best the car has before it.
+fn mu_hat_reference(
+    cfg: &TrainConfig,
+    map: &SignalMap,
+    db: &Database,
+) -> anyhow::Result<Option<crate::estimator::Pipeline>> {
+    let Some(path) = &cfg.data.mu_hat_reference else {
+        return Ok(None);
+    };
+    let model = crate::estimator::Model::load(path)?;
+    if model.grip.is_none() {
+        bail!(
+            "data.mu_hat_reference: {} has no grip parameters: it cannot estimate mu",
+            path.display()
+        );
+    }
+    let fusion = match &cfg.car {
+        Some(p) => crate::car::Car::load(p)?.profile.fusion,
+        None => crate::estimator::FusionConfig::default(),
+    };
+    let p = crate::estimator::Pipeline::new(model, map, db)
+        .with_context(|| format!("data.mu_hat_reference: {}", path.display()))?
+        .with_fusion(fusion, crate::estimator::Publish::Fused);
+    Ok(Some(p))
 }

@@ -131,8 +131,8 @@ fn member_targets(cfg: &TrainConfig, data: &Dataset) -> anyhow::Result<(Option<P
     let targets: Vec<f64> = match &mut prior {
         None => data.targets.clone(),
         Some(p) => {
-            let at =
-                Prior::locate(&data.names).map_err(|n| anyhow::anyhow!("the prior needs {n}"))?;
+            let at = Prior::locate_for(p.kind, &data.names)
+                .map_err(|n| anyhow::anyhow!("the prior needs {n}"))?;
             let (lo, hi) = data
                 .targets
                 .iter()

@@ -21,6 +21,7 @@ mod fuzz_corpora;
 mod layout;
 mod log_formats;
 mod maneuvers;
+mod mu_hat_input;
 mod physics;
 mod published_sigma;
 mod recorded;

@@ -13,6 +13,9 @@ fn main() -> ExitCode {
     if let Some(path) = args.check_config {
         return match Loaded::load(&path) {
             Ok(l) => {
+                for w in &l.warnings {
+                    eprintln!("sideslipd: warning: {w}");
+                }
                 println!("{}", config_ok(&path, &l));
                 ExitCode::SUCCESS
             }

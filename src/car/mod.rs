@@ -36,6 +36,14 @@ pub struct CarProfile {
     /// dbc/sideslip.dbc); absent: none is sent. The model must carry `grip` parameters.
     #[serde(default)]
     pub grip_message: Option<String>,
+    /// The identifier `output_message` is sent with on this bus (e.g. 0x3A0), instead
+    /// of its DBC's: for a bus where another ECU already sends on 0x2B0. Absent: the
+    /// DBC's.
+    #[serde(default)]
+    pub output_id: Option<u32>,
+    /// The same for `grip_message`.
+    #[serde(default)]
+    pub grip_id: Option<u32>,
     /// tracing filter, e.g. `info` or `sideslip=debug`.
     #[serde(default = "default_log_level")]
     pub log_level: String,
@@ -170,12 +178,87 @@ impl CarProfile {
 
     /// Loads and merges its DBC files (none: an empty database).
     pub fn database(&self) -> Result<Database, crate::can::DbcError> {
-        let parts = self
+        self.database_and_warnings().map(|(db, _)| db)
+    }
+
+    /// `output_id` or `grip_id` beyond a 29-bit identifier, each naming the file and key.
+    pub fn id_problems(&self, path: &Path) -> Vec<String> {
+        [("output_id", self.output_id), ("grip_id", self.grip_id)]
+            .into_iter()
+            .filter_map(|(key, id)| {
+                let raw = id?;
+                output_can_id(raw)
+                    .err()
+                    .map(|e| format!("{}: {key} = {raw:#x}: {e}", path.display()))
+            })
+            .collect()
+    }
+
+    /// [`CarProfile::database`] with the output messages at `output_id`/`grip_id`, and a
+    /// warning for each message of the DBCs whose identifier an output message shares:
+    /// that message is dropped (a frame with the identifier is ours), and if another
+    /// ECU sends it on this bus, the output needs another identifier.
+    pub fn database_and_warnings(&self) -> Result<(Database, Vec<String>), crate::can::DbcError> {
+        let mut parts = self
             .dbc
             .iter()
             .map(Database::load)
             .collect::<Result<Vec<_>, _>>()?;
-        Database::merge(parts)
+        let outputs: Vec<(&str, &str, Option<u32>)> = [
+            Some((
+                "output_message",
+                self.output_message.as_str(),
+                self.output_id,
+            )),
+            self.grip_message
+                .as_deref()
+                .map(|m| ("grip_message", m, self.grip_id)),
+        ]
+        .into_iter()
+        .flatten()
+        .collect();
+        let mut warnings = Vec::new();
+        for (key, name, id) in outputs {
+            // An identifier out of range is [`CarProfile::id_problems`]'.
+            if let Some(id) = id.and_then(|raw| output_can_id(raw).ok()) {
+                for p in &mut parts {
+                    p.relocate(name, id);
+                }
+            }
+            let Some(id) = parts
+                .iter()
+                .find_map(|p| p.message_by_name(name).map(|m| m.id))
+            else {
+                continue;
+            };
+            for p in &mut parts {
+                let clash: Vec<String> = p
+                    .messages()
+                    .iter()
+                    .filter(|m| m.id == id && m.name != name)
+                    .map(|m| m.name.clone())
+                    .collect();
+                for other in clash {
+                    warnings.push(format!(
+                        "{key} {name} is sent as 0x{id}, which {} defines as {other}: {other} is not decoded; if an ECU sends it on this bus, set {} to an identifier free there",
+                        p.path.display(),
+                        if key == "output_message" { "output_id" } else { "grip_id" }
+                    ));
+                    p.drop_message(&other);
+                }
+            }
+        }
+        Ok((Database::merge(parts)?, warnings))
+    }
+}
+
+/// An output identifier from a profile: standard up to 0x7FF, else extended up to
+/// 0x1FFFFFFF.
+fn output_can_id(raw: u32) -> Result<crate::can::CanId, String> {
+    match raw {
+        0..=0x7FF => Ok(crate::can::CanId::Standard(raw as u16)),
+        0x800..=0x1FFF_FFFF => Ok(crate::can::CanId::Extended(raw)),
+        _ => Err(format!("{raw:#x} is beyond a 29-bit CAN identifier")),
     }
 }
 
@@ -189,6 +272,8 @@ pub struct Car {
     pub db: Database,
     /// The file it came from.
     pub path: PathBuf,
+    /// What loading it warns of (an output identifier a DBC message also has).
+    pub warnings: Vec<String>,
 }
 
 impl Car {
@@ -197,9 +282,10 @@ impl Car {
     pub fn load(path: &Path) -> anyhow::Result<Car> {
         let profile = CarProfile::read(path)?;
         let at = path.display();
-        let db = profile
-            .database()
+        let (db, warnings) = profile
+            .database_and_warnings()
             .map_err(|e| anyhow::anyhow!("{at}: dbc: {e}"))?;
+        let warnings = warnings.into_iter().map(|w| format!("{at}: {w}")).collect();
         let mut list: Vec<String> = profile
             .signals
             .problems(&db)
@@ -207,6 +293,7 @@ impl Car {
             .map(|p| format!("{at}: signals.{p}"))
             .collect();
         list.extend(profile.fusion_problems(path));
+        list.extend(profile.id_problems(path));
         if !list.is_empty() {
             anyhow::bail!("{}", list.join("\n"));
         }
@@ -214,6 +301,7 @@ impl Car {
             profile,
             db,
             path: path.to_owned(),
+            warnings,
         })
     }
 

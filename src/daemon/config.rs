@@ -25,6 +25,8 @@ pub struct Loaded {
     pub model: Model,
     /// The file it came from.
     pub path: std::path::PathBuf,
+    /// What loading it warns of (an output identifier a DBC message also has).
+    pub warnings: Vec<String>,
 }
 
 impl Loaded {
@@ -57,9 +59,16 @@ impl Loaded {
     /// and key.
     pub fn load(path: &Path) -> Result<Loaded, Vec<String>> {
         let config = DaemonConfig::read(path).map_err(|e| vec![e.to_string()])?;
-        let db = config.database().map_err(|e| e.to_string());
+        let (db, warnings) = match config.database_and_warnings() {
+            Ok((db, w)) => (Ok(db), w),
+            Err(e) => (Err(e.to_string()), Vec::new()),
+        };
         let model = Model::load(&config.model).map_err(|e| e.to_string());
-        Self::check(config, path, db, model)
+        let at = path.display();
+        Self::check(config, path, db, model).map(|mut l| {
+            l.warnings = warnings.into_iter().map(|w| format!("{at}: {w}")).collect();
+            l
+        })
     }
 
     /// Cross-checks a parsed config with the outcome of loading its DBC and model
@@ -95,6 +104,7 @@ impl Loaded {
             problems.push(format!("{at}: log_level = {:?}: {e}", config.log_level));
         }
         problems.extend(config.fusion_problems(path));
+        problems.extend(config.id_problems(path));
         let db = db
             .map_err(|e| problems.push(format!("{at}: dbc: {e}")))
             .ok();
@@ -147,6 +157,7 @@ impl Loaded {
                 db,
                 model,
                 path: path.to_owned(),
+                warnings: Vec::new(),
             }),
             _ => Err(problems),
         }

@@ -172,6 +172,9 @@ impl<C: Connect> Daemon<C> {
     fn on_start(&self) {
         let _ = sd_notify::notify(&[NotifyState::Ready]);
         tracing::info!(interface = %self.loaded.config.interface, model = %self.loaded.config.model.display(), inputs = ?self.loaded.model.input_names(), "running");
+        for w in &self.loaded.warnings {
+            tracing::warn!(warning = %w, "config");
+        }
     }
 
     /// A reload request: the config is loaded off the loop (file reads, SHA-256 and the
@@ -369,6 +372,9 @@ impl<C: Connect> Daemon<C> {
     /// the differentiators keep their state and VALID does not drop), and the output
     /// counters go on in every case.
     fn apply(&mut self, new: Loaded) {
+        for w in &new.warnings {
+            tracing::warn!(warning = %w, "reloaded config");
+        }
         let ids = new.filter_ids();
         if new.config.interface != self.loaded.config.interface || ids != self.ids {
             match self.connect.open(&new.config.interface, &ids) {

@@ -96,6 +96,9 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<Summary> {
 /// Runs the evaluation and writes the plots.
 pub fn evaluate(opts: &EvalOptions) -> anyhow::Result<EvalReport> {
     let car = opts.config.as_deref().map(Car::load).transpose()?;
+    for w in car.iter().flat_map(|c| &c.warnings) {
+        eprintln!("sideslip: warning: {w}");
+    }
     let model = match (&opts.model, &car) {
         (Some(m), _) => m.clone(),
         (None, Some(c)) => c.profile.model.clone(),

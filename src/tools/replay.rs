@@ -108,6 +108,9 @@ impl std::fmt::Display for ReplayStats {
 /// candump log on standard output.
 pub fn run(args: &ReplayArgs) -> anyhow::Result<Summary> {
     let car = Car::load(&args.config)?;
+    for w in &car.warnings {
+        eprintln!("sideslip: warning: {w}");
+    }
     let model_path = args.model.as_deref().unwrap_or(&car.profile.model);
     let m = Model::load(model_path)?;
     let problems = car

@@ -614,3 +614,71 @@ fn a_missing_file_names_its_cause_once() {
         assert!(err.contains("missing.log"), "{err}");
     }
 }
+
+/// `output_id` and `grip_id` move the output messages to identifiers free on the car's
+/// bus (the frames `replay` writes carry them); an output identifier that a DBC message
+/// also has is a warning naming both and the key (that message is then not decoded);
+/// one beyond 29 bits is a config error.
+#[test]
+fn output_ids_move_per_car_and_a_shared_id_is_a_warning() {
+    let d = tempfile::tempdir().unwrap();
+    let with = |keys: &str| {
+        shipped_config_text().replace(
+            "output_message = \"SIDESLIP\"",
+            &format!("output_message = \"SIDESLIP\"\n{keys}"),
+        )
+    };
+    let moved = write(
+        d.path(),
+        "moved.toml",
+        &with("output_id = 0x3A0\ngrip_message = \"GRIP\"\ngrip_id = 0x3A1"),
+    );
+    let o = daemon(&["--check-config", &moved]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("warning"), "{}", stderr(&o));
+    let log = step_steer_log(d.path());
+    let o = tool(&[
+        "replay",
+        "--config",
+        &moved,
+        "--log",
+        log.to_str().unwrap(),
+        "--out",
+        "-",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8(o.stdout).unwrap();
+    let count = |id: &str| {
+        out.lines()
+            .filter(|l| l.contains(&format!(" {id}#")))
+            .count()
+    };
+    assert!(
+        count("3A0") > 150,
+        "{} SIDESLIP frames at 0x3A0",
+        count("3A0")
+    );
+    assert!(count("3A1") > 30, "{} GRIP frames at 0x3A1", count("3A1"));
+    assert_eq!(count("2B0") + count("2B1"), 0, "nothing at the DBC's IDs");
+
+    let shared = write(d.path(), "shared.toml", &with("output_id = 0x500"));
+    let o = daemon(&["--check-config", &shared]);
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("sideslipd: warning: ")
+            && err.contains("output_message SIDESLIP is sent as 0x500, which ")
+            && err.contains("defines as REF_SENSOR")
+            && err.contains("set output_id"),
+        "{err}"
+    );
+
+    let wide = write(d.path(), "wide.toml", &with("output_id = 0x20000000"));
+    let o = daemon(&["--check-config", &wide]);
+    assert_eq!(o.status.code(), Some(78), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("output_id = 0x20000000: 0x20000000 is beyond a 29-bit CAN identifier"),
+        "{}",
+        stderr(&o)
+    );
+}

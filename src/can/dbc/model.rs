@@ -172,4 +172,30 @@ impl Database {
     pub fn message_by_name(&self, name: &str) -> Option<&Message> {
         self.messages.iter().find(|m| m.name == name)
     }
+
+    /// Gives the message `name` the identifier `id` (a car profile's `output_id`); false
+    /// when this database has no such message.
+    pub fn relocate(&mut self, name: &str, id: CanId) -> bool {
+        let Some(i) = self.messages.iter().position(|m| m.name == name) else {
+            return false;
+        };
+        self.messages[i].id = id;
+        self.reindex();
+        true
+    }
+
+    /// Drops the message `name` (one whose identifier an output message takes).
+    pub fn drop_message(&mut self, name: &str) {
+        self.messages.retain(|m| m.name != name);
+        self.reindex();
+    }
+
+    fn reindex(&mut self) {
+        self.by_id = self
+            .messages
+            .iter()
+            .enumerate()
+            .map(|(i, m)| (m.id, i))
+            .collect();
+    }
 }

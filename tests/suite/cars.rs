@@ -655,3 +655,43 @@ fn our_own_profile_through_the_car_encoder_gives_the_builtin_dataset() {
     assert_eq!(builtin.rows, through_map.rows);
     assert_eq!(builtin.targets, through_map.targets);
 }
+
+/// A car's own DBC (opendbc's, in the repository) defining the identifier the output is
+/// moved to: `--check-config` passes with a warning naming the car's DBC, its message
+/// and `output_id`; moved to a free identifier, no warning.
+#[test]
+fn an_output_id_the_cars_dbc_also_defines_is_a_warning_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let line = "output_message = \"SIDESLIP\"";
+    // 0x180 is CAM_0x180 in hyundai_canfd_generated.dbc, a message the profile does not read.
+    let shared = broken(
+        dir.path(),
+        "hyundai-egmp",
+        line,
+        &format!("{line}\noutput_id = 0x180"),
+    );
+    let o = run(
+        env!("CARGO_BIN_EXE_sideslipd"),
+        &["--check-config", shared.to_str().unwrap()],
+    );
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("output_message SIDESLIP is sent as 0x180, which ")
+            && err.contains("hyundai_canfd_generated.dbc defines as CAM_0x180")
+            && err.contains("set output_id"),
+        "{err}"
+    );
+    let free = broken(
+        dir.path(),
+        "hyundai-egmp",
+        line,
+        &format!("{line}\noutput_id = 0x7F0"),
+    );
+    let o = run(
+        env!("CARGO_BIN_EXE_sideslipd"),
+        &["--check-config", free.to_str().unwrap()],
+    );
+    assert!(o.status.success());
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("warning"));
+}

@@ -33,9 +33,14 @@ fn bench(c: &mut Criterion) {
         }
         p
     };
-    let mut without_grip = model.clone();
+    // As before issue 24 (no friction, no σ model), with the friction estimator, and
+    // as shipped (the friction estimator and BETA_SIGMA per situation).
+    let mut with_grip = model.clone();
+    with_grip.published_sigma = None;
+    let mut without_grip = with_grip.clone();
     without_grip.grip = None;
-    let mut p = warmed(model);
+    let mut p_shipped = warmed(model);
+    let mut p = warmed(with_grip);
     let mut p_plain = warmed(without_grip);
     // The frames of the last 10 ms, replayed with advancing stamps; one is the IMU frame.
     let last = sink.frames.last().unwrap().0.0;
@@ -52,7 +57,7 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("estimator");
     let imu = *period.iter().find(|(_, f)| f.id().raw() == 0x130).unwrap();
     // Each pipeline on its own clock, so neither sees a gap in its inputs.
-    let (mut base_plain, mut base) = (last, last);
+    let (mut base_plain, mut base, mut base_shipped) = (last, last, last);
     for (name, p, base) in [
         (
             "one fused estimate: IMU frame -> network, filter -> SIDESLIP frame",
@@ -63,6 +68,11 @@ fn bench(c: &mut Criterion) {
             "one fused estimate with grip: IMU frame -> network, filter, friction -> SIDESLIP (+ GRIP every 5th)",
             &mut p,
             &mut base,
+        ),
+        (
+            "one fused estimate as shipped: grip and the published sigma model",
+            &mut p_shipped,
+            &mut base_shipped,
         ),
     ] {
         g.bench_function(name, |b| {
@@ -142,7 +152,7 @@ fn bench(c: &mut Criterion) {
     let mut sink = MemorySink::default();
     sc.build().unwrap().run(&mut sink).unwrap();
     let frames = sink.frames;
-    let fresh = Pipeline::new(p.model().clone(), &map, &db).unwrap();
+    let fresh = Pipeline::new(p_shipped.model().clone(), &map, &db).unwrap();
     let mut g = c.benchmark_group("daemon");
     g.throughput(Throughput::Elements(frames.len() as u64));
     g.bench_function("pipeline from memory: 8 s of input frames", |b| {

@@ -204,21 +204,23 @@ impl CarProfile {
             .iter()
             .map(Database::load)
             .collect::<Result<Vec<_>, _>>()?;
-        let outputs: Vec<(&str, &str, Option<u32>)> = [
+        // (message key, message, identifier key, identifier)
+        let outputs: Vec<(&str, &str, &str, Option<u32>)> = [
             Some((
                 "output_message",
                 self.output_message.as_str(),
+                "output_id",
                 self.output_id,
             )),
             self.grip_message
                 .as_deref()
-                .map(|m| ("grip_message", m, self.grip_id)),
+                .map(|m| ("grip_message", m, "grip_id", self.grip_id)),
         ]
         .into_iter()
         .flatten()
         .collect();
         let mut warnings = Vec::new();
-        for (key, name, id) in outputs {
+        for (key, name, id_key, id) in outputs {
             // An identifier out of range is [`CarProfile::id_problems`]'.
             if let Some(id) = id.and_then(|raw| output_can_id(raw).ok()) {
                 for p in &mut parts {
@@ -240,9 +242,8 @@ impl CarProfile {
                     .collect();
                 for other in clash {
                     warnings.push(format!(
-                        "{key} {name} is sent as 0x{id}, which {} defines as {other}: {other} is not decoded; if an ECU sends it on this bus, set {} to an identifier free there",
+                        "{key} {name} is sent as 0x{id}, which {} defines as {other}: {other} is not decoded; if an ECU sends it on this bus, set {id_key} to an identifier free there",
                         p.path.display(),
-                        if key == "output_message" { "output_id" } else { "grip_id" }
                     ));
                     p.drop_message(&other);
                 }

@@ -209,6 +209,8 @@ pub struct FeatureBuilder {
     needed: u16,
     /// μ̂ as the pipeline last set it (NaN until then).
     mu_hat: f64,
+    /// An input is μ̂ (fixed at construction: asked at every tick).
+    reads_mu_hat: bool,
 }
 
 /// ∫(ay/vx − γ) dt over a sliding window, updated at the IMU's frames.
@@ -284,6 +286,7 @@ impl FeatureBuilder {
             increment: None,
             needed: 0,
             mu_hat: f64::NAN,
+            reads_mu_hat: specs.iter().any(|s| s.name.channel == Channel::MuHat),
         };
         if b.inputs
             .iter()
@@ -388,7 +391,7 @@ impl FeatureBuilder {
 
     /// True when an input is μ̂.
     pub fn reads_mu_hat(&self) -> bool {
-        self.inputs.iter().any(|(n, _)| n.channel == Channel::MuHat)
+        self.reads_mu_hat
     }
 
     /// Sets μ̂, and in `out` (the features) the inputs that are it.

@@ -6,30 +6,22 @@
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-use crate::car::Car;
 use crate::cli::Summary;
 use crate::cli::sideslip::CalibrateArgs;
+use crate::estimator::Model;
 use crate::estimator::pipeline::status;
 use crate::estimator::published_sigma::SigmaModel;
-use crate::estimator::{FusionConfig, Model};
 use crate::eval::{Case, Estimator, FUSED};
 use crate::train::config::TrainConfig;
 use crate::train::sigma::{self, Residuals, SigmaConfig};
-use crate::vehicle::VehicleParams;
 
 /// The published residuals of `model` on the drives of `sc`, with their situations:
 /// every scored instant (after the warm-up) except where LOST_GRIP says β follows the
 /// kinematics alone.
 pub fn residuals(cfg: &TrainConfig, sc: &SigmaConfig, model: &Model) -> anyhow::Result<Residuals> {
-    let car = cfg.car.as_deref().map(Car::load).transpose()?;
     let (map, db) = cfg.bus()?;
-    let fusion = car
-        .as_ref()
-        .map_or_else(FusionConfig::default, |c| c.profile.fusion.clone());
-    let params = match &cfg.vehicle {
-        Some(v) => VehicleParams::load(v)?,
-        None => VehicleParams::default_sedan(),
-    };
+    let fusion = cfg.fusion()?;
+    let params = cfg.vehicle_params()?;
     // The filter's σ is what the fit reads: the model's own σ model, if any, is not.
     let mut bare = model.clone();
     bare.published_sigma = None;

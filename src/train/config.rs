@@ -274,6 +274,14 @@ impl TrainConfig {
 }
 
 impl TrainConfig {
+    /// The simulated car: the `vehicle` file's, or the shipped sedan.
+    pub fn vehicle_params(&self) -> anyhow::Result<VehicleParams> {
+        match &self.vehicle {
+            Some(v) => Ok(VehicleParams::load(v)?),
+            None => Ok(VehicleParams::default_sedan()),
+        }
+    }
+
     /// The signal map and DBC that read the drives: the car profile's, or the
     /// simulated car's (dbc/sideslip.dbc, steering ratio of the vehicle file).
     pub fn bus(&self) -> anyhow::Result<(crate::signals::SignalMap, crate::can::Database)> {
@@ -282,16 +290,19 @@ impl TrainConfig {
                 let car = crate::car::Car::load(p)?;
                 Ok((car.profile.signals, car.db))
             }
-            None => {
-                let params = match &self.vehicle {
-                    Some(v) => VehicleParams::load(v)?,
-                    None => VehicleParams::default_sedan(),
-                };
-                Ok((
-                    crate::signals::SignalMap::sideslip_dbc(params.steering_ratio),
-                    crate::assets::sideslip_db(),
-                ))
-            }
+            None => Ok((
+                crate::signals::SignalMap::sideslip_dbc(self.vehicle_params()?.steering_ratio),
+                crate::assets::sideslip_db(),
+            )),
+        }
+    }
+
+    /// The fused estimate's settings the drives are estimated with: the car profile's
+    /// `[fusion]`, or the defaults.
+    pub fn fusion(&self) -> anyhow::Result<crate::estimator::FusionConfig> {
+        match &self.car {
+            Some(p) => Ok(crate::car::CarProfile::read(p)?.fusion),
+            None => Ok(crate::estimator::FusionConfig::default()),
         }
     }
 
@@ -300,24 +311,17 @@ impl TrainConfig {
         let Some(kind) = self.residual else {
             return Ok(None);
         };
-        let params = match &self.vehicle {
-            Some(v) => VehicleParams::load(v)?,
-            None => VehicleParams::default_sedan(),
-        };
-        Ok(Some(Prior::for_vehicle(kind, &params)))
+        Ok(Some(Prior::for_vehicle(kind, &self.vehicle_params()?)))
     }
 
     /// The friction estimator's parameters, from the `vehicle` file (absent: the
     /// shipped car's when every drive is simulated; with recorded drives a car's
     /// parameters are not guessed, and the model has no grip estimate).
     pub fn grip(&self) -> anyhow::Result<Option<GripParams>> {
-        match &self.vehicle {
-            Some(v) => Ok(Some(GripParams::for_vehicle(&VehicleParams::load(v)?))),
-            None if self.data.recorded.is_empty() => Ok(Some(GripParams::for_vehicle(
-                &VehicleParams::default_sedan(),
-            ))),
-            None => Ok(None),
+        if self.vehicle.is_none() && !self.data.recorded.is_empty() {
+            return Ok(None);
         }
+        Ok(Some(GripParams::for_vehicle(&self.vehicle_params()?)))
     }
 
     /// The inputs without a derivative, as column indices: what the joint domain and

@@ -404,12 +404,8 @@ fn mu_hat_reference(
             path.display()
         );
     }
-    let fusion = match &cfg.car {
-        Some(p) => crate::car::Car::load(p)?.profile.fusion,
-        None => crate::estimator::FusionConfig::default(),
-    };
     let p = crate::estimator::Pipeline::new(model, map, db)
         .with_context(|| format!("data.mu_hat_reference: {}", path.display()))?
-        .with_fusion(fusion, crate::estimator::Publish::Fused);
+        .with_fusion(cfg.fusion()?, crate::estimator::Publish::Fused);
     Ok(Some(p))
 }

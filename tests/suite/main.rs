@@ -22,6 +22,7 @@ mod layout;
 mod log_formats;
 mod maneuvers;
 mod mu_hat_input;
+mod packaging;
 mod physics;
 mod published_sigma;
 mod recorded;

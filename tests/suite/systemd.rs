@@ -10,8 +10,8 @@ fn unit_dir(with_metrics: bool) -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
     let unit = std::fs::read_to_string("systemd/sideslipd.service")
         .unwrap()
-        .replace("/usr/local/bin/sideslipd", env!("CARGO_BIN_EXE_sideslipd"))
-        .replace("/usr/local/share/sideslip", env!("CARGO_MANIFEST_DIR"));
+        .replace("/usr/bin/sideslipd", env!("CARGO_BIN_EXE_sideslipd"))
+        .replace("/usr/share/sideslip", env!("CARGO_MANIFEST_DIR"));
     std::fs::write(dir.path().join("sideslipd.service"), unit).unwrap();
     if with_metrics {
         let d = dir.path().join("sideslipd.service.d");

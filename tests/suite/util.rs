@@ -64,6 +64,12 @@ pub enum Need {
     PythonCanLogs,
     /// systemd-analyze.
     SystemdAnalyze,
+    /// The gateway packages of this version (packaging/build.sh, run by tests/run.sh).
+    Packages,
+    /// lintian (packaging/toolchain.sh).
+    Lintian,
+    /// qemu-user for arm64 and armhf, and the armhf C library (packaging/toolchain.sh).
+    QemuUser,
 }
 
 impl Need {
@@ -77,14 +83,35 @@ impl Need {
                 Need::Opendbc.present() && python_imports("capnp") && python_imports("numpy")
             }
             Need::PythonCanLogs => cache().join("python-can-4.6.1/.complete").is_file(),
-            Need::SystemdAnalyze => Command::new("systemd-analyze")
-                .arg("--version")
-                .stdout(Stdio::null())
-                .stderr(Stdio::null())
-                .status()
-                .is_ok_and(|s| s.success()),
+            Need::SystemdAnalyze => runs("systemd-analyze"),
+            Need::Packages => {
+                let v = env!("CARGO_PKG_VERSION");
+                ["amd64", "arm64", "armhf"]
+                    .iter()
+                    .map(|a| format!("target/debian/sideslip_{v}-1_{a}.deb"))
+                    .chain([format!(
+                        "target/dist/sideslip-{v}-aarch64-linux-musl.tar.gz"
+                    )])
+                    .all(|p| root().join(p).is_file())
+            }
+            Need::Lintian => runs("lintian"),
+            Need::QemuUser => {
+                runs("qemu-aarch64-static")
+                    && runs("qemu-arm-static")
+                    && Path::new("/usr/arm-linux-gnueabihf/lib/ld-linux-armhf.so.3").exists()
+            }
         }
     }
+}
+
+/// `program --version` runs and succeeds.
+fn runs(program: &str) -> bool {
+    Command::new(program)
+        .arg("--version")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
 }
 
 fn python_imports(module: &str) -> bool {

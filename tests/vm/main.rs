@@ -6,7 +6,11 @@
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::sync::OnceLock;
+use std::sync::{Mutex, OnceLock};
+
+/// One guest at a time: a second TCG guest on two cores would distort the pacing
+/// measurements.
+static GUEST: Mutex<()> = Mutex::new(());
 
 /// The scenarios time the daemon and the simulator's pacing: an unoptimised build would
 /// measure the build, not the code. Under plain `cargo test` they say so and skip;
@@ -35,6 +39,7 @@ static RUNS: OnceLock<Result<PathBuf, String>> = OnceLock::new();
 /// Boots the VM once for all of tests/vm/scenarios/ (one guest at a time: a second TCG
 /// guest on two cores would distort the pacing measurements).
 fn run_all_scenarios() -> Result<PathBuf, String> {
+    let _guest = GUEST.lock().unwrap_or_else(|e| e.into_inner());
     let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join("vm-scenarios");
     let _ = std::fs::remove_dir_all(&out);
     std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
@@ -793,4 +798,135 @@ fn a_can_fd_car_runs_end_to_end_on_vcan0() {
     assert_eq!(differing, 0, "the daemon's frames differ from the replay's");
     let valid = captured.iter().filter(|d| d[3] & 0x10 != 0).count();
     assert!(valid > 700, "VALID on {valid} of 800");
+}
+
+/// The arm64 package built by packaging/build.sh (tests/run.sh builds it before the
+/// suite). Without it, plain `cargo test` says so and skips; with
+/// SIDESLIP_REQUIRE_SETUP=1 (tests/run.sh, CI) that is a failure.
+fn arm64_package() -> Option<PathBuf> {
+    let deb = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!(
+        "target/debian/sideslip_{}-1_arm64.deb",
+        env!("CARGO_PKG_VERSION")
+    ));
+    if deb.is_file() {
+        return Some(deb);
+    }
+    assert!(
+        std::env::var_os("SIDESLIP_REQUIRE_SETUP").is_none_or(|v| v != "1"),
+        "no {}: packaging/build.sh arm64 (tests/run.sh) builds it",
+        deb.display()
+    );
+    let _ = std::io::Write::write_all(
+        &mut std::io::stderr(),
+        b"\nskipped: the arm64 VM scenario needs the arm64 package (bash packaging/build.sh arm64)\n",
+    );
+    None
+}
+
+/// cantools' BETA, BETA_SIGMA, VALID and STATUS of every SIDESLIP frame of a log.
+fn sideslip_rows(log: &Path) -> Vec<[f64; 4]> {
+    let o = Command::new("python3")
+        .args(["tests/cantools/sideslip_frames.py", "dbc/sideslip.dbc"])
+        .arg(log)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .map(|l| {
+            let v: Vec<f64> = l.split_whitespace().map(|v| v.parse().unwrap()).collect();
+            [v[0], v[1], v[2], v[3]]
+        })
+        .collect()
+}
+
+/// The arm64 package on an emulated ARM board (Debian's arm64 kernel, Cortex-A53 under
+/// TCG): its conffile pointed at vcan0 passes --check-config, its sideslipd estimates
+/// what its sideslip-sim sends, and the x86 replay of the captured input gives the same
+/// frames to the last digit of BETA; SIGTERM exits 0.
+#[test]
+fn arm64_package_on_an_arm_board_matches_the_x86_replay() {
+    if !optimised() {
+        return;
+    }
+    let Some(deb) = arm64_package() else { return };
+    let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join("vm-arm64");
+    let _ = std::fs::remove_dir_all(&out);
+    std::fs::create_dir_all(&out).unwrap();
+    let o = {
+        let _guest = GUEST.lock().unwrap_or_else(|e| e.into_inner());
+        Command::new("bash")
+            .env("SIDESLIP_VM_ARCH", "arm64")
+            .env("SIDESLIP_VM_DEB", &deb)
+            .args(["tests/vm/run.sh", "--out"])
+            .arg(&out)
+            .arg("tests/vm/arm64/package.sh")
+            .output()
+            .unwrap()
+    };
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    eprintln!("{text}");
+    assert!(o.status.success(), "the arm64 scenario failed:\n{text}");
+    assert!(
+        text.lines().any(|l| l == "aarch64"),
+        "not an arm64 guest:\n{text}"
+    );
+    assert!(
+        text.contains("/etc/sideslip/sideslipd.toml: ok (interface vcan0, model /usr/share/sideslip/models/default.json"),
+        "{text}"
+    );
+    assert!(
+        text.contains("daemon exit 0"),
+        "SIGTERM must exit 0:\n{text}"
+    );
+    // The x86 build replays the captured input with the source tree's bench config (the
+    // conffile is that config on can0 with absolute paths: tests/suite/packaging.rs).
+    let bus = out.join("bus.log");
+    let replayed = out.join("replayed.log");
+    let o = Command::new(env!("CARGO_BIN_EXE_sideslip"))
+        .args(["replay", "--config", "config/sideslipd.toml", "--log"])
+        .arg(&bus)
+        .arg("--out")
+        .arg(&replayed)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (arm, x86) = (sideslip_rows(&bus), sideslip_rows(&replayed));
+    assert_eq!(
+        arm.len(),
+        800,
+        "one SIDESLIP frame per IMU frame of the 8 s lane change"
+    );
+    assert_eq!(
+        arm.len(),
+        x86.len(),
+        "the arm64 daemon and the x86 replay sent other counts"
+    );
+    let (mut beta, mut sigma, mut same) = (0.0f64, 0.0f64, 0);
+    for (i, (a, x)) in arm.iter().zip(&x86).enumerate() {
+        assert_eq!(
+            (a[2], a[3]),
+            (x[2], x[3]),
+            "frame {i}: VALID, STATUS differ: arm64 {a:?}, x86 {x:?}"
+        );
+        beta = beta.max((a[0] - x[0]).abs());
+        sigma = sigma.max((a[1] - x[1]).abs());
+        same += usize::from(a == x);
+    }
+    // BETA's LSB is 0.01 deg (dbc/sideslip.dbc); one LSB, with the float's slack.
+    assert!(
+        beta <= 0.01 + 1e-9,
+        "BETA differs by {beta} deg, more than 1 LSB"
+    );
+    let res = std::fs::read_to_string(out.join("resources.txt")).unwrap();
+    eprintln!(
+        "arm64 board (TCG): {} frames, {same} identical to the x86 replay, max |dBETA| {beta:.3} deg, max |dBETA_SIGMA| {sigma:.3} deg, VALID on {}; {}",
+        arm.len(),
+        arm.iter().filter(|r| r[2] == 1.0).count(),
+        res.replace('\n', "; ")
+    );
 }

@@ -8,14 +8,20 @@
 # whatever SCRIPT writes to $OUT (/out) is copied back to DIR (default: ./vm-out).
 # Exits with SCRIPT's exit status and shows its output.
 #
-# Where the host kernel itself has vcan (a developer's laptop, as root), the script runs
-# natively instead; set SIDESLIP_VM=qemu to force the VM, SIDESLIP_VM=native to require
-# native. In CI the kernel has no CAN, so it is always the VM; a VM that cannot boot is a
-# failure.
+# SIDESLIP_VM_ARCH=arm64 boots Debian's arm64 kernel on an emulated ARM board instead
+# (qemu-system-aarch64 -M virt, a Cortex-A53). SIDESLIP_VM_DEB=PACKAGE.deb installs that
+# package's files in the guest (dpkg-deb -x at /: /usr/bin, /etc/sideslip,
+# /usr/share/sideslip) instead of the build tree's binaries, config/, dbc/ and models/.
 #
-# Everything comes from Debian packages (qemu-system-x86, linux-image-amd64,
-# busybox-static, can-utils, cpio), installed or downloaded when missing and cached under
-# ~/.cache/sideslip/vm keyed by package version.
+# Where the host kernel itself has vcan (a developer's laptop, as root), an amd64 script
+# without a package runs natively instead; set SIDESLIP_VM=qemu to force the VM,
+# SIDESLIP_VM=native to require native. In CI the kernel has no CAN, so it is always the
+# VM; a VM that cannot boot is a failure.
+#
+# Everything comes from Debian packages (qemu-system-x86 or qemu-system-arm,
+# linux-image-amd64 or linux-image-arm64, busybox-static, can-utils, for arm64 libc6 and
+# libgcc-s1, cpio), installed or downloaded when missing and cached under
+# ~/.cache/sideslip/vm keyed by package version and architecture.
 set -euo pipefail
 
 say() { echo "vm: $*" >&2; }
@@ -37,18 +43,29 @@ repo=$(cd "$(dirname "$0")/../.." && pwd)
 cache="${SIDESLIP_CACHE:-$HOME/.cache/sideslip}/vm"
 mkdir -p "$cache" "$out_dir"
 out_dir=$(cd "$out_dir" && pwd)
-# The binaries under test: SIDESLIP_BIN_DIR (the test harness sets it to its own
-# build's), else target/release.
-bin_dir=${SIDESLIP_BIN_DIR:-$repo/target/release}
+garch=${SIDESLIP_VM_ARCH:-amd64}
+case $garch in amd64|arm64) ;; *) die "SIDESLIP_VM_ARCH=$garch: expected amd64 or arm64" ;; esac
+deb=${SIDESLIP_VM_DEB:-}
 bins=()
-for b in sideslip-sim sideslip sideslipd; do
-  [ -x "$bin_dir/$b" ] && bins+=("$bin_dir/$b")
-done
-[ ${#bins[@]} -gt 0 ] || die "no binaries in $bin_dir: run cargo build --release first"
+if [ -n "$deb" ]; then
+  [ -f "$deb" ] || die "SIDESLIP_VM_DEB=$deb does not exist"
+  darch=$(dpkg-deb -f "$deb" Architecture) || die "$deb is not a Debian package"
+  [ "$darch" = "$garch" ] || die "$deb is for $darch, the guest is $garch (SIDESLIP_VM_ARCH)"
+else
+  [ "$garch" = amd64 ] || die "an $garch guest runs a package: set SIDESLIP_VM_DEB"
+  # The binaries under test: SIDESLIP_BIN_DIR (the test harness sets it to its own
+  # build's), else target/release.
+  bin_dir=${SIDESLIP_BIN_DIR:-$repo/target/release}
+  for b in sideslip-sim sideslip sideslipd; do
+    [ -x "$bin_dir/$b" ] && bins+=("$bin_dir/$b")
+  done
+  [ ${#bins[@]} -gt 0 ] || die "no binaries in $bin_dir: run cargo build --release first"
+fi
 tools=(candump cansend canplayer cangen cansequence)
 
 native_ok() {
   [ "${SIDESLIP_VM:-}" = qemu ] && return 1
+  [ "$garch" = amd64 ] && [ -z "$deb" ] || return 1
   [ "$(id -u)" = 0 ] || return 1
   command -v candump >/dev/null || return 1
   if ! ip link show vcan0 >/dev/null 2>&1; then
@@ -87,27 +104,45 @@ need_pkg() { # command package
   DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "$2" >"$log" 2>&1 || { cat "$log" >&2; die "apt-get install $2 failed"; }
   rm -f "$log"
 }
-need_pkg qemu-system-x86_64 qemu-system-x86
+if [ "$garch" = amd64 ]; then
+  need_pkg qemu-system-x86_64 qemu-system-x86
+  qemu=(qemu-system-x86_64 -accel tcg -cpu max)
+  console=ttyS0
+  # The result on a second serial port, apart from the console.
+  result_tty=/dev/ttyS1
+else
+  need_pkg qemu-system-aarch64 qemu-system-arm
+  qemu=(qemu-system-aarch64 -accel tcg -M virt -cpu cortex-a53)
+  console=ttyAMA0
+  # The board has one serial port: the result shares it with the console.
+  result_tty=/dev/ttyAMA0
+  if ! dpkg --print-foreign-architectures | grep -qx "$garch"; then
+    say "adding the Debian architecture $garch (the guest's packages)"
+    dpkg --add-architecture "$garch"
+    apt-get update -qq >&2 || die "apt-get update failed"
+  fi
+fi
 need_pkg cpio cpio
 
 # --- Debian packages for the guest, cached by version -------------------------------
-pkg_version() { apt-cache policy "$1" 2>/dev/null | awk '/Candidate:/{print $2}'; }
-kpkg=$(apt-cache depends linux-image-amd64 2>/dev/null | awk '/Depends: linux-image-[0-9]/{print $2; exit}')
+pkg_version() { apt-cache policy "$1:$garch" 2>/dev/null | awk '/Candidate:/{print $2}'; }
+kernel_pkg() { apt-cache depends "linux-image-$garch:$garch" 2>/dev/null | awk '/Depends: linux-image-[0-9]/{sub(/:.*/, "", $2); print $2; exit}'; }
+kpkg=$(kernel_pkg)
 if [ -z "$kpkg" ]; then
   apt-get update -qq >&2 || die "apt-get update failed"
-  kpkg=$(apt-cache depends linux-image-amd64 | awk '/Depends: linux-image-[0-9]/{print $2; exit}')
+  kpkg=$(kernel_pkg)
 fi
-[ -n "$kpkg" ] || die "cannot find the kernel package behind linux-image-amd64"
+[ -n "$kpkg" ] || die "cannot find the kernel package behind linux-image-$garch"
 
 fetch() { # package -> extracted dir on stdout
   local pkg=$1 ver dir
   ver=$(pkg_version "$pkg")
-  [ -n "$ver" ] || die "no candidate version for Debian package $pkg"
-  dir="$cache/$pkg-$ver"
+  [ -n "$ver" ] || die "no candidate version for Debian package $pkg:$garch"
+  dir="$cache/$pkg-$ver-$garch"
   if [ ! -f "$dir/.complete" ]; then
-    say "downloading $pkg $ver"
+    say "downloading $pkg:$garch $ver"
     rm -rf "$dir" && mkdir -p "$dir/deb"
-    (cd "$dir/deb" && apt-get download -qq "$pkg=$ver" >/dev/null 2>&1) || die "apt-get download $pkg=$ver failed"
+    (cd "$dir/deb" && apt-get download -qq "$pkg:$garch=$ver" >/dev/null 2>&1) || die "apt-get download $pkg:$garch=$ver failed"
     dpkg-deb -x "$dir"/deb/*.deb "$dir/root" || die "cannot unpack $pkg"
     rm -rf "$dir/deb"
     touch "$dir/.complete"
@@ -145,12 +180,34 @@ copy_with_libs() { # binary
     [ -f "$root$lib" ] || cp -L "$lib" "$root$lib"
   done
 }
-for b in "${bins[@]}"; do copy_with_libs "$b"; done
-for t in "${tools[@]}"; do
-  [ -x "$curoot/usr/bin/$t" ] || die "can-utils lacks $t"
-  copy_with_libs "$curoot/usr/bin/$t"
-done
-for d in config dbc models; do [ -d "$repo/$d" ] && cp -r "$repo/$d" "$root/work/"; done
+if [ "$garch" = amd64 ]; then
+  for b in "${bins[@]}"; do copy_with_libs "$b"; done
+  for t in "${tools[@]}"; do
+    [ -x "$curoot/usr/bin/$t" ] || die "can-utils lacks $t"
+    copy_with_libs "$curoot/usr/bin/$t"
+  done
+else
+  # The host's ldd cannot read foreign binaries: the guest's C library and libgcc_s
+  # (Rust's unwinder) from Debian, what the package's Depends names.
+  libc=$(fetch libc6)
+  libgcc=$(fetch libgcc-s1)
+  mkdir -p "$root/lib/aarch64-linux-gnu"
+  for l in ld-linux-aarch64.so.1 libc.so.6 libm.so.6; do
+    cp -L "$libc/lib/aarch64-linux-gnu/$l" "$root/lib/aarch64-linux-gnu/" || die "libc6:$garch lacks $l"
+  done
+  ln -s aarch64-linux-gnu/ld-linux-aarch64.so.1 "$root/lib/ld-linux-aarch64.so.1"
+  cp -L "$libgcc/lib/aarch64-linux-gnu/libgcc_s.so.1" "$root/lib/aarch64-linux-gnu/" || die "libgcc-s1:$garch lacks libgcc_s.so.1"
+  for t in "${tools[@]}"; do
+    [ -x "$curoot/usr/bin/$t" ] || die "can-utils lacks $t"
+    cp "$curoot/usr/bin/$t" "$root/usr/bin/"
+  done
+fi
+if [ -n "$deb" ]; then
+  say "installing $(basename "$deb")'s files in the guest"
+  dpkg-deb -x "$deb" "$root" || die "cannot unpack $deb"
+else
+  for d in config dbc models; do [ -d "$repo/$d" ] && cp -r "$repo/$d" "$root/work/"; done
+fi
 for f in "$@"; do cp -r "$f" "$root/in/"; done
 cp "$script" "$root/script.sh"
 cat > "$root/init" <<'INIT'
@@ -174,10 +231,11 @@ rc=$?
   tar -C /out -cf - . | gzip -1 | base64
   echo "SIDESLIP-VM-OUT-END"
   echo "SIDESLIP-VM-EXIT $rc"
-} > /dev/ttyS1
+} > @RESULT_TTY@
 sync
 poweroff -f
 INIT
+sed -i "s|@RESULT_TTY@|$result_tty|" "$root/init"
 chmod +x "$root/init" "$root/bin/busybox"
 (cd "$root" && find . | cpio -o -H newc --quiet | gzip -1) > "$work/initrd.gz"
 
@@ -185,12 +243,17 @@ chmod +x "$root/init" "$root/bin/busybox"
 say "booting $kpkg under qemu (TCG)"
 start=$(date +%s.%N)
 set +e
-timeout "${SIDESLIP_VM_TIMEOUT:-900}" qemu-system-x86_64 -accel tcg -cpu max -m "${SIDESLIP_VM_MEM:-1024}" -smp 1 \
-  -display none -monitor none -no-reboot \
-  -serial stdio -serial "file:$work/result" \
-  -kernel "$vmlinuz" -initrd "$work/initrd.gz" \
-  -append "console=ttyS0 quiet loglevel=3 panic=-1" </dev/null
-qrc=$?
+args=(-m "${SIDESLIP_VM_MEM:-1024}" -smp 1 -display none -monitor none -no-reboot
+  -kernel "$vmlinuz" -initrd "$work/initrd.gz" -append "console=$console quiet loglevel=3 panic=-1")
+if [ "$result_tty" = /dev/ttyS1 ]; then
+  timeout "${SIDESLIP_VM_TIMEOUT:-900}" "${qemu[@]}" "${args[@]}" -serial stdio -serial "file:$work/result" </dev/null
+  qrc=$?
+else
+  # One port: keep it all, show all but the result's block.
+  timeout "${SIDESLIP_VM_TIMEOUT:-900}" "${qemu[@]}" "${args[@]}" -serial stdio </dev/null \
+    | tee "$work/result" | awk '/SIDESLIP-VM-OUT-BEGIN/{skip=1} !skip{print} /SIDESLIP-VM-OUT-END/{skip=0}'
+  qrc=${PIPESTATUS[0]}
+fi
 set -e
 end=$(date +%s.%N)
 say "VM ran for $(awk -v a="$start" -v b="$end" 'BEGIN{printf "%.1f", b-a}') s"

@@ -1,0 +1,64 @@
+#!/usr/bin/env bash
+# packaging/build.sh ARCH: the gateway build of sideslip, from this source tree.
+#   amd64 | arm64 | armhf  -> target/debian/sideslip_VERSION-1_ARCH.deb (cargo-deb)
+#   arm64-static           -> target/dist/sideslip-VERSION-aarch64-linux-musl.tar.gz: a
+#                             static (musl) build, for gateways older than glibc 2.35,
+#                             the package's files as a tree to unpack at /
+# Cross-builds need the toolchain of packaging/toolchain.sh (run it once, as root).
+# Prints the path of what it made.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+die() { echo "packaging: error: $*" >&2; exit 2; }
+[ $# -eq 1 ] || die "usage: packaging/build.sh amd64|arm64|armhf|arm64-static"
+case $1 in
+  amd64) target=x86_64-unknown-linux-gnu ;;
+  arm64) target=aarch64-unknown-linux-gnu ;;
+  armhf) target=armv7-unknown-linux-gnueabihf ;;
+  arm64-static) target=aarch64-unknown-linux-musl ;;
+  *) die "unknown architecture '$1': expected amd64, arm64, armhf or arm64-static" ;;
+esac
+command -v cargo-deb >/dev/null || die "cargo-deb is missing: run packaging/toolchain.sh"
+rustup target list --installed 2>/dev/null | grep -qx "$target" \
+  || die "the Rust standard library for $target is missing: run packaging/toolchain.sh"
+
+# The conffile: the bench config with the gateway's interface and absolute paths (the
+# same car, signals and settings; relative paths would resolve against /etc/sideslip).
+conf=target/package/sideslipd.toml
+mkdir -p target/package
+{
+  cat <<'HEAD'
+# sideslipd's config on this gateway (a conffile of the sideslip package: an upgrade
+# keeps your edits). It is the simulated car's profile: set your car's DBC files,
+# model and [signals] (/usr/share/doc/sideslip/GUIDE.md, "Bring your own car"; profiles
+# of real cars in /usr/share/sideslip/config/cars/). Check before (re)starting:
+#   sideslipd --check-config /etc/sideslip/sideslipd.toml
+# then: systemctl enable --now sideslipd   (after an edit: systemctl reload sideslipd)
+HEAD
+  sed -n '/^interface = /,$p' config/sideslipd.toml \
+    | sed -e 's|^interface = "vcan0"|interface = "can0"|' \
+          -e 's|"\.\./dbc/|"/usr/share/sideslip/dbc/|g' \
+          -e 's|"\.\./models/|"/usr/share/sideslip/models/|g'
+} > "$conf.tmp"
+grep -q '^interface = "can0"' "$conf.tmp" || die "config/sideslipd.toml: no interface = \"vcan0\" line to set to can0"
+grep -q '"/usr/share/sideslip/models/' "$conf.tmp" || die "config/sideslipd.toml: no model under ../models/"
+if grep -n '"\.\./' "$conf.tmp" >&2; then die "config/sideslipd.toml: relative paths left in the conffile (above)"; fi
+mv "$conf.tmp" "$conf"
+
+cargo build --release --locked --target "$target" --bins >&2
+mkdir -p target/debian
+if [ "$1" = arm64-static ]; then
+  # The same files as the arm64 package (one asset list, Cargo.toml), as a tree.
+  deb=$(mktemp -d)/sideslip-static.deb
+  cargo deb --no-build --strip --target "$target" --output "$deb" >&2
+  stage=$(mktemp -d)
+  dpkg-deb -x "$deb" "$stage"
+  version=$(dpkg-deb -f "$deb" Version)
+  mkdir -p target/dist
+  out=target/dist/sideslip-${version%-*}-aarch64-linux-musl.tar.gz
+  tar -C "$stage" --owner=0 --group=0 --sort=name -czf "$out" .
+  rm -rf "$stage" "$(dirname "$deb")"
+  echo "$out"
+else
+  cargo deb --no-build --strip --target "$target" --output target/debian/ | tail -n 1
+fi

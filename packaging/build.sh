@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # packaging/build.sh ARCH: the gateway build of sideslip, from this source tree.
 #   amd64 | arm64 | armhf  -> target/debian/sideslip_VERSION-1_ARCH.deb (cargo-deb)
-#   arm64-static           -> target/dist/sideslip-VERSION-aarch64-linux-musl.tar.gz: a
+#   arm64-static           -> target/dist/sideslip-VERSION-aarch64-linux-musl.tar.xz: a
 #                             static (musl) build, for gateways older than glibc 2.35,
 #                             the package's files as a tree to unpack at /
 # Cross-builds need the toolchain of packaging/toolchain.sh (run it once, as root).
@@ -49,15 +49,20 @@ cargo build --release --locked --target "$target" --bins >&2
 mkdir -p target/debian
 if [ "$1" = arm64-static ]; then
   # The same files as the arm64 package (one asset list, Cargo.toml), as a tree.
-  deb=$(mktemp -d)/sideslip-static.deb
-  cargo deb --no-build --strip --target "$target" --output "$deb" >&2
+  # cargo-deb removes target/debian's package of the same name and architecture (the
+  # arm64 one) whatever --output says: it works in a target folder of its own here,
+  # which holds this build's binaries by a link.
+  tdir=$(mktemp -d)
+  ln -s "$PWD/target/$target" "$tdir/$target"
+  deb=$tdir/sideslip-static.deb
+  CARGO_TARGET_DIR=$tdir cargo deb --no-build --strip --target "$target" --output "$deb" >&2
   stage=$(mktemp -d)
   dpkg-deb -x "$deb" "$stage"
   version=$(dpkg-deb -f "$deb" Version)
   mkdir -p target/dist
-  out=target/dist/sideslip-${version%-*}-aarch64-linux-musl.tar.gz
-  tar -C "$stage" --owner=0 --group=0 --sort=name -czf "$out" .
-  rm -rf "$stage" "$(dirname "$deb")"
+  out=target/dist/sideslip-${version%-*}-aarch64-linux-musl.tar.xz
+  tar -C "$stage" --owner=0 --group=0 --sort=name -cJf "$out" .
+  rm -rf "$stage" "$tdir"
   echo "$out"
 else
   cargo deb --no-build --strip --target "$target" --output target/debian/ | tail -n 1

@@ -28,7 +28,7 @@ fn deb(arch: &str) -> PathBuf {
 fn static_tree() -> PathBuf {
     let v = env!("CARGO_PKG_VERSION");
     root().join(format!(
-        "target/dist/sideslip-{v}-aarch64-linux-musl.tar.gz"
+        "target/dist/sideslip-{v}-aarch64-linux-musl.tar.xz"
     ))
 }
 
@@ -301,7 +301,7 @@ fn the_static_arm64_build_is_static_and_runs() {
     require!(Packages, QemuUser);
     let dir = tempfile::tempdir().unwrap();
     let mut c = Command::new("tar");
-    c.arg("-C").arg(dir.path()).arg("-xzf").arg(static_tree());
+    c.arg("-C").arg(dir.path()).arg("-xJf").arg(static_tree());
     run(c).ok();
     let arm64 = unpacked(&deb("arm64"));
     assert_eq!(

@@ -90,7 +90,7 @@ impl Need {
                     .iter()
                     .map(|a| format!("target/debian/sideslip_{v}-1_{a}.deb"))
                     .chain([format!(
-                        "target/dist/sideslip-{v}-aarch64-linux-musl.tar.gz"
+                        "target/dist/sideslip-{v}-aarch64-linux-musl.tar.xz"
                     )])
                     .all(|p| root().join(p).is_file())
             }

@@ -800,12 +800,12 @@ fn a_can_fd_car_runs_end_to_end_on_vcan0() {
     assert!(valid > 700, "VALID on {valid} of 800");
 }
 
-/// The arm64 package built by packaging/build.sh (tests/run.sh builds it before the
+/// The `arch` package built by packaging/build.sh (tests/run.sh builds it before the
 /// suite). Without it, plain `cargo test` says so and skips; with
 /// SIDESLIP_REQUIRE_SETUP=1 (tests/run.sh, CI) that is a failure.
-fn arm64_package() -> Option<PathBuf> {
+fn package(arch: &str) -> Option<PathBuf> {
     let deb = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!(
-        "target/debian/sideslip_{}-1_arm64.deb",
+        "target/debian/sideslip_{}-1_{arch}.deb",
         env!("CARGO_PKG_VERSION")
     ));
     if deb.is_file() {
@@ -813,12 +813,13 @@ fn arm64_package() -> Option<PathBuf> {
     }
     assert!(
         std::env::var_os("SIDESLIP_REQUIRE_SETUP").is_none_or(|v| v != "1"),
-        "no {}: packaging/build.sh arm64 (tests/run.sh) builds it",
+        "no {}: packaging/build.sh {arch} (tests/run.sh) builds it",
         deb.display()
     );
     let _ = std::io::Write::write_all(
         &mut std::io::stderr(),
-        b"\nskipped: the arm64 VM scenario needs the arm64 package (bash packaging/build.sh arm64)\n",
+        format!("\nskipped: the {arch} package scenario needs bash packaging/build.sh {arch}\n")
+            .as_bytes(),
     );
     None
 }
@@ -840,27 +841,28 @@ fn sideslip_rows(log: &Path) -> Vec<[f64; 4]> {
         .collect()
 }
 
-/// The arm64 package on an emulated ARM board (Debian's arm64 kernel, Cortex-A53 under
-/// TCG): its conffile pointed at vcan0 passes --check-config, its sideslipd estimates
-/// what its sideslip-sim sends, and the x86 replay of the captured input gives the same
-/// frames to the last digit of BETA; SIGTERM exits 0.
-#[test]
-fn arm64_package_on_an_arm_board_matches_the_x86_replay() {
+/// The `arch` package booted with vcan (`uname -m` says `machine`): its conffile
+/// pointed at vcan0 passes --check-config, its sideslipd estimates what its sideslip-sim
+/// sends, and the x86 replay of the captured input gives the same frames to the last
+/// digit of BETA; SIGTERM exits 0.
+fn installed_package_matches_the_x86_replay(arch: &str, machine: &str) {
     if !optimised() {
         return;
     }
-    let Some(deb) = arm64_package() else { return };
-    let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join("vm-arm64");
+    let Some(deb) = package(arch) else { return };
+    let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("vm-{arch}-package"));
     let _ = std::fs::remove_dir_all(&out);
     std::fs::create_dir_all(&out).unwrap();
     let o = {
         let _guest = GUEST.lock().unwrap_or_else(|e| e.into_inner());
         Command::new("bash")
-            .env("SIDESLIP_VM_ARCH", "arm64")
+            .env("SIDESLIP_VM_ARCH", arch)
             .env("SIDESLIP_VM_DEB", &deb)
+            // Never the host's own vcan: the package's files must be at /.
+            .env("SIDESLIP_VM", "qemu")
             .args(["tests/vm/run.sh", "--out"])
             .arg(&out)
-            .arg("tests/vm/arm64/package.sh")
+            .arg("tests/vm/package/installed.sh")
             .output()
             .unwrap()
     };
@@ -870,10 +872,13 @@ fn arm64_package_on_an_arm_board_matches_the_x86_replay() {
         String::from_utf8_lossy(&o.stderr)
     );
     eprintln!("{text}");
-    assert!(o.status.success(), "the arm64 scenario failed:\n{text}");
     assert!(
-        text.lines().any(|l| l == "aarch64"),
-        "not an arm64 guest:\n{text}"
+        o.status.success(),
+        "the {arch} package scenario failed:\n{text}"
+    );
+    assert!(
+        text.lines().any(|l| l == machine),
+        "not an {machine} guest:\n{text}"
     );
     assert!(
         text.contains("/etc/sideslip/sideslipd.toml: ok (interface vcan0, model /usr/share/sideslip/models/default.json"),
@@ -883,35 +888,46 @@ fn arm64_package_on_an_arm_board_matches_the_x86_replay() {
         text.contains("daemon exit 0"),
         "SIGTERM must exit 0:\n{text}"
     );
-    // The x86 build replays the captured input with the source tree's bench config (the
-    // conffile is that config on can0 with absolute paths: tests/suite/packaging.rs).
-    let bus = out.join("bus.log");
-    let replayed = out.join("replayed.log");
+    let (same, beta, sigma, valid) = compare_with_x86_replay(&out.join("bus.log"), arch);
+    let res = std::fs::read_to_string(out.join("resources.txt")).unwrap();
+    eprintln!(
+        "{arch} package in the VM (TCG): 800 frames, {same} identical to the x86 replay, max |dBETA| {beta:.3} deg, max |dBETA_SIGMA| {sigma:.3} deg, VALID on {valid}; {}",
+        res.replace('\n', "; ")
+    );
+}
+
+/// The SIDESLIP frames of `bus` against the x86 build's replay of its input frames with
+/// the source tree's bench config (the conffile is that config on can0 with absolute
+/// paths: tests/suite/packaging.rs): the same count (800), VALID and STATUS equal, BETA
+/// within its LSB. Returns how many frames are identical, the largest BETA and
+/// BETA_SIGMA differences and the VALID count.
+fn compare_with_x86_replay(bus: &Path, arch: &str) -> (usize, f64, f64, usize) {
+    let replayed = bus.with_file_name("replayed.log");
     let o = Command::new(env!("CARGO_BIN_EXE_sideslip"))
         .args(["replay", "--config", "config/sideslipd.toml", "--log"])
-        .arg(&bus)
+        .arg(bus)
         .arg("--out")
         .arg(&replayed)
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let (arm, x86) = (sideslip_rows(&bus), sideslip_rows(&replayed));
+    let (live, x86) = (sideslip_rows(bus), sideslip_rows(&replayed));
     assert_eq!(
-        arm.len(),
+        live.len(),
         800,
         "one SIDESLIP frame per IMU frame of the 8 s lane change"
     );
     assert_eq!(
-        arm.len(),
+        live.len(),
         x86.len(),
-        "the arm64 daemon and the x86 replay sent other counts"
+        "the {arch} daemon and the x86 replay sent other counts"
     );
     let (mut beta, mut sigma, mut same) = (0.0f64, 0.0f64, 0);
-    for (i, (a, x)) in arm.iter().zip(&x86).enumerate() {
+    for (i, (a, x)) in live.iter().zip(&x86).enumerate() {
         assert_eq!(
             (a[2], a[3]),
             (x[2], x[3]),
-            "frame {i}: VALID, STATUS differ: arm64 {a:?}, x86 {x:?}"
+            "frame {i}: VALID, STATUS differ: {arch} {a:?}, x86 {x:?}"
         );
         beta = beta.max((a[0] - x[0]).abs());
         sigma = sigma.max((a[1] - x[1]).abs());
@@ -922,11 +938,19 @@ fn arm64_package_on_an_arm_board_matches_the_x86_replay() {
         beta <= 0.01 + 1e-9,
         "BETA differs by {beta} deg, more than 1 LSB"
     );
-    let res = std::fs::read_to_string(out.join("resources.txt")).unwrap();
-    eprintln!(
-        "arm64 board (TCG): {} frames, {same} identical to the x86 replay, max |dBETA| {beta:.3} deg, max |dBETA_SIGMA| {sigma:.3} deg, VALID on {}; {}",
-        arm.len(),
-        arm.iter().filter(|r| r[2] == 1.0).count(),
-        res.replace('\n', "; ")
-    );
+    let valid = live.iter().filter(|r| r[2] == 1.0).count();
+    (same, beta, sigma, valid)
+}
+
+/// The arm64 package on an emulated ARM board: Debian's arm64 kernel on
+/// qemu-system-aarch64 -M virt, a Cortex-A53 under TCG.
+#[test]
+fn arm64_package_on_an_arm_board_matches_the_x86_replay() {
+    installed_package_matches_the_x86_replay("arm64", "aarch64");
+}
+
+/// The amd64 package the same way, in the x86 VM.
+#[test]
+fn amd64_package_in_the_x86_vm_matches_the_replay() {
+    installed_package_matches_the_x86_replay("amd64", "x86_64");
 }

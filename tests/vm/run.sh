@@ -175,6 +175,9 @@ copy_with_libs() { # binary
   else
     cp "$1" "$root/usr/bin/"
   fi
+  copy_libs "$1"
+}
+copy_libs() { # binary: the host's shared libraries it needs
   ldd "$1" 2>/dev/null | awk '{for (i=1;i<=NF;i++) if ($i ~ /^\//) print $i}' | while read -r lib; do
     mkdir -p "$root$(dirname "$lib")"
     [ -f "$root$lib" ] || cp -L "$lib" "$root$lib"
@@ -205,6 +208,10 @@ fi
 if [ -n "$deb" ]; then
   say "installing $(basename "$deb")'s files in the guest"
   dpkg-deb -x "$deb" "$root" || die "cannot unpack $deb"
+  # amd64: the host is the guest's architecture, so its libraries serve.
+  if [ "$garch" = amd64 ]; then
+    for b in "$root"/usr/bin/side*; do copy_libs "$b"; done
+  fi
 else
   for d in config dbc models; do [ -d "$repo/$d" ] && cp -r "$repo/$d" "$root/work/"; done
 fi

@@ -1,7 +1,7 @@
-# On the emulated arm64 board, with the arm64 package's files installed at / (run.sh
-# SIDESLIP_VM_DEB): the packaged conffile pointed at vcan0 and checked, then the packaged
-# sideslipd fed by the packaged sideslip-sim, all of vcan0 captured by candump, and
-# SIGTERM. The host replays the captured input on x86 and compares (tests/vm/main.rs).
+# With a package's files installed at / (run.sh SIDESLIP_VM_DEB; an arm64 board with
+# SIDESLIP_VM_ARCH=arm64): the packaged conffile pointed at vcan0 and checked, then the
+# packaged sideslipd fed by the packaged sideslip-sim, all of vcan0 captured by candump,
+# and SIGTERM. The host replays the captured input on x86 and compares (tests/vm/main.rs).
 set -e
 conf=/etc/sideslip/sideslipd.toml
 [ -f "$conf" ] || { echo "no $conf: the package is not installed"; exit 1; }

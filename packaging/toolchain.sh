@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# packaging/toolchain.sh: what packaging/build.sh needs, installed once (as root, or
-# with sudo): Debian's cross linkers and qemu-user, dpkg-dev and lintian; the Rust
-# standard library for the three gateway targets (rustup); cargo-deb (crates.io).
-# Idempotent: what is there already is kept.
+# packaging/toolchain.sh: what packaging/build.sh needs, installed once, as the user who
+# builds: Debian's cross linkers and qemu-user, dpkg-dev and lintian (apt, with sudo
+# unless root); the Rust standard library for the gateway targets (that user's rustup);
+# cargo-deb (crates.io, into that user's ~/.cargo/bin). Idempotent: what is there
+# already is kept.
 set -euo pipefail
 say() { echo "toolchain: $*" >&2; }
 sudo=

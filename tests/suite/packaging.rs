@@ -397,3 +397,82 @@ fn the_armhf_package_evaluates_the_paper_maneuvers_as_x86_does() {
     let (max, differing) = json_close(&x86, &armhf, "", 1e-12);
     eprintln!("armhf eval --paper against x86: {differing} numbers differ, by {max:e} at most");
 }
+
+/// A `dpkg` call on the host.
+fn dpkg(args: &[&str]) {
+    let mut c = Command::new("dpkg");
+    c.args(args);
+    run(c).ok();
+}
+
+fn enabled_state() -> String {
+    let o = Command::new("systemctl")
+        .args(["is-enabled", "sideslipd.service"])
+        .output()
+        .unwrap();
+    String::from_utf8_lossy(&o.stdout).trim().to_owned()
+}
+
+/// Purges the package when the test ends, passed or not.
+struct Purge;
+impl Drop for Purge {
+    fn drop(&mut self) {
+        let _ = Command::new("dpkg").args(["--purge", "sideslip"]).output();
+    }
+}
+
+/// What docs/sideslipd.md says of install, upgrade and uninstall, on this host with
+/// dpkg and systemctl (offline: no systemd runs here): installed disabled, an upgrade
+/// (a reinstall takes dpkg's upgrade path) keeps the edited conffile and the enabled
+/// state, remove keeps the conffile, purge removes it. The host must not have the
+/// package already: the test purges it.
+#[test]
+fn install_upgrade_remove_and_purge_on_this_host() {
+    require!(Packages, Root);
+    let status = Command::new("dpkg-query")
+        .args(["-W", "-f=${Status}", "sideslip"])
+        .output()
+        .unwrap();
+    assert!(
+        !String::from_utf8_lossy(&status.stdout).contains("installed"),
+        "the package sideslip is installed on this host; this test installs and purges it: remove it first"
+    );
+    let _purge = Purge;
+    let deb = deb("amd64");
+    let deb = deb.to_str().unwrap();
+    let conf = Path::new("/etc/sideslip/sideslipd.toml");
+    dpkg(&["--install", deb]);
+    let mut c = Command::new("/usr/bin/sideslipd");
+    c.arg("--version");
+    run(c).ok().stdout_has(env!("CARGO_PKG_VERSION"));
+    assert_eq!(enabled_state(), "disabled", "installing enabled the unit");
+    let mut text = std::fs::read_to_string(conf).unwrap();
+    text.push_str("# edited on this gateway\n");
+    std::fs::write(conf, &text).unwrap();
+    let mut c = Command::new("systemctl");
+    c.args(["enable", "sideslipd.service"]);
+    run(c).ok();
+    dpkg(&["--install", deb]);
+    assert_eq!(
+        std::fs::read_to_string(conf).unwrap(),
+        text,
+        "the upgrade replaced the edited conffile"
+    );
+    assert_eq!(
+        enabled_state(),
+        "enabled",
+        "the upgrade lost the enabled state"
+    );
+    dpkg(&["--remove", "sideslip"]);
+    assert!(
+        !Path::new("/usr/bin/sideslipd").exists(),
+        "remove left the daemon"
+    );
+    assert_eq!(
+        std::fs::read_to_string(conf).unwrap(),
+        text,
+        "remove took the conffile"
+    );
+    dpkg(&["--purge", "sideslip"]);
+    assert!(!conf.exists(), "purge left the conffile");
+}

@@ -70,6 +70,8 @@ pub enum Need {
     Lintian,
     /// qemu-user for arm64 and armhf, and the armhf C library (packaging/toolchain.sh).
     QemuUser,
+    /// Root, with dpkg and systemctl: a package installed on this host (CI runs as root).
+    Root,
 }
 
 impl Need {
@@ -95,6 +97,11 @@ impl Need {
                     .all(|p| root().join(p).is_file())
             }
             Need::Lintian => runs("lintian"),
+            Need::Root => {
+                // SAFETY: geteuid has no preconditions and cannot fail.
+                let root = unsafe { libc::geteuid() } == 0;
+                root && runs("dpkg") && runs("systemctl")
+            }
             Need::QemuUser => {
                 runs("qemu-aarch64-static")
                     && runs("qemu-arm-static")

@@ -6,13 +6,13 @@
 # under qemu-user in single-step mode, which logs every instruction it executes; the
 # difference over the 200 extra estimates is one 10 ms period without start-up (model
 # loading). The same for the x86 build, counted by valgrind (callgrind), as a check.
-# Needs packaging/build.sh arm64 and the suite's x86 build (target/suite); ~5 min.
+# Needs packaging/build.sh arm64 and the x86 release build (target/release); ~5 min.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 deb=target/debian/sideslip_$(awk -F'"' '/^version/{print $2; exit}' Cargo.toml)-1_arm64.deb
 [ -f "$deb" ] || { echo "cpu-cost: no $deb: run packaging/build.sh arm64" >&2; exit 2; }
-x86=target/suite/sideslip
-[ -x "$x86" ] || { echo "cpu-cost: no $x86: cargo build --profile suite" >&2; exit 2; }
+x86=target/release/sideslip
+[ -x "$x86" ] || { echo "cpu-cost: no $x86: cargo build --release" >&2; exit 2; }
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 dpkg-deb -x "$deb" "$work/root"

@@ -7,6 +7,7 @@
 //! SocketCAN, a few lines, is in [`sideslipd`].) The binaries only parse, call, print
 //! and map errors to exit codes.
 
+pub mod man;
 pub mod sideslip;
 pub mod sideslipd;
 pub mod sim;

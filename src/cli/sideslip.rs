@@ -49,6 +49,17 @@ pub enum Command {
     Identify(IdentifyArgs),
     /// Choose the derivative inputs by greedy forward selection (README: ablation).
     Ablation(AblationArgs),
+    /// Write the man pages (troff) of sideslip and each subcommand, sideslip-sim and
+    /// sideslipd into a folder (the packages install them).
+    Man(ManArgs),
+}
+
+/// `sideslip man`.
+#[derive(clap::Args, Debug)]
+pub struct ManArgs {
+    /// Folder to write the pages into (made if missing).
+    #[arg(long)]
+    pub out: PathBuf,
 }
 
 /// `sideslip calibrate`.

@@ -14,11 +14,29 @@ use crate::daemon::{Control, Loaded, serve};
 /// can never work).
 pub const EX_CONFIG: u8 = 78;
 
+/// What `--help` and sideslipd(8) say beyond the options: the service's contract.
+const LONG_ABOUT: &str = "\
+The sideslip soft sensor: estimates the body sideslip angle from a car's CAN frames \
+(wheel speeds, IMU, steering, motor torques) on a SocketCAN interface and publishes it \
+with its sigma, VALID and STATUS as the SIDESLIP frame (and GRIP, where configured).
+
+Signals: SIGHUP reloads the configuration (a bad one is rejected and the running one \
+kept); SIGTERM and SIGINT stop. Under systemd (Type=notify) it reports READY, RELOADING \
+and STOPPING and feeds the watchdog.
+
+Exit status: 0 stopped by a signal; 78 (EX_CONFIG) the configuration or the interface \
+cannot work; 1 any other error.
+
+Files: /etc/sideslip/sideslipd.toml (the configuration), /usr/share/sideslip/ (DBC \
+files, models, car profiles), /usr/share/doc/sideslip/sideslipd.md (the service's \
+guide).";
+
 /// `sideslipd`'s arguments.
 #[derive(Parser, Debug)]
 #[command(
     version,
-    about = "The sideslip soft sensor: estimates body sideslip from CAN frames and publishes it"
+    about = "The sideslip soft sensor: estimates body sideslip from CAN frames and publishes it",
+    long_about = LONG_ABOUT
 )]
 pub struct Args {
     /// Configuration file.

@@ -55,6 +55,15 @@ impl Loaded {
             .ids()
     }
 
+    /// The definitions of the messages the pipeline reads, by identifier: what of the
+    /// DBC a pipeline depends on (the output messages are the encoders').
+    pub fn input_messages(&self) -> Vec<(crate::can::CanId, Option<&crate::can::dbc::Message>)> {
+        self.filter_ids()
+            .into_iter()
+            .map(|id| (id, self.db.message(id)))
+            .collect()
+    }
+
     /// Loads `path` and everything it names; every problem found, each naming its file
     /// and key.
     pub fn load(path: &Path) -> Result<Loaded, Vec<String>> {

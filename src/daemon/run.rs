@@ -368,9 +368,11 @@ impl<C: Connect> Daemon<C> {
 
     /// Applies a loaded new config: a new bus when the interface or the filter IDs
     /// changed (else a reference frame with a new ID would never pass the old filters),
-    /// a fresh pipeline only when the model, the DBC or the signal map changed (else
-    /// the differentiators keep their state and VALID does not drop), and the output
-    /// counters go on in every case.
+    /// a fresh pipeline only when what it reads changed: the model, the input messages'
+    /// definitions, the signal map, the fusion settings (else the differentiators, the
+    /// filter and the friction posterior keep their state and VALID does not drop; an
+    /// output message moved by `output_id` or `grip_id` is only the encoders'), and the
+    /// output counters go on in every case.
     fn apply(&mut self, new: Loaded) {
         for w in &new.warnings {
             tracing::warn!(warning = %w, "reloaded config");
@@ -395,7 +397,7 @@ impl<C: Connect> Daemon<C> {
             self.metrics = start_metrics(&new);
         }
         let keep = new.model == self.loaded.model
-            && new.db == self.loaded.db
+            && new.input_messages() == self.loaded.input_messages()
             && new.config.signals == self.loaded.config.signals
             && new.config.fusion == self.loaded.config.fusion
             && new.config.estimate == self.loaded.config.estimate;

@@ -30,5 +30,14 @@ pub fn run(command: Command) -> anyhow::Result<Summary> {
         Command::Replay(a) => replay::run(&a),
         Command::Identify(a) => identify::run(&a),
         Command::Ablation(a) => train::run_ablation(&a),
+        Command::Man(a) => {
+            let pages = crate::cli::man::write_pages(&a.out)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", a.out.display()))?;
+            Ok(Summary::Stderr(format!(
+                "wrote {} man pages to {}",
+                pages.len(),
+                a.out.display()
+            )))
+        }
     }
 }

@@ -26,7 +26,7 @@ fn dbc_files(dir: &std::path::Path, out: &mut Vec<PathBuf>) {
 }
 
 fn python(args: &[&str]) -> String {
-    let out = Command::new("python3")
+    let out = crate::util::python3()
         .args(args)
         .output()
         .expect("python3 runs");

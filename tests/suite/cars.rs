@@ -238,7 +238,7 @@ fn the_simulated_cars_send_what_opendbcs_checksums_accept() {
                 log.to_str().unwrap(),
             ],
         ));
-        let out = Command::new("python3")
+        let out = crate::util::python3()
             .arg("tests/opendbc/e2e.py")
             .args(["verify", dbc, log.to_str().unwrap()])
             .env("PYTHONPATH", opendbc())
@@ -416,7 +416,7 @@ fn truth_column(truth: &Path, name: &str) -> Vec<(f64, f64)> {
 
 /// opendbc's parser decodes `message` of `log`: (time, signal → value) per frame.
 fn opendbc_values(dbc: &str, log: &Path, message: &str) -> Vec<(f64, Vec<(String, f64)>)> {
-    let out = Command::new("python3")
+    let out = crate::util::python3()
         .args([
             "tests/opendbc/values.py",
             dbc,

@@ -258,6 +258,56 @@ async fn with_grip_message_the_loop_publishes_grip_frames_as_replay_writes_them(
     assert!((mu - last.mu).abs() <= 0.002, "{mu} vs {last:?}");
 }
 
+/// A reload that moves only the output messages (`output_id`, `grip_id`) keeps the
+/// estimator's state: the frames after it carry the new IDs and, but for the CRC (its
+/// data ID is the message's), the same bytes as an unbroken replay: BETA, BETA_SIGMA,
+/// VALID, STATUS and the counters go on; no warm-up, no VALID drop.
+#[tokio::test(flavor = "current_thread", start_paused = true)]
+async fn a_reload_that_moves_only_the_output_ids_keeps_the_estimators_state() {
+    let (s, model) = grip_setup();
+    let input = drive("circle", 6.0);
+    let expected = replayed_with(&s, &input, model, Some("GRIP"));
+    let (mut tap, remote, task) = start(loaded(&s)).await;
+    let half = input.len() / 2;
+    let start_at = Instant::now();
+    feed(&tap, &input[..half], start_at, input[0].0).await;
+    let mut got = drain(&mut tap);
+    let before = got.len();
+    let text = std::fs::read_to_string(&s.config).unwrap();
+    std::fs::write(
+        &s.config,
+        format!("output_id = 0x2C0\ngrip_id = 0x2C1\n{text}"),
+    )
+    .unwrap();
+    let mut reloads = remote.reloads();
+    remote.reload();
+    reloads.changed().await.unwrap();
+    assert_eq!(
+        *reloads.borrow(),
+        Reloads {
+            applied: 1,
+            rejected: 0,
+            kept_state: 1
+        },
+        "moving the output IDs rebuilt the pipeline"
+    );
+    feed(&tap, &input[half..], start_at, input[0].0).await;
+    got.extend(drain(&mut tap));
+    assert_eq!(got.len(), expected.len());
+    for (k, (g, e)) in got.iter().zip(&expected).enumerate() {
+        let moved = match e.id().raw() {
+            0x2B0 => 0x2C0,
+            0x2B1 => 0x2C1,
+            other => panic!("output frame {k} at {other:#x}"),
+        };
+        let id = if k < before { e.id().raw() } else { moved };
+        assert_eq!(g.id().raw(), id, "frame {k}");
+        assert_eq!(g.data()[..7], e.data()[..7], "frame {k} ({id:#x})");
+    }
+    remote.shutdown.cancel();
+    task.await.unwrap().unwrap();
+}
+
 /// `frames` with the IMU's moved to ID 0x131.
 fn imu_moved(frames: &[(i64, Frame)]) -> Vec<(i64, Frame)> {
     frames

@@ -6,7 +6,6 @@
 //! these tests fail, they do not skip.
 
 use std::collections::HashMap;
-use std::process::Command;
 
 use crate::util::{installed, opendbc};
 
@@ -14,7 +13,7 @@ use sideslip::can::e2e::{E2eProfile, E2eSpec, Protection};
 use sideslip::can::{Database, Message};
 
 fn python(args: &[&str]) -> String {
-    let out = Command::new("python3")
+    let out = crate::util::python3()
         .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/opendbc/e2e.py"))
         .args(args)
         .env("PYTHONPATH", opendbc())

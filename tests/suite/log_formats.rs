@@ -21,7 +21,7 @@ fn asammdf(args: &[&std::ffi::OsStr]) -> String {
 }
 
 fn script(path: &str, args: &[&std::ffi::OsStr]) -> String {
-    let o = Command::new("python3")
+    let o = crate::util::python3()
         .arg(path)
         .args(args)
         .env("TZ", "UTC")

@@ -223,6 +223,55 @@ fn each_package_holds_the_binaries_the_data_and_the_unit() {
     }
 }
 
+/// Each package installs the man pages `sideslip man` writes from this build's clap
+/// definitions, gzipped: sideslipd(8), sideslip(1) and a page per subcommand,
+/// sideslip-sim(1). (`man sideslipd` on the installed package: tests/vm/main.rs.)
+#[test]
+fn each_package_installs_the_man_pages_of_its_clap_definitions() {
+    require!(Packages);
+    let pages = tempfile::tempdir().unwrap();
+    let mut c = bin("sideslip");
+    c.arg("man").arg("--out").arg(pages.path());
+    run(c).ok();
+    let want = files(pages.path());
+    for page in [
+        "sideslipd.8",
+        "sideslip.1",
+        "sideslip-sim.1",
+        "sideslip-eval.1",
+    ] {
+        assert!(
+            want.contains_key(Path::new(page)),
+            "sideslip man wrote no {page}"
+        );
+    }
+    for arch in ARCHES {
+        let tree = unpacked(&deb(arch));
+        let got: BTreeMap<PathBuf, Vec<u8>> = files(tree.path())
+            .into_iter()
+            .filter(|(p, _)| p.starts_with("usr/share/man"))
+            .collect();
+        assert_eq!(got.len(), want.len(), "{arch}: {:?}", got.keys());
+        for (name, text) in &want {
+            let section = name.extension().unwrap().to_str().unwrap();
+            let at = Path::new("usr/share/man")
+                .join(format!("man{section}"))
+                .join(format!("{}.gz", name.display()));
+            let gz = got
+                .get(&at)
+                .unwrap_or_else(|| panic!("{arch}: no {}", at.display()));
+            let mut page = Vec::new();
+            std::io::Read::read_to_end(&mut flate2::read::GzDecoder::new(&gz[..]), &mut page)
+                .unwrap();
+            assert!(
+                &page == text,
+                "{arch}: {} is not this build's page",
+                at.display()
+            );
+        }
+    }
+}
+
 #[test]
 fn the_conffile_is_the_bench_config_on_can0_with_the_packaged_paths() {
     require!(Packages);
@@ -332,6 +381,35 @@ fn the_static_arm64_build_is_static_and_runs() {
     run(c).ok().stdout_has("interface can0");
 }
 
+/// The static tree unpacked as a root would unpack it at / (`tar -C / -xJf`, no
+/// --no-overwrite-dir): into an empty root of mode 0755, every folder it makes or
+/// touches, the root among them, is 0755 afterwards.
+#[test]
+fn the_static_tree_unpacks_without_changing_a_folders_mode() {
+    require!(Packages);
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::set_permissions(dir.path(), std::fs::Permissions::from_mode(0o755)).unwrap();
+    let mut c = Command::new("tar");
+    c.arg("-C").arg(dir.path()).arg("-xJf").arg(static_tree());
+    run(c).ok();
+    fn walk(d: &Path, bad: &mut Vec<String>) {
+        let mode = d.metadata().unwrap().permissions().mode() & 0o7777;
+        if mode != 0o755 {
+            bad.push(format!("{} {mode:o}", d.display()));
+        }
+        for e in std::fs::read_dir(d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() && !p.is_symlink() {
+                walk(&p, bad);
+            }
+        }
+    }
+    let mut bad = Vec::new();
+    walk(dir.path(), &mut bad);
+    assert!(bad.is_empty(), "folders not 0755 after unpacking: {bad:?}");
+}
+
 /// `a` and `b` the same JSON but for the "model" paths, numbers within `rel` of each
 /// other (relative, for |x| > 1): the maximum difference and how many differ.
 fn json_close(a: &serde_json::Value, b: &serde_json::Value, at: &str, rel: f64) -> (f64, usize) {
@@ -421,11 +499,46 @@ impl Drop for Purge {
     }
 }
 
+/// The amd64 package as a later version, `revision` in place of the Debian revision
+/// (unpacked with its control files and built again by dpkg-deb: the same files and
+/// maintainer scripts, a higher version), so that dpkg takes its upgrade path.
+fn later_version(dir: &Path, revision: u32) -> PathBuf {
+    let tree = dir.join("tree");
+    let mut c = Command::new("dpkg-deb");
+    c.arg("-R").arg(deb("amd64")).arg(&tree);
+    run(c).ok();
+    let control = tree.join("DEBIAN/control");
+    let v = env!("CARGO_PKG_VERSION");
+    let text = std::fs::read_to_string(&control).unwrap();
+    assert!(text.contains(&format!("\nVersion: {v}-1\n")), "{text}");
+    std::fs::write(
+        &control,
+        text.replace(
+            &format!("\nVersion: {v}-1\n"),
+            &format!("\nVersion: {v}-{revision}\n"),
+        ),
+    )
+    .unwrap();
+    let out = dir.join(format!("sideslip_{v}-{revision}_amd64.deb"));
+    let mut c = Command::new("dpkg-deb");
+    c.args(["--root-owner-group", "-b"]).arg(&tree).arg(&out);
+    run(c).ok();
+    out
+}
+
+fn installed_version() -> String {
+    let o = Command::new("dpkg-query")
+        .args(["-W", "-f=${Version}", "sideslip"])
+        .output()
+        .unwrap();
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
 /// What docs/sideslipd.md says of install, upgrade and uninstall, on this host with
 /// dpkg and systemctl (offline: no systemd runs here): installed disabled, an upgrade
-/// (a reinstall takes dpkg's upgrade path) keeps the edited conffile and the enabled
-/// state, remove keeps the conffile, purge removes it. The host must not have the
-/// package already: the test purges it.
+/// to a later version keeps the edited conffile and the enabled state, remove keeps
+/// the conffile, purge removes it. The host must not have the package already: the
+/// test purges it.
 #[test]
 fn install_upgrade_remove_and_purge_on_this_host() {
     require!(Packages, Root);
@@ -438,6 +551,9 @@ fn install_upgrade_remove_and_purge_on_this_host() {
         "the package sideslip is installed on this host; this test installs and purges it: remove it first"
     );
     let _purge = Purge;
+    let v = env!("CARGO_PKG_VERSION");
+    let later_dir = tempfile::tempdir().unwrap();
+    let later = later_version(later_dir.path(), 2);
     let deb = deb("amd64");
     let deb = deb.to_str().unwrap();
     let conf = Path::new("/etc/sideslip/sideslipd.toml");
@@ -452,7 +568,9 @@ fn install_upgrade_remove_and_purge_on_this_host() {
     let mut c = Command::new("systemctl");
     c.args(["enable", "sideslipd.service"]);
     run(c).ok();
-    dpkg(&["--install", deb]);
+    assert_eq!(installed_version(), format!("{v}-1"));
+    dpkg(&["--install", later.to_str().unwrap()]);
+    assert_eq!(installed_version(), format!("{v}-2"), "no upgrade");
     assert_eq!(
         std::fs::read_to_string(conf).unwrap(),
         text,

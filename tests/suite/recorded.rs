@@ -617,7 +617,7 @@ fn an_mf4_measurement_file_reads_as_its_csv() {
     let csv = d.path().join("ok.csv");
     std::fs::write(&csv, csv_rows(300, None)).unwrap();
     let mf4 = d.path().join("ok.mf4");
-    let o = Command::new("python3")
+    let o = crate::util::python3()
         .arg(root().join("tests/log_formats/asam.py"))
         .args(["signals".as_ref(), csv.as_os_str(), mf4.as_os_str()])
         .output()

@@ -80,7 +80,7 @@ impl Need {
             Need::Cantools => python_imports("cantools"),
             Need::PythonCan => python_imports("can"),
             Need::Asammdf => python_imports("asammdf"),
-            Need::Opendbc => opendbc().join("generated/.complete").is_file(),
+            Need::Opendbc => opendbc().join(".complete").is_file(),
             Need::OpendbcPython => {
                 Need::Opendbc.present() && python_imports("capnp") && python_imports("numpy")
             }
@@ -121,6 +121,17 @@ fn runs(program: &str) -> bool {
         .is_ok_and(|s| s.success())
 }
 
+/// A command for the Python of tests/setup.sh's virtual environment (the cache's
+/// `venv/`, where the independent checks are installed), else `python3` on PATH.
+pub fn python3() -> Command {
+    let venv = cache().join("venv/bin/python3");
+    Command::new(if venv.is_file() {
+        venv.into_os_string()
+    } else {
+        "python3".into()
+    })
+}
+
 fn python_imports(module: &str) -> bool {
     static SEEN: Mutex<Option<HashMap<String, bool>>> = Mutex::new(None);
     let mut seen = SEEN.lock().unwrap_or_else(|e| e.into_inner());
@@ -128,7 +139,7 @@ fn python_imports(module: &str) -> bool {
         .get_or_insert_with(HashMap::new)
         .entry(module.to_owned())
         .or_insert_with(|| {
-            Command::new("python3")
+            python3()
                 .args(["-c", &format!("import {module}")])
                 .stdout(Stdio::null())
                 .stderr(Stdio::null())
@@ -283,7 +294,7 @@ pub fn daemon<S: AsRef<OsStr>>(args: &[S]) -> Run {
 /// `python3 SCRIPT ARGS` (script relative to the crate root) with `env`; its stdout,
 /// after asserting it succeeded.
 pub fn python<S: AsRef<OsStr>>(script: &str, args: &[S], env: &[(&str, OsString)]) -> String {
-    let mut c = Command::new("python3");
+    let mut c = python3();
     c.arg(root().join(script)).args(args).env("TZ", "UTC");
     for (k, v) in env {
         c.env(k, v);

@@ -8,6 +8,12 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::{Mutex, OnceLock};
 
+// The suite's helpers (the venv's Python among them), shared rather than copied.
+#[path = "../suite/util.rs"]
+#[macro_use]
+mod util;
+use util::python3;
+
 /// One guest at a time: a second TCG guest on two cores would distort the pacing
 /// measurements.
 static GUEST: Mutex<()> = Mutex::new(());
@@ -442,7 +448,7 @@ fn daemon_estimates_live_reloads_safely_and_its_output_replays_exactly() {
             .collect::<String>(),
     )
     .unwrap();
-    let e2e = Command::new("python3")
+    let e2e = python3()
         .args(["tests/cantools/check_e2e.py", "dbc/sideslip.dbc"])
         .arg(&side)
         .output()
@@ -452,7 +458,7 @@ fn daemon_estimates_live_reloads_safely_and_its_output_replays_exactly() {
         "{}",
         String::from_utf8_lossy(&e2e.stdout)
     );
-    let o = Command::new("python3")
+    let o = python3()
         .args(["tests/cantools/sideslip_frames.py", "dbc/sideslip.dbc"])
         .arg(&side)
         .output()
@@ -826,7 +832,7 @@ fn package(arch: &str) -> Option<PathBuf> {
 
 /// cantools' BETA, BETA_SIGMA, VALID and STATUS of every SIDESLIP frame of a log.
 fn sideslip_rows(log: &Path) -> Vec<[f64; 4]> {
-    let o = Command::new("python3")
+    let o = python3()
         .args(["tests/cantools/sideslip_frames.py", "dbc/sideslip.dbc"])
         .arg(log)
         .output()
@@ -888,6 +894,14 @@ fn installed_package_matches_the_x86_replay(arch: &str, machine: &str) {
         text.contains("daemon exit 0"),
         "SIGTERM must exit 0:\n{text}"
     );
+    // amd64: the guest has man-db (run.sh); the installed page is the daemon's.
+    if arch == "amd64" {
+        assert!(text.contains("man sideslipd exit 0"), "{text}");
+        let page = std::fs::read_to_string(out.join("man.txt")).unwrap();
+        for want in ["sideslipd(8)", "--check-config", "SIGHUP"] {
+            assert!(page.contains(want), "man sideslipd lacks {want}:\n{page}");
+        }
+    }
     let (same, beta, sigma, valid) = compare_with_x86_replay(&out.join("bus.log"), arch);
     let res = std::fs::read_to_string(out.join("resources.txt")).unwrap();
     eprintln!(
@@ -899,7 +913,7 @@ fn installed_package_matches_the_x86_replay(arch: &str, machine: &str) {
 /// The SIDESLIP frames of `bus` against the x86 build's replay of its input frames with
 /// the source tree's bench config (the conffile is that config on can0 with absolute
 /// paths: tests/suite/packaging.rs): the same count (800), VALID and STATUS equal, BETA
-/// within its LSB. Returns how many frames are identical, the largest BETA and
+/// and BETA_SIGMA each within its LSB. Returns how many frames are identical, the largest BETA and
 /// BETA_SIGMA differences and the VALID count.
 fn compare_with_x86_replay(bus: &Path, arch: &str) -> (usize, f64, f64, usize) {
     let replayed = bus.with_file_name("replayed.log");
@@ -933,10 +947,16 @@ fn compare_with_x86_replay(bus: &Path, arch: &str) -> (usize, f64, f64, usize) {
         sigma = sigma.max((a[1] - x[1]).abs());
         same += usize::from(a == x);
     }
-    // BETA's LSB is 0.01 deg (dbc/sideslip.dbc); one LSB, with the float's slack.
+    // One LSB of each (dbc/sideslip.dbc, SIDESLIP: BETA 0.005 deg, BETA_SIGMA 0.01 deg),
+    // with the float's slack: the published sigma is part of the estimate too.
+    let (beta_lsb, sigma_lsb) = (0.005, 0.01);
     assert!(
-        beta <= 0.01 + 1e-9,
-        "BETA differs by {beta} deg, more than 1 LSB"
+        beta <= beta_lsb + 1e-9,
+        "BETA differs by {beta} deg, more than 1 LSB ({beta_lsb} deg)"
+    );
+    assert!(
+        sigma <= sigma_lsb + 1e-9,
+        "BETA_SIGMA differs by {sigma} deg, more than 1 LSB ({sigma_lsb} deg)"
     );
     let valid = live.iter().filter(|r| r[2] == 1.0).count();
     (same, beta, sigma, valid)

@@ -18,10 +18,12 @@
 # SIDESLIP_VM=native to require native. In CI the kernel has no CAN, so it is always the
 # VM; a VM that cannot boot is a failure.
 #
-# Everything comes from Debian packages (qemu-system-x86 or qemu-system-arm,
+# Everything comes from Debian packages, each named (packaging/install-lib.sh): on the
+# host qemu-system-x86 or qemu-system-arm, cpio and binutils (strip); for the guest
 # linux-image-amd64 or linux-image-arm64, busybox-static, can-utils, for arm64 libc6 and
-# libgcc-s1, cpio), installed or downloaded when missing and cached under
-# ~/.cache/sideslip/vm keyed by package version and architecture.
+# libgcc-s1, downloaded when missing and cached under ~/.cache/sideslip/vm keyed by
+# package version and architecture; every cached file is checked against its package's
+# md5sums at each run (a damaged cache is fetched again).
 set -euo pipefail
 
 say() { echo "vm: $*" >&2; }
@@ -90,28 +92,17 @@ fi
 [ "${SIDESLIP_VM:-}" = native ] && die "SIDESLIP_VM=native, but this kernel has no vcan"
 
 # --- host tools -------------------------------------------------------------------
-apt_updated=
-need_pkg() { # command package
-  command -v "$1" >/dev/null && return 0
-  local log
-  log=$(mktemp)
-  if [ -z "$apt_updated" ]; then
-    say "updating the Debian package lists"
-    apt-get update -qq >"$log" 2>&1 || { cat "$log" >&2; die "apt-get update failed"; }
-    apt_updated=1
-  fi
-  say "installing Debian package $2 (for $1)"
-  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "$2" >"$log" 2>&1 || { cat "$log" >&2; die "apt-get install $2 failed"; }
-  rm -f "$log"
-}
+install_prefix=vm
+# shellcheck source=packaging/install-lib.sh
+. "$repo/packaging/install-lib.sh"
 if [ "$garch" = amd64 ]; then
-  need_pkg qemu-system-x86_64 qemu-system-x86
+  need_debs qemu-system-x86 cpio binutils
   qemu=(qemu-system-x86_64 -accel tcg -cpu max)
   console=ttyS0
   # The result on a second serial port, apart from the console.
   result_tty=/dev/ttyS1
 else
-  need_pkg qemu-system-aarch64 qemu-system-arm
+  need_debs qemu-system-arm cpio binutils
   qemu=(qemu-system-aarch64 -accel tcg -M virt -cpu cortex-a53)
   console=ttyAMA0
   # The board has one serial port: the result shares it with the console.
@@ -122,7 +113,7 @@ else
     apt-get update -qq >&2 || die "apt-get update failed"
   fi
 fi
-need_pkg cpio cpio
+"${qemu[0]}" --version >/dev/null || die "${qemu[0]} does not run"
 
 # --- Debian packages for the guest, cached by version -------------------------------
 pkg_version() { apt-cache policy "$1:$garch" 2>/dev/null | awk '/Candidate:/{print $2}'; }
@@ -134,20 +125,26 @@ if [ -z "$kpkg" ]; then
 fi
 [ -n "$kpkg" ] || die "cannot find the kernel package behind linux-image-$garch"
 
-fetch() { # package -> extracted dir on stdout
+fetch() { # package -> extracted dir on stdout, its files checked against the package's md5sums
   local pkg=$1 ver dir
   ver=$(pkg_version "$pkg")
   [ -n "$ver" ] || die "no candidate version for Debian package $pkg:$garch"
   dir="$cache/$pkg-$ver-$garch"
-  if [ ! -f "$dir/.complete" ]; then
+  if [ ! -f "$dir/.complete" ] || ! verify "$dir"; then
     say "downloading $pkg:$garch $ver"
     rm -rf "$dir" && mkdir -p "$dir/deb"
+    # apt checks the download against the signed archive's hash.
     (cd "$dir/deb" && apt-get download -qq "$pkg:$garch=$ver" >/dev/null 2>&1) || die "apt-get download $pkg:$garch=$ver failed"
     dpkg-deb -x "$dir"/deb/*.deb "$dir/root" || die "cannot unpack $pkg"
+    dpkg-deb -e "$dir"/deb/*.deb "$dir/control" || die "cannot unpack $pkg's control files"
     rm -rf "$dir/deb"
     touch "$dir/.complete"
+    verify "$dir" || die "$pkg:$garch $ver: the unpacked files do not match its md5sums"
   fi
   echo "$dir/root"
+}
+verify() { # dir: every file the package lists in its md5sums has its bytes
+  [ -s "$1/control/md5sums" ] && (cd "$1/root" && md5sum --quiet --status -c ../control/md5sums) 2>/dev/null
 }
 kroot=$(fetch "$kpkg")
 bbroot=$(fetch busybox-static)
@@ -170,15 +167,12 @@ done
 copy_with_libs() { # binary
   # Without debug info: the guest unpacks its initramfs under TCG, where the binaries'
   # debug info made a boot take 11 s instead of 5.
-  if command -v strip >/dev/null; then
-    strip --strip-debug -o "$root/usr/bin/$(basename "$1")" "$1"
-  else
-    cp "$1" "$root/usr/bin/"
-  fi
+  # (A script, such as nroff, is copied as it is.)
+  strip --strip-debug -o "$root/usr/bin/$(basename "$1")" "$1" 2>/dev/null || cp "$1" "$root/usr/bin/"
   copy_libs "$1"
 }
 copy_libs() { # binary: the host's shared libraries it needs
-  ldd "$1" 2>/dev/null | awk '{for (i=1;i<=NF;i++) if ($i ~ /^\//) print $i}' | while read -r lib; do
+  { ldd "$1" 2>/dev/null || true; } | awk '{for (i=1;i<=NF;i++) if ($i ~ /^\//) print $i}' | while read -r lib; do
     mkdir -p "$root$(dirname "$lib")"
     [ -f "$root$lib" ] || cp -L "$lib" "$root$lib"
   done
@@ -208,9 +202,18 @@ fi
 if [ -n "$deb" ]; then
   say "installing $(basename "$deb")'s files in the guest"
   dpkg-deb -x "$deb" "$root" || die "cannot unpack $deb"
-  # amd64: the host is the guest's architecture, so its libraries serve.
+  # amd64: the host is the guest's architecture, so its libraries serve; and its man
+  # (man-db, groff-base's formatter, col): `man sideslipd` on the installed package.
   if [ "$garch" = amd64 ]; then
     for b in "$root"/usr/bin/side*; do copy_libs "$b"; done
+    need_debs man-db groff-base bsdextrautils
+    for t in man preconv tbl nroff groff troff grotty col locale; do
+      copy_with_libs "/usr/bin/$t"
+    done
+    mkdir -p "$root/etc" "$root/usr/share" "$root/var/cache/man"
+    cp /etc/manpath.config "$root/etc/"
+    cp -r /etc/groff "$root/etc/"
+    cp -r /usr/share/groff "$root/usr/share/"
   fi
 else
   for d in config dbc models; do [ -d "$repo/$d" ] && cp -r "$repo/$d" "$root/work/"; done
@@ -250,7 +253,7 @@ chmod +x "$root/init" "$root/bin/busybox"
 say "booting $kpkg under qemu (TCG)"
 start=$(date +%s.%N)
 set +e
-args=(-m "${SIDESLIP_VM_MEM:-1024}" -smp 1 -display none -monitor none -no-reboot
+args=(-m "${SIDESLIP_VM_MEM:-1024}" -smp 1 -display none -monitor none -no-reboot -nic none
   -kernel "$vmlinuz" -initrd "$work/initrd.gz" -append "console=$console quiet loglevel=3 panic=-1")
 if [ "$result_tty" = /dev/ttyS1 ]; then
   timeout "${SIDESLIP_VM_TIMEOUT:-900}" "${qemu[@]}" "${args[@]}" -serial stdio -serial "file:$work/result" </dev/null

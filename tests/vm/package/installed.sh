@@ -10,6 +10,12 @@ grep -q '^interface = "vcan0"$' "$conf" || { echo "the conffile has no interface
 cp "$conf" "$OUT/sideslipd.toml"
 sideslipd --check-config "$conf" > "$OUT/check.txt"
 cat "$OUT/check.txt"
+# The package's man page where the guest has man (run.sh gives the amd64 guest man-db).
+if command -v man >/dev/null; then
+  MANPAGER=cat MAN_DISABLE_SECCOMP=1 man sideslipd > "$OUT/man.txt" 2> "$OUT/man.err"
+  echo "man sideslipd exit $?"
+  cat "$OUT/man.err"
+fi
 uname -m
 candump -L vcan0 > "$OUT/bus.log" &
 cap=$!

@@ -1,0 +1,100 @@
+#!/usr/bin/env bash
+# tests/fresh-machine.sh [COMMIT]: both README commands, from a fresh clone of COMMIT
+# (default HEAD), in a throwaway Debian root that holds only what a new machine of this
+# kind has: Debian 12's base system (mmdebstrap --variant=apt), Debian's python3 (no pip,
+# PEP 668) and this machine's Rust toolchain (rustup's stable, the host target alone).
+# Everything else (a C linker, Python tools, cross toolchains, VM images) the project's
+# own install steps must fetch; whatever they rely on without naming fails here.
+#
+# Not part of CI (it takes as long as the suite from cold caches). Needs root (mmdebstrap,
+# chroot, mounts) and the package registries. Keeps the root and its log for a look
+# afterwards: SIDESLIP_FRESH_KEEP=1; the log is printed at the end either way.
+set -euo pipefail
+say() { echo "fresh-machine: $*" >&2; }
+die() { say "error: $*"; exit 2; }
+[ "$(id -u)" = 0 ] || die "needs root (mmdebstrap, chroot and its mounts)"
+repo=$(cd "$(dirname "$0")/.." && pwd)
+commit=$(git -C "$repo" rev-parse "${1:-HEAD}") || die "no commit ${1:-HEAD}"
+toolchain=${RUSTUP_HOME:-$HOME/.rustup}/toolchains/stable-x86_64-unknown-linux-gnu
+[ -x "$toolchain/bin/cargo" ] || die "no rustup stable toolchain at $toolchain"
+
+if ! command -v mmdebstrap >/dev/null; then
+  say "installing mmdebstrap (Debian)"
+  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends mmdebstrap >/dev/null
+fi
+
+root=$(mktemp -d /var/tmp/sideslip-fresh.XXXXXX)
+mounted=()
+cleanup() {
+  for ((i = ${#mounted[@]} - 1; i >= 0; i--)); do umount -R "${mounted[i]}" 2>/dev/null || true; done
+  if findmnt -rn -o TARGET | grep -q "^$root/"; then
+    say "something is still mounted under $root: left as it is"
+  elif [ "${SIDESLIP_FRESH_KEEP:-}" = 1 ]; then
+    say "kept $root"
+  else
+    # --one-file-system: never into a mount (the host's /dev, /sys), whatever happened.
+    rm -rf --one-file-system "$root"
+  fi
+}
+trap cleanup EXIT
+
+t0=$(date +%s)
+say "making a Debian 12 root in $root"
+mmdebstrap --quiet --variant=apt --include=python3,ca-certificates bookworm "$root" \
+  "deb http://deb.debian.org/debian bookworm main" \
+  "deb http://deb.debian.org/debian bookworm-updates main" \
+  "deb http://deb.debian.org/debian-security bookworm-security main"
+say "root made in $(($(date +%s) - t0)) s"
+
+# The Rust toolchain as rustup lays it out, the host's standard library only: a target
+# that this machine's rustup added since (packaging/toolchain.sh) is not copied.
+mkdir -p "$root/root/.rustup/toolchains" "$root/root/.cargo/bin"
+cp -a "$toolchain" "$root/root/.rustup/toolchains/"
+for t in "$root/root/.rustup/toolchains/stable-x86_64-unknown-linux-gnu/lib/rustlib"/*/; do
+  name=$(basename "$t")
+  case $name in x86_64-unknown-linux-gnu | etc | src) ;; *) [ -d "$t/lib" ] && rm -rf "$t" ;; esac
+done
+sed -i '/^rust-std-/{/x86_64-unknown-linux-gnu/!d}' \
+  "$root/root/.rustup/toolchains/stable-x86_64-unknown-linux-gnu/lib/rustlib/components" 2>/dev/null || true
+printf 'version = "12"\ndefault_toolchain = "stable-x86_64-unknown-linux-gnu"\nprofile = "default"\nauto_self_update = "disable"\n' \
+  > "$root/root/.rustup/settings.toml"
+cp -a "$(command -v rustup)" "$root/root/.cargo/bin/rustup"
+for p in cargo rustc rustdoc rustfmt cargo-fmt cargo-clippy clippy-driver rust-gdb; do
+  ln -sf rustup "$root/root/.cargo/bin/$p"
+done
+
+# A fresh clone (git is not part of the base system: cloned here, as a user's clone).
+git clone -q "$repo" "$root/root/sideslip"
+git -C "$root/root/sideslip" checkout -q "$commit"
+
+cp /etc/resolv.conf "$root/etc/resolv.conf"
+mount -t proc proc "$root/proc" && mounted+=("$root/proc")
+mount --rbind /sys "$root/sys" && mounted+=("$root/sys")
+mount --rbind /dev "$root/dev" && mounted+=("$root/dev")
+mount -t tmpfs tmpfs "$root/tmp" && mounted+=("$root/tmp")
+
+log=/var/tmp/sideslip-fresh-${commit:0:7}.log
+say "running the README's commands in the root (log: $log)"
+set +e
+chroot "$root" env -i HOME=/root TERM=dumb LANG=C.UTF-8 \
+  PATH=/root/.cargo/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin \
+  bash -c '
+    set -o pipefail
+    cd /root/sideslip
+    python3 -c "import sys; print(\"python\", sys.version.split()[0], sys.executable)"
+    rustup target list --installed | sed "s/^/rust target /"
+    t=$(date +%s)
+    bash tests/run.sh; rc=$?
+    echo "fresh-machine: bash tests/run.sh exit $rc in $(($(date +%s) - t)) s"
+    [ $rc = 0 ] || exit $rc
+    t=$(date +%s)
+    cargo run --release --bin sideslip -- eval --paper; rc=$?
+    echo "fresh-machine: eval --paper exit $rc in $(($(date +%s) - t)) s"
+    exit $rc
+  ' > "$log" 2>&1
+rc=$?
+set -e
+grep -E '^fresh-machine:|^(python|rust target) ' "$log" >&2 || true
+tail -n 40 "$log" >&2
+say "exit $rc after $(($(date +%s) - t0)) s in all (commit ${commit:0:7})"
+exit $rc

@@ -8,7 +8,8 @@
 # - the estimator bench (criterion's median of one fused estimate as shipped);
 # - one LM training epoch (criterion's median of 20 epochs, 11-18-1, 50k samples, / 20);
 # - the replay of a 10-minute simulated drive (median of 5 runs of `sideslip replay`).
-# PROFILE is NAME=LTO,CGU (e.g. thin16=thin,16); default: all six. One line per profile
+# PROFILE is NAME=LTO,CGU[,DEBUG] (e.g. thin16=thin,16; DEBUG the debug level, default
+# 1); default: all six with debug = 1. One line per profile
 # on stdout, as a table row. Takes about 10 minutes a profile on 2 cores. The timed runs
 # hold the lock file $SIDESLIP_BENCH_LOCK (/tmp/sideslip-bench.lock) with flock, so a
 # build run as `flock /tmp/sideslip-bench.lock cargo …` never runs beside them.
@@ -34,12 +35,12 @@ echo "| profile | build from a fresh clone | one estimate (bench median) | one t
 echo "| --- | --- | --- | --- | --- |"
 for p in "${profiles[@]}"; do
   name=${p%%=*}
-  spec=${p#*=}
-  lto=${spec%,*}
-  cgu=${spec#*,}
+  IFS=, read -r lto cgu debug <<<"${p#*=}"
+  debug=${debug:-1}
   case $lto in off) lto_value=false ;; *) lto_value=$lto ;; esac
   export CARGO_PROFILE_RELEASE_LTO=$lto_value CARGO_PROFILE_RELEASE_CODEGEN_UNITS=$cgu
   export CARGO_PROFILE_BENCH_LTO=$lto_value CARGO_PROFILE_BENCH_CODEGEN_UNITS=$cgu
+  export CARGO_PROFILE_RELEASE_DEBUG=$debug CARGO_PROFILE_BENCH_DEBUG=$debug
   export CARGO_TARGET_DIR=$work/$name
   rm -rf "$CARGO_TARGET_DIR"
   # Wall and CPU seconds (user + sys of cargo and its children: what another load on
@@ -63,7 +64,7 @@ for p in "${profiles[@]}"; do
   cargo bench --quiet --locked --bench training -- --noplot >/dev/null 2>&1
   epoch=$(criterion_median "$CARGO_TARGET_DIR/criterion/training" "20 LM epochs")
   flock -u 9
-  printf '| lto = %s, codegen-units = %s | %s | %.2f µs | %.1f ms | %.2f s |\n' \
-    "$lto" "$cgu" "$build" "$(awk -v n="$est" 'BEGIN{print n/1000}')" \
+  printf '| lto = %s, codegen-units = %s, debug = %s | %s | %.2f µs | %.1f ms | %.2f s |\n' \
+    "$lto" "$cgu" "$debug" "$build" "$(awk -v n="$est" 'BEGIN{print n/1000}')" \
     "$(awk -v n="$epoch" 'BEGIN{print n/20/1e6}')" "$replay"
 done

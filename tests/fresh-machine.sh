@@ -76,7 +76,9 @@ mount -t tmpfs tmpfs "$root/tmp" && mounted+=("$root/tmp")
 log=/var/tmp/sideslip-fresh-${commit:0:7}.log
 say "running the README's commands in the root (log: $log)"
 set +e
-chroot "$root" env -i HOME=/root TERM=dumb LANG=C.UTF-8 \
+# The root shares this machine's network: its sccache server (tests/run.sh) gets a port
+# of its own, apart from one that this machine's own suite may run.
+chroot "$root" env -i HOME=/root TERM=dumb LANG=C.UTF-8 SCCACHE_SERVER_PORT=4327 \
   PATH=/root/.cargo/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin \
   bash -c '
     set -o pipefail

@@ -27,6 +27,18 @@ report() {
 trap report EXIT
 
 step "setup (tests/setup.sh)" bash tests/setup.sh
+# A compiler cache (sccache, Debian's; installed by setup.sh) keyed by each crate's
+# source and flags: a rerun of the suite on this machine, even from a fresh clone,
+# compiles only what changed (the dependencies of all five builds come from the cache).
+# SIDESLIP_SCCACHE=0 turns it off.
+if [ "${SIDESLIP_SCCACHE:-1}" != 0 ]; then
+  export RUSTC_WRAPPER=sccache SCCACHE_DIR="${SIDESLIP_CACHE:-$HOME/.cache/sideslip}/sccache"
+  export SCCACHE_CACHE_SIZE=${SCCACHE_CACHE_SIZE:-20G}
+  sccache --stop-server >/dev/null 2>&1 || true
+  sccache --start-server >/dev/null
+  stats() { sccache --show-stats 2>/dev/null | grep -E '^(Compile requests|Cache hits|Cache misses|Non-cacheable compilations) ' | sed 's/^/  sccache: /' >&2; }
+  trap 'stats; report' EXIT
+fi
 step "gateway toolchain (packaging/toolchain.sh)" bash packaging/toolchain.sh
 # Everything setup.sh installed is now required: a test that would skip without it
 # (plain `cargo test` on a fresh clone) fails instead.
@@ -39,4 +51,6 @@ step "packages (packaging/build.sh, 4 targets)" bash packaging/build.sh amd64 ar
 # --workspace: the fuzz targets (fuzz/, a member) still build; running them needs
 # cargo-fuzz (fuzz/run.sh), their corpora are replayed by tests/suite/fuzz_corpora.rs.
 step "cargo clippy" cargo clippy --release --workspace --all-targets -- -D warnings
-step "cargo test --release" cargo test --release
+# The host build for the tests with --target, like the amd64 package's: the two share
+# every dependency that the tests' features (dev-dependencies) leave alone.
+step "cargo test --release" cargo test --release --target "$(rustc -vV | awk '/^host:/{print $2}')"

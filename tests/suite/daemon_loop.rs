@@ -201,13 +201,22 @@ fn grip_setup() -> (Setup, Model) {
     (s, model)
 }
 
-/// With `grip_message`, a GRIP frame follows the SIDESLIP frame of every 5th IMU frame
-/// (50 ms), the same frames as replay writes; the counts and the last μ are kept; a
-/// reload goes on with GRIP's counter.
-#[tokio::test(flavor = "current_thread", start_paused = true)]
-async fn with_grip_message_the_loop_publishes_grip_frames_as_replay_writes_them() {
+/// What a reload halfway through a 6 s circle with GRIP gives (the shipped model).
+struct MidReload {
+    s: Setup,
+    /// `sideslip replay`'s frames of the whole drive, without a reload.
+    expected: Vec<Frame>,
+    /// The daemon's frames, and how many of them came before the reload.
+    got: Vec<Frame>,
+    before: usize,
+    reloads: Reloads,
+    stats: RunStats,
+}
+
+/// Starts the daemon with GRIP, feeds the first half of a circle, lets `edit` change
+/// the files, reloads, feeds the rest and stops.
+async fn reload_mid_circle(edit: impl FnOnce(&Setup)) -> MidReload {
     let (s, model) = grip_setup();
-    let db = Database::load(&s.dbc).unwrap();
     let input = drive("circle", 6.0);
     let expected = replayed_with(&s, &input, model, Some("GRIP"));
     let (mut tap, remote, task) = start(loaded(&s)).await;
@@ -215,14 +224,36 @@ async fn with_grip_message_the_loop_publishes_grip_frames_as_replay_writes_them(
     let start_at = Instant::now();
     feed(&tap, &input[..half], start_at, input[0].0).await;
     let mut got = drain(&mut tap);
-    // A reload (same config): the pipeline kept, both counters go on.
-    let mut reloads = remote.reloads();
+    let before = got.len();
+    edit(&s);
+    let mut watch = remote.reloads();
     remote.reload();
-    reloads.changed().await.unwrap();
-    assert_eq!(reloads.borrow().kept_state, 1);
+    watch.changed().await.unwrap();
+    let reloads = *watch.borrow();
     feed(&tap, &input[half..], start_at, input[0].0).await;
     got.extend(drain(&mut tap));
-    assert_eq!(got, expected, "the daemon's frames differ from replay's");
+    remote.shutdown.cancel();
+    let stats = task.await.unwrap().unwrap();
+    MidReload {
+        s,
+        expected,
+        got,
+        before,
+        reloads,
+        stats,
+    }
+}
+
+/// With `grip_message`, a GRIP frame follows the SIDESLIP frame of every 5th IMU frame
+/// (50 ms), the same frames as replay writes; the counts and the last μ are kept; a
+/// reload (of the same config: the pipeline kept) goes on with GRIP's counter.
+#[tokio::test(flavor = "current_thread", start_paused = true)]
+async fn with_grip_message_the_loop_publishes_grip_frames_as_replay_writes_them() {
+    let r = reload_mid_circle(|_| {}).await;
+    let (got, stats) = (&r.got, &r.stats);
+    let db = Database::load(&r.s.dbc).unwrap();
+    assert_eq!(r.reloads.kept_state, 1);
+    assert_eq!(*got, r.expected, "the daemon's frames differ from replay's");
     let ids: Vec<u32> = got.iter().map(|f| f.id().raw()).collect();
     let grip: Vec<usize> = (0..ids.len()).filter(|&k| ids[k] == 0x2B1).collect();
     assert_eq!(grip.len(), 120, "20 Hz over 6 s");
@@ -242,8 +273,6 @@ async fn with_grip_message_the_loop_publishes_grip_frames_as_replay_writes_them(
             .all(|(k, c)| *c == k as u64 % 16),
         "{counters:?}"
     );
-    remote.shutdown.cancel();
-    let stats = task.await.unwrap().unwrap();
     assert_eq!(
         (stats.sent, stats.grip.sent, stats.grip.unsent),
         (600, 120, 0)
@@ -264,26 +293,14 @@ async fn with_grip_message_the_loop_publishes_grip_frames_as_replay_writes_them(
 /// VALID, STATUS and the counters go on; no warm-up, no VALID drop.
 #[tokio::test(flavor = "current_thread", start_paused = true)]
 async fn a_reload_that_moves_only_the_output_ids_keeps_the_estimators_state() {
-    let (s, model) = grip_setup();
-    let input = drive("circle", 6.0);
-    let expected = replayed_with(&s, &input, model, Some("GRIP"));
-    let (mut tap, remote, task) = start(loaded(&s)).await;
-    let half = input.len() / 2;
-    let start_at = Instant::now();
-    feed(&tap, &input[..half], start_at, input[0].0).await;
-    let mut got = drain(&mut tap);
-    let before = got.len();
-    let text = std::fs::read_to_string(&s.config).unwrap();
-    std::fs::write(
-        &s.config,
-        format!("output_id = 0x2C0\ngrip_id = 0x2C1\n{text}"),
-    )
-    .unwrap();
-    let mut reloads = remote.reloads();
-    remote.reload();
-    reloads.changed().await.unwrap();
+    let r = reload_mid_circle(|s| {
+        let text = std::fs::read_to_string(&s.config).unwrap();
+        let moved = format!("output_id = 0x2C0\ngrip_id = 0x2C1\n{text}");
+        std::fs::write(&s.config, moved).unwrap();
+    })
+    .await;
     assert_eq!(
-        *reloads.borrow(),
+        r.reloads,
         Reloads {
             applied: 1,
             rejected: 0,
@@ -291,21 +308,17 @@ async fn a_reload_that_moves_only_the_output_ids_keeps_the_estimators_state() {
         },
         "moving the output IDs rebuilt the pipeline"
     );
-    feed(&tap, &input[half..], start_at, input[0].0).await;
-    got.extend(drain(&mut tap));
-    assert_eq!(got.len(), expected.len());
-    for (k, (g, e)) in got.iter().zip(&expected).enumerate() {
+    assert_eq!(r.got.len(), r.expected.len());
+    for (k, (g, e)) in r.got.iter().zip(&r.expected).enumerate() {
         let moved = match e.id().raw() {
             0x2B0 => 0x2C0,
             0x2B1 => 0x2C1,
             other => panic!("output frame {k} at {other:#x}"),
         };
-        let id = if k < before { e.id().raw() } else { moved };
+        let id = if k < r.before { e.id().raw() } else { moved };
         assert_eq!(g.id().raw(), id, "frame {k}");
         assert_eq!(g.data()[..7], e.data()[..7], "frame {k} ({id:#x})");
     }
-    remote.shutdown.cancel();
-    task.await.unwrap().unwrap();
 }
 
 /// `frames` with the IMU's moved to ID 0x131.

@@ -3,8 +3,9 @@
 # (default HEAD), in a throwaway Debian root that holds only what a new machine of this
 # kind has: Debian 12's base system (mmdebstrap --variant=apt), Debian's python3 (no pip,
 # PEP 668) and this machine's Rust toolchain (rustup's stable, the host target alone).
-# Everything else (a C linker, Python tools, cross toolchains, VM images) the project's
-# own install steps must fetch; whatever they rely on without naming fails here.
+# and this machine's TLS setup (its egress CA). Everything else (a C linker, Python
+# tools, cross toolchains, VM images) the project's own install steps must fetch;
+# whatever they rely on without naming fails here.
 #
 # Not part of CI (it takes as long as the suite from cold caches). Needs root (mmdebstrap,
 # chroot, mounts) and the package registries. Keeps the root and its log for a look
@@ -68,6 +69,17 @@ git clone -q "$repo" "$root/root/sideslip"
 git -C "$root/root/sideslip" checkout -q "$commit"
 
 cp /etc/resolv.conf "$root/etc/resolv.conf"
+# This machine's own TLS setup, which every machine of its kind has: the CA of its
+# egress proxy (without it no registry answers over https) and the variables that
+# point tools at the bundle (pip, for one, carries its own bundle otherwise).
+if ls /usr/local/share/ca-certificates/*.crt >/dev/null 2>&1; then
+  cp /usr/local/share/ca-certificates/*.crt "$root/usr/local/share/ca-certificates/"
+  chroot "$root" update-ca-certificates >/dev/null
+fi
+tls_env=()
+for v in SSL_CERT_FILE SSL_CERT_DIR CURL_CA_BUNDLE REQUESTS_CA_BUNDLE PIP_CERT GIT_SSL_CAINFO; do
+  [ -n "${!v:-}" ] && tls_env+=("$v=${!v}")
+done
 mount -t proc proc "$root/proc" && mounted+=("$root/proc")
 mount --rbind /sys "$root/sys" && mounted+=("$root/sys")
 mount --rbind /dev "$root/dev" && mounted+=("$root/dev")
@@ -78,7 +90,7 @@ say "running the README's commands in the root (log: $log)"
 set +e
 # The root shares this machine's network: its sccache server (tests/run.sh) gets a port
 # of its own, apart from one that this machine's own suite may run.
-chroot "$root" env -i HOME=/root TERM=dumb LANG=C.UTF-8 SCCACHE_SERVER_PORT=4327 \
+chroot "$root" env -i HOME=/root TERM=dumb LANG=C.UTF-8 SCCACHE_SERVER_PORT=4327 "${tls_env[@]}" \
   PATH=/root/.cargo/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin \
   bash -c '
     set -o pipefail

@@ -27,7 +27,15 @@ fi
 root=$(mktemp -d /var/tmp/sideslip-fresh.XXXXXX)
 mounted=()
 cleanup() {
-  for ((i = ${#mounted[@]} - 1; i >= 0; i--)); do umount -R "${mounted[i]}" 2>/dev/null || true; done
+  local i try
+  # (A process of the root that is still exiting keeps a mount busy for a moment.)
+  for try in 1 2 3; do
+    for ((i = ${#mounted[@]} - 1; i >= 0; i--)); do
+      mountpoint -q "${mounted[i]}" && umount -R "${mounted[i]}" 2>/dev/null
+    done
+    findmnt -rn -o TARGET | grep -q "^$root/" || break
+    sleep 2
+  done
   if findmnt -rn -o TARGET | grep -q "^$root/"; then
     say "something is still mounted under $root: left as it is"
   elif [ "${SIDESLIP_FRESH_KEEP:-}" = 1 ]; then
@@ -48,20 +56,19 @@ mmdebstrap --quiet --variant=apt --include=python3,ca-certificates bookworm "$ro
 say "root made in $(($(date +%s) - t0)) s"
 
 # The Rust toolchain as rustup lays it out, the host's standard library only: a target
-# that this machine's rustup added since (packaging/toolchain.sh) is not copied.
+# that this machine's rustup added since (packaging/toolchain.sh) is removed by the
+# root's rustup below.
 mkdir -p "$root/root/.rustup/toolchains" "$root/root/.cargo/bin"
 cp -a "$toolchain" "$root/root/.rustup/toolchains/"
-for t in "$root/root/.rustup/toolchains/stable-x86_64-unknown-linux-gnu/lib/rustlib"/*/; do
-  name=$(basename "$t")
-  case $name in x86_64-unknown-linux-gnu | etc | src) ;; *) [ -d "$t/lib" ] && rm -rf "$t" ;; esac
-done
-sed -i '/^rust-std-/{/x86_64-unknown-linux-gnu/!d}' \
-  "$root/root/.rustup/toolchains/stable-x86_64-unknown-linux-gnu/lib/rustlib/components" 2>/dev/null || true
 printf 'version = "12"\ndefault_toolchain = "stable-x86_64-unknown-linux-gnu"\nprofile = "default"\nauto_self_update = "disable"\n' \
   > "$root/root/.rustup/settings.toml"
 cp -a "$(command -v rustup)" "$root/root/.cargo/bin/rustup"
 for p in cargo rustc rustdoc rustfmt cargo-fmt cargo-clippy clippy-driver rust-gdb; do
   ln -sf rustup "$root/root/.cargo/bin/$p"
+done
+
+for t in $(chroot "$root" env HOME=/root /root/.cargo/bin/rustup target list --installed); do
+  [ "$t" = x86_64-unknown-linux-gnu ] || chroot "$root" env HOME=/root /root/.cargo/bin/rustup target remove "$t" >/dev/null 2>&1
 done
 
 # A fresh clone (git is not part of the base system: cloned here, as a user's clone).
@@ -81,8 +88,9 @@ for v in SSL_CERT_FILE SSL_CERT_DIR CURL_CA_BUNDLE REQUESTS_CA_BUNDLE PIP_CERT G
   [ -n "${!v:-}" ] && tls_env+=("$v=${!v}")
 done
 mount -t proc proc "$root/proc" && mounted+=("$root/proc")
-mount --rbind /sys "$root/sys" && mounted+=("$root/sys")
-mount --rbind /dev "$root/dev" && mounted+=("$root/dev")
+# rslave: what happens to these mounts in the root never reaches this machine's.
+mount --rbind /sys "$root/sys" && mount --make-rslave "$root/sys" && mounted+=("$root/sys")
+mount --rbind /dev "$root/dev" && mount --make-rslave "$root/dev" && mounted+=("$root/dev")
 mount -t tmpfs tmpfs "$root/tmp" && mounted+=("$root/tmp")
 
 log=/var/tmp/sideslip-fresh-${commit:0:7}.log

@@ -57,7 +57,7 @@ say "root made in $(($(date +%s) - t0)) s"
 
 # The Rust toolchain as rustup lays it out, the host's standard library only: a target
 # that this machine's rustup added since (packaging/toolchain.sh) is removed by the
-# root's rustup below.
+# root's rustup once /proc is mounted.
 mkdir -p "$root/root/.rustup/toolchains" "$root/root/.cargo/bin"
 cp -a "$toolchain" "$root/root/.rustup/toolchains/"
 printf 'version = "12"\ndefault_toolchain = "stable-x86_64-unknown-linux-gnu"\nprofile = "default"\nauto_self_update = "disable"\n' \
@@ -65,10 +65,6 @@ printf 'version = "12"\ndefault_toolchain = "stable-x86_64-unknown-linux-gnu"\np
 cp -a "$(command -v rustup)" "$root/root/.cargo/bin/rustup"
 for p in cargo rustc rustdoc rustfmt cargo-fmt cargo-clippy clippy-driver rust-gdb; do
   ln -sf rustup "$root/root/.cargo/bin/$p"
-done
-
-for t in $(chroot "$root" env HOME=/root /root/.cargo/bin/rustup target list --installed); do
-  [ "$t" = x86_64-unknown-linux-gnu ] || chroot "$root" env HOME=/root /root/.cargo/bin/rustup target remove "$t" >/dev/null 2>&1
 done
 
 # A fresh clone (git is not part of the base system: cloned here, as a user's clone).
@@ -92,6 +88,11 @@ mount -t proc proc "$root/proc" && mounted+=("$root/proc")
 mount --rbind /sys "$root/sys" && mount --make-rslave "$root/sys" && mounted+=("$root/sys")
 mount --rbind /dev "$root/dev" && mount --make-rslave "$root/dev" && mounted+=("$root/dev")
 mount -t tmpfs tmpfs "$root/tmp" && mounted+=("$root/tmp")
+
+# (rustup needs /proc.)
+for t in $(chroot "$root" env HOME=/root /root/.cargo/bin/rustup target list --installed); do
+  [ "$t" = x86_64-unknown-linux-gnu ] || chroot "$root" env HOME=/root /root/.cargo/bin/rustup target remove "$t" >/dev/null 2>&1
+done
 
 log=/var/tmp/sideslip-fresh-${commit:0:7}.log
 say "running the README's commands in the root (log: $log)"

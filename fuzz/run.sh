@@ -10,8 +10,9 @@ shift || true
 targets=("$@")
 [ ${#targets[@]} -gt 0 ] || targets=(candump_log dbc_decode pipeline_frames daemon_config model_file asc_log blf_log mf4_log)
 export RUSTC_BOOTSTRAP=1
-# The workspace's release profile has fat LTO, which breaks the link of libFuzzer's
-# coverage counters (undefined __sancov_gen_ symbols): cargo fuzz builds without it.
+# LTO breaks the link of libFuzzer's coverage counters (undefined __sancov_gen_
+# symbols): cargo fuzz builds without it, whatever the workspace's profile says (none
+# since issue 36; kept so that a profile with LTO again cannot break the fuzz build).
 export CARGO_PROFILE_RELEASE_LTO=false
 cargo fuzz build
 for t in "${targets[@]}"; do

@@ -10,11 +10,21 @@
 # Not part of CI (it takes as long as the suite from cold caches). Needs root (mmdebstrap,
 # chroot, mounts) and the package registries. Keeps the root and its log for a look
 # afterwards: SIDESLIP_FRESH_KEEP=1; the log is printed at the end either way.
+#
+# tests/fresh-machine.sh --again ROOT [COMMIT]: in a root kept by SIDESLIP_FRESH_KEEP=1,
+# which has run the suite once (its caches warm), the test command again from a new
+# fresh clone, timed: the CI of a machine that has run it once.
 set -euo pipefail
 say() { echo "fresh-machine: $*" >&2; }
 die() { say "error: $*"; exit 2; }
 [ "$(id -u)" = 0 ] || die "needs root (mmdebstrap, chroot and its mounts)"
 repo=$(cd "$(dirname "$0")/.." && pwd)
+again=
+if [ "${1:-}" = --again ]; then
+  [ -d "${2:-}/root/sideslip" ] || die "--again needs a root kept by SIDESLIP_FRESH_KEEP=1"
+  again=$(cd "$2" && pwd)
+  shift 2
+fi
 commit=$(git -C "$repo" rev-parse "${1:-HEAD}") || die "no commit ${1:-HEAD}"
 toolchain=${RUSTUP_HOME:-$HOME/.rustup}/toolchains/stable-x86_64-unknown-linux-gnu
 [ -x "$toolchain/bin/cargo" ] || die "no rustup stable toolchain at $toolchain"
@@ -24,21 +34,26 @@ if ! command -v mmdebstrap >/dev/null; then
   apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends mmdebstrap >/dev/null
 fi
 
-root=$(mktemp -d /var/tmp/sideslip-fresh.XXXXXX)
+root=${again:-$(mktemp -d /var/tmp/sideslip-fresh.XXXXXX)}
 mounted=()
 cleanup() {
-  local i try
+  local i try p
+  # What the root still runs (a compiler cache's server) is stopped first.
+  for p in /proc/[0-9]*; do
+    case $(readlink "$p/root" 2>/dev/null) in "$root" | "$root"/*) kill -9 "${p#/proc/}" 2>/dev/null ;; esac
+  done
+  sleep 1
   # (A process of the root that is still exiting keeps a mount busy for a moment.)
   for try in 1 2 3; do
     for ((i = ${#mounted[@]} - 1; i >= 0; i--)); do
-      mountpoint -q "${mounted[i]}" && umount -R "${mounted[i]}" 2>/dev/null
+      if mountpoint -q "${mounted[i]}"; then umount -R "${mounted[i]}" 2>/dev/null || true; fi
     done
     findmnt -rn -o TARGET | grep -q "^$root/" || break
     sleep 2
   done
   if findmnt -rn -o TARGET | grep -q "^$root/"; then
     say "something is still mounted under $root: left as it is"
-  elif [ "${SIDESLIP_FRESH_KEEP:-}" = 1 ]; then
+  elif [ "${SIDESLIP_FRESH_KEEP:-}" = 1 ] || [ -n "$again" ]; then
     say "kept $root"
   else
     # --one-file-system: never into a mount (the host's /dev, /sys), whatever happened.
@@ -48,6 +63,7 @@ cleanup() {
 trap cleanup EXIT
 
 t0=$(date +%s)
+if [ -z "$again" ]; then
 say "making a Debian 12 root in $root"
 mmdebstrap --quiet --variant=apt --include=python3,ca-certificates bookworm "$root" \
   "deb http://deb.debian.org/debian bookworm main" \
@@ -71,6 +87,7 @@ done
 git clone -q "$repo" "$root/root/sideslip"
 git -C "$root/root/sideslip" checkout -q "$commit"
 
+fi
 cp /etc/resolv.conf "$root/etc/resolv.conf"
 # This machine's own TLS setup, which every machine of its kind has: the CA of its
 # egress proxy (without it no registry answers over https) and the variables that
@@ -89,20 +106,32 @@ mount --rbind /sys "$root/sys" && mount --make-rslave "$root/sys" && mounted+=("
 mount --rbind /dev "$root/dev" && mount --make-rslave "$root/dev" && mounted+=("$root/dev")
 mount -t tmpfs tmpfs "$root/tmp" && mounted+=("$root/tmp")
 
-# (rustup needs /proc.)
-for t in $(chroot "$root" env HOME=/root /root/.cargo/bin/rustup target list --installed); do
+if [ -n "$again" ]; then
+  rm -rf "$root/root/sideslip-again"
+  git clone -q "$repo" "$root/root/sideslip-again"
+  git -C "$root/root/sideslip-again" checkout -q "$commit"
+fi
+# (rustup needs /proc; a kept root keeps what its first run added.)
+[ -n "$again" ] || for t in $(chroot "$root" env HOME=/root /root/.cargo/bin/rustup target list --installed); do
   [ "$t" = x86_64-unknown-linux-gnu ] || chroot "$root" env HOME=/root /root/.cargo/bin/rustup target remove "$t" >/dev/null 2>&1
 done
 
-log=/var/tmp/sideslip-fresh-${commit:0:7}.log
+log=/var/tmp/sideslip-fresh-${commit:0:7}${again:+-again}.log
 say "running the README's commands in the root (log: $log)"
 set +e
 # The root shares this machine's network: its sccache server (tests/run.sh) gets a port
 # of its own, apart from one that this machine's own suite may run.
 chroot "$root" env -i HOME=/root TERM=dumb LANG=C.UTF-8 SCCACHE_SERVER_PORT=4327 "${tls_env[@]}" \
   PATH=/root/.cargo/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin \
-  bash -c '
+  AGAIN="$again" bash -c '
     set -o pipefail
+    if [ -n "$AGAIN" ]; then
+      cd /root/sideslip-again
+      t=$(date +%s)
+      bash .ci/run; rc=$?
+      echo "fresh-machine: again, bash .ci/run exit $rc in $(($(date +%s) - t)) s"
+      exit $rc
+    fi
     cd /root/sideslip
     python3 -c "import sys; print(\"python\", sys.version.split()[0], sys.executable)"
     rustup target list --installed | sed "s/^/rust target /"

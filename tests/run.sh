@@ -37,7 +37,7 @@ if [ "${SIDESLIP_SCCACHE:-1}" != 0 ]; then
   sccache --stop-server >/dev/null 2>&1 || true
   sccache --start-server >/dev/null
   stats() { sccache --show-stats 2>/dev/null | grep -E '^(Compile requests|Cache hits|Cache misses|Non-cacheable compilations) ' | sed 's/^/  sccache: /' >&2; }
-  trap 'stats; report' EXIT
+  trap 'stats; sccache --stop-server >/dev/null 2>&1; report' EXIT
 fi
 step "gateway toolchain (packaging/toolchain.sh)" bash packaging/toolchain.sh
 # Everything setup.sh installed is now required: a test that would skip without it

@@ -130,6 +130,10 @@ chroot "$root" env -i HOME=/root TERM=dumb LANG=C.UTF-8 SCCACHE_SERVER_PORT=4327
       t=$(date +%s)
       bash .ci/run; rc=$?
       echo "fresh-machine: again, bash .ci/run exit $rc in $(($(date +%s) - t)) s"
+      [ $rc = 0 ] || exit $rc
+      t=$(date +%s)
+      cargo run --release --bin sideslip -- eval --paper; rc=$?
+      echo "fresh-machine: again, eval --paper exit $rc in $(($(date +%s) - t)) s"
       exit $rc
     fi
     cd /root/sideslip

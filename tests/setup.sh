@@ -21,9 +21,10 @@ mkdir -p "$cache"
 # gcc and libc6-dev: cargo links every test binary with the host's cc (gcc only
 # Recommends libc6-dev, whose crt1.o the link needs); g++: the fuzz crate's libFuzzer
 # (C++, built by the suite's clippy --workspace). fonts-dejavu-core: plotters
-# bundles no font. systemd: systemd-analyze rates the unit. sccache: tests/run.sh's
+# bundles no font. systemd: systemd-analyze rates the unit; procps: its ExecReload's
+# /bin/kill (systemd-analyze verify, the package's Depends) and the tests' kill. sccache: tests/run.sh's
 # compiler cache. python3-venv: the venv (Debian's python3 has no ensurepip without it).
-debs=(gcc g++ libc6-dev binutils fonts-dejavu-core systemd xz-utils sccache)
+debs=(gcc g++ libc6-dev binutils fonts-dejavu-core systemd procps xz-utils sccache)
 python3 -c 'import ensurepip, venv' 2>/dev/null || debs+=(python3-venv)
 need_debs "${debs[@]}"
 [ -f /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf ] || install_die "no DejaVuSans.ttf after installing fonts-dejavu-core"

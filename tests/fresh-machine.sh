@@ -12,8 +12,8 @@
 # afterwards: SIDESLIP_FRESH_KEEP=1; the log is printed at the end either way.
 #
 # tests/fresh-machine.sh --again ROOT [COMMIT]: in a root kept by SIDESLIP_FRESH_KEEP=1,
-# which has run the suite once (its caches warm), the test command again from a new
-# fresh clone, timed: the CI of a machine that has run it once.
+# which has run the suite once (its caches warm), both commands again from a new fresh
+# clone, timed: the CI of a machine that has run it once (.ci/run is tests/run.sh).
 set -euo pipefail
 say() { echo "fresh-machine: $*" >&2; }
 die() { say "error: $*"; exit 2; }
@@ -123,30 +123,24 @@ set +e
 # of its own, apart from one that this machine's own suite may run.
 chroot "$root" env -i HOME=/root TERM=dumb LANG=C.UTF-8 SCCACHE_SERVER_PORT=4327 "${tls_env[@]}" \
   PATH=/root/.cargo/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin \
-  AGAIN="$again" bash -c '
+  CLONE="/root/sideslip${again:+-again}" AGAIN="$again" bash -c '
     set -o pipefail
-    if [ -n "$AGAIN" ]; then
-      cd /root/sideslip-again
-      t=$(date +%s)
-      bash .ci/run; rc=$?
-      echo "fresh-machine: again, bash .ci/run exit $rc in $(($(date +%s) - t)) s"
-      [ $rc = 0 ] || exit $rc
-      t=$(date +%s)
-      cargo run --release --bin sideslip -- eval --paper; rc=$?
-      echo "fresh-machine: again, eval --paper exit $rc in $(($(date +%s) - t)) s"
-      exit $rc
+    cd "$CLONE"
+    if [ -z "$AGAIN" ]; then
+      python3 -c "import sys; print(\"python\", sys.version.split()[0], sys.executable)"
+      rustup target list --installed | sed "s/^/rust target /"
     fi
-    cd /root/sideslip
-    python3 -c "import sys; print(\"python\", sys.version.split()[0], sys.executable)"
-    rustup target list --installed | sed "s/^/rust target /"
-    t=$(date +%s)
-    bash tests/run.sh; rc=$?
-    echo "fresh-machine: bash tests/run.sh exit $rc in $(($(date +%s) - t)) s"
-    [ $rc = 0 ] || exit $rc
-    t=$(date +%s)
-    cargo run --release --bin sideslip -- eval --paper; rc=$?
-    echo "fresh-machine: eval --paper exit $rc in $(($(date +%s) - t)) s"
-    exit $rc
+    timed() { # NAME COMMAND...: runs it, says its exit status and time
+      local name=$1 t rc
+      shift
+      t=$(date +%s)
+      "$@"; rc=$?
+      echo "fresh-machine: ${AGAIN:+again, }$name exit $rc in $(($(date +%s) - t)) s"
+      return $rc
+    }
+    # The README commands: the test command first (it installs the C linker).
+    timed "bash tests/run.sh" bash tests/run.sh || exit
+    timed "eval --paper" cargo run --release --bin sideslip -- eval --paper
   ' > "$log" 2>&1
 rc=$?
 set -e

@@ -302,6 +302,9 @@ pub struct Fusion {
     ay_noise_var: f64,
     /// The last measured ay, m/s².
     last_ay: Option<f64>,
+    /// The filter started from a trusted network β (or has had one since): else it
+    /// follows the network, having nothing to integrate from.
+    anchored: bool,
 }
 
 /// Time constant over which white noise is measured ([`white_variance`]), s: long
@@ -350,6 +353,7 @@ impl Fusion {
             last_gap: None,
             ay_noise_var: 0.0,
             last_ay: None,
+            anchored: false,
         }
     }
 
@@ -398,6 +402,7 @@ impl Fusion {
         self.last_gap = None;
         self.last_ay = None;
         self.last_t_ns = Some(t_ns);
+        self.anchored = nn.trusted;
     }
 
     /// After a time-bound restart: settled once the network has been trusted for
@@ -462,6 +467,15 @@ impl Fusion {
             self.start(t_ns, nn);
             return self.output();
         }
+        if !self.anchored {
+            // Started on a network β that was not trusted (the first frame, before a
+            // signal arrived or a derivative settled, or after a gap): integrating the
+            // kinematics from it carried its error for as long as the inputs took to
+            // settle (the race car's test log from cold: 2.5–3.7° for 0.7 s). The
+            // network's β until it is trusted, then the filter starts from that.
+            self.start(t_ns, nn);
+            return self.output();
+        }
         let beta_dot = self.predict(dt, k, self.nn_sigma(nn.sigma_deg));
         self.check_grip(t_ns, dt, k.vx, beta_dot, nn);
         if self.lost {
@@ -473,6 +487,9 @@ impl Fusion {
         if self.past_time_bound(t_ns) || self.past_distance_bound(nn) {
             self.restarts += 1;
             self.start(t_ns, nn);
+            // From here the kinematics, as after any loss of grip, whether or not the
+            // network is trusted yet.
+            self.anchored = true;
             self.settling = Some(None);
             self.settle(t_ns, nn);
             return Fused {
@@ -712,6 +729,41 @@ mod tests {
         // The ay bias and gain, and vx times the yaw-rate bias, carry the 0.15 m/s².
         let seen = f.x[B_AY] + f.x[K_AY] * k.ay - vx * f.x[B_GAMMA];
         assert!((seen - 0.15).abs() < 0.01, "{seen}");
+    }
+
+    /// A cold start in a turn whose first network β is wrong and untrusted (its inputs
+    /// not settled): the filter follows the network until it is trusted, instead of
+    /// integrating the kinematics from that first value; then it starts from the
+    /// trusted β.
+    #[test]
+    fn a_cold_start_on_an_untrusted_network_waits_for_a_trusted_one() {
+        let mut f = Fusion::new(FusionConfig::default(), 8.0);
+        let (vx, r) = (25.0, 0.1);
+        // The car's β grows at 1°/s: ay = vx·(β̇ + γ).
+        let rate = 1f64.to_radians();
+        let k = Kinematics {
+            vx,
+            ax: 0.0,
+            ay: vx * (rate + r),
+            yaw_rate: r,
+        };
+        let truth = |i: i64| (i as f64 * 0.01 * rate).to_degrees();
+        let untrusted = |b: f64| NetworkBeta {
+            trusted: false,
+            ..nn(b)
+        };
+        // Tick 0: the network on an unsettled input, 2.5° off.
+        f.update(0, &k, &untrusted(2.5));
+        for i in 1..70 {
+            let out = f.update(i * 10_000_000, &k, &untrusted(truth(i)));
+            assert!((out.beta_deg - truth(i)).abs() < 1e-9, "tick {i}: {out:?}");
+        }
+        let out = f.update(700_000_000, &k, &nn(truth(70)));
+        assert!((out.beta_deg - truth(70)).abs() < 1e-9, "{out:?}");
+        // From the trusted start on, the kinematics carry β between measurements.
+        let out = f.update(710_000_000, &k, &untrusted(-5.0));
+        assert!((out.beta_deg - truth(71)).abs() < 0.01, "{out:?}");
+        assert!(!out.lost_grip);
     }
 
     /// The kinematics run away while the network stays put: flagged within the window,

@@ -913,3 +913,53 @@ fn a_recorded_drives_degradation_or_friction_that_cannot_be_is_an_error_naming_i
         assert!(!out.exists());
     }
 }
+
+/// One car, one answer (issue 37): the race car's test part through its bus
+/// (data/race-car/bus/: the candump log a logger on the car would record, decoded with
+/// the logger's DBC through config/cars/race-car-bus/profile.toml, as sideslipd meets
+/// it) scores what it scores through its measurement file, clean and degraded, within
+/// 5 %. It was 20 % worse clean (0.289° against 0.240°) while the fused filter, started
+/// cold on the log's first frame, integrated from a network β it did not trust yet.
+#[test]
+fn the_race_car_through_its_bus_scores_what_its_measurement_file_does() {
+    crate::require!(Cantools, Numpy);
+    let dir = tempfile::tempdir().unwrap();
+    let drive = root().join("data/race-car/drive.csv.gz");
+    let eval = |config: &str, file: DriveFile, from_s: Option<f64>, degrade: Option<&str>| {
+        let report = evaluate(&EvalOptions {
+            model: None, // both profiles': models/race-car.json
+            config: Some(root().join(config)),
+            vehicle: None,
+            drives: vec![file],
+            window: Window::new(from_s, None).unwrap(),
+            min_speed_mps: MIN_SPEED_MPS,
+            degrade: degrade.map(|s| s.parse().unwrap()),
+            paper: false,
+            generalization: false,
+            friction: false,
+            plots: dir.path().join("plots"),
+            seeds: Vec::new(),
+        })
+        .unwrap();
+        report.results[0].rmse_deg[0].median
+    };
+    let csv = "config/cars/race-car/profile.toml";
+    let bus = "config/cars/race-car-bus/profile.toml";
+    // to_candump.py's --degrade is eval's ay-noise=4 and other vx (another noise draw).
+    let degraded = "ay-noise=4,vx-lowpass=2,vx-delay=0.1,vx-scale=1.01";
+    for (extra, spec) in [(None, None), (Some("--degrade"), Some(degraded))] {
+        let log = dir.path().join("test.log");
+        let mut args = vec![drive.as_os_str(), log.as_os_str()];
+        let truth = dir.path().join("truth.csv");
+        args.extend([truth.as_os_str(), "--from".as_ref(), "330".as_ref()]);
+        args.extend(extra.map(std::ffi::OsStr::new));
+        crate::util::python("data/race-car/bus/to_candump.py", &args, &[]);
+        let by_file = eval(csv, DriveFile::Csv(drive.clone()), Some(330.0), spec);
+        let by_bus = eval(bus, DriveFile::Log(log), None, None);
+        eprintln!("degrade {spec:?}: measurement file {by_file:.4}, bus {by_bus:.4}");
+        assert!(
+            (by_bus - by_file).abs() <= 0.05 * by_file,
+            "degrade {spec:?}: the bus {by_bus:.4} deg against the measurement file {by_file:.4}"
+        );
+    }
+}

@@ -60,6 +60,8 @@ pub enum Need {
     Opendbc,
     /// opendbc's Python side (its CANPacker: pycapnp and numpy).
     OpendbcPython,
+    /// numpy (data/race-car/bus/to_candump.py).
+    Numpy,
     /// python-can 4.6.1's own test logs in the cache.
     PythonCanLogs,
     /// systemd-analyze.
@@ -84,6 +86,7 @@ impl Need {
             Need::OpendbcPython => {
                 Need::Opendbc.present() && python_imports("capnp") && python_imports("numpy")
             }
+            Need::Numpy => python_imports("numpy"),
             Need::PythonCanLogs => cache().join("python-can-4.6.1/.complete").is_file(),
             Need::SystemdAnalyze => runs("systemd-analyze"),
             Need::Packages => {

@@ -97,6 +97,18 @@ pub struct NetReport {
     pub val_mse: f64,
     /// Validation RMSE, degrees of β.
     pub val_rmse_deg: f64,
+    /// Bayesian regularisation's effective number of parameters (of the network's);
+    /// absent when trained without it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub effective_params: Option<f64>,
+    /// Trainings again from other initial weights, after LM left it far behind the
+    /// other members (its validation error; the kept one is the best).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub retrained: u32,
+}
+
+fn is_zero(n: &u32) -> bool {
+    *n == 0
 }
 
 /// How the model was trained.

@@ -211,14 +211,24 @@ impl fmt::Display for TrainReport {
         for (k, r) in self.nets.iter().enumerate() {
             writeln!(
                 f,
-                "net {}: {} epochs ({:?}, best {}), training MSE {:.4e}, validation MSE {:.4e} (RMSE {:.3} deg)",
+                "net {}: {} epochs ({:?}, best {}), training MSE {:.4e}, validation MSE {:.4e} (RMSE {:.3} deg){}",
                 k + 1,
                 r.epochs,
                 r.stop,
                 r.best_epoch,
                 r.train_mse,
                 r.val_mse,
-                r.val_rmse_deg
+                r.val_rmse_deg,
+                r.effective_params.map_or(String::new(), |g| format!(
+                    ", {g:.1} effective parameters (Bayesian regularisation)"
+                )) + &match r.retrained {
+                    0 => String::new(),
+                    n => format!(
+                        "; trained {} times (left far behind the others), kept seed {}",
+                        n + 1,
+                        r.seed
+                    ),
+                }
             )?;
         }
         match &self.model.novelty {

@@ -333,14 +333,55 @@ fn train_members(
     progress: &mut impl FnMut(usize, usize, f64, f64),
 ) -> (Vec<Mlp>, Vec<LmReport>, Vec<NetReport>) {
     let (mut nets, mut reports, mut records) = (Vec::new(), Vec::new(), Vec::new());
-    for k in 0..cfg.nets {
-        let (tr, va) = fold_split(x, y, n_in, &fold.of_row, fold.validated_by(k));
-        let (net, report, record) = train_member(cfg, n_in, first + k, &tr, &va, out, progress);
+    let splits: Vec<_> = (0..cfg.nets)
+        .map(|k| fold_split(x, y, n_in, &fold.of_row, fold.validated_by(k)))
+        .collect();
+    for (k, (tr, va)) in splits.iter().enumerate() {
+        let (net, report, record) = train_member(cfg, n_in, first + k, tr, va, out, progress);
         nets.push(net);
         reports.push(report);
         records.push(record);
     }
+    // A member LM left far behind the others (stopped early in a poor minimum) is
+    // trained again from other initial weights, on the same fold: its error is not the
+    // ensemble's, and its spread is what the filter reads as the network's σ.
+    for k in 0..cfg.nets {
+        for attempt in 1..=RETRAIN_ATTEMPTS {
+            if !left_behind(&records, k) {
+                break;
+            }
+            let (tr, va) = &splits[k];
+            let seed_k = first + k + attempt * RETRAIN_SEED_STRIDE;
+            // The progress shows it as the member it stands in for.
+            let mut shown = |_: usize, e: usize, m: f64, u: f64| progress(first + k, e, m, u);
+            let (net, report, mut record) =
+                train_member(cfg, n_in, seed_k, tr, va, out, &mut shown);
+            record.retrained = records[k].retrained + 1;
+            if record.val_mse < records[k].val_mse {
+                (nets[k], reports[k], records[k]) = (net, report, record);
+            } else {
+                records[k].retrained = record.retrained;
+            }
+        }
+    }
     (nets, reports, records)
+}
+
+/// A member whose validation MSE is more than this many times the median member's is
+/// left behind. The shipped models' members are within 1.54× (default.json), and the
+/// one seen left behind was 4.1× (the race car's bus log, stopped at epoch 9).
+const LEFT_BEHIND: f64 = 3.0;
+/// Trainings of a member left behind, at most, after its first.
+const RETRAIN_ATTEMPTS: usize = 3;
+/// Seed offset of a retraining (far beyond any member's seed).
+const RETRAIN_SEED_STRIDE: usize = 1000;
+
+/// Member `k`'s validation MSE is more than [`LEFT_BEHIND`] times the median's.
+fn left_behind(records: &[NetReport], k: usize) -> bool {
+    let mut v: Vec<f64> = records.iter().map(|r| r.val_mse).collect();
+    v.sort_by(f64::total_cmp);
+    let median = v[v.len() / 2];
+    records.len() >= 3 && records[k].val_mse > LEFT_BEHIND * median
 }
 
 /// Member `k` of `n_in` inputs: its initial weights from seed `cfg.seed + 1 + k`,
@@ -374,6 +415,8 @@ fn train_member(
         train_mse: report.train_mse,
         val_mse: report.val_mse,
         val_rmse_deg: report.val_mse.sqrt() * scale,
+        effective_params: report.effective_params,
+        retrained: 0,
     };
     (net, report, net_report)
 }

@@ -286,4 +286,47 @@ mod tests {
         );
         assert_eq!(r.epochs - r.best_epoch, 6);
     }
+
+    /// trainbr on noisy samples of the function above (a 2-20-1 net: 81 parameters, 300
+    /// samples): the evidence keeps far fewer than all parameters effective, and the
+    /// net run to the epoch limit without early stopping generalises better than
+    /// trainlm run as long, and as well as trainlm stopped early. Measured: held-out
+    /// MSE 0.0012 (γ 16.0), 0.0046, 0.0012. (With fewer samples than parameters, 40,
+    /// the evidence shrinks the net to near a constant: 0.143 against 0.009 stopped
+    /// early; MacKay's approximation needs N well above W, as the ensembles have.)
+    #[test]
+    fn bayesian_regularisation_fits_the_signal_not_the_noise() {
+        use super::super::config::Regularisation;
+        let mut tr = data(300, 5);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
+        for t in &mut tr.targets {
+            *t += rng.random_range(-0.2..0.2);
+        }
+        let va = data(300, 7);
+        let none = Samples::default();
+        let run = |regularisation, val: &Samples| {
+            let cfg = LmConfig {
+                max_epochs: 300,
+                regularisation,
+                ..LmConfig::default()
+            };
+            let mut net = Mlp::random(2, 20, &mut rand_chacha::ChaCha8Rng::seed_from_u64(8));
+            let r = train(&mut net, &tr, val, &cfg, |_, _, _| {});
+            (mse(&net, &va, 0), r)
+        };
+        let (br, r) = run(Regularisation::Bayesian, &va);
+        let (plain, _) = run(Regularisation::None, &none);
+        let (stopped, _) = run(Regularisation::None, &va);
+        let gamma = r.effective_params.expect("trainbr reports γ");
+        eprintln!(
+            "held-out mse: trainbr {br:.4} (gamma {gamma:.1} of 81), trainlm to the end {plain:.4}, stopped early {stopped:.4}"
+        );
+        assert!(gamma > 10.0 && gamma < 25.0, "γ {gamma}");
+        assert_ne!(r.stop, Stop::ValidationStop);
+        assert!(br < 0.5 * plain, "trainbr {br} against trainlm {plain}");
+        assert!(
+            br < 1.2 * stopped,
+            "trainbr {br} against early stopping {stopped}"
+        );
+    }
 }

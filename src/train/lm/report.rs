@@ -20,6 +20,9 @@ pub struct LmReport {
     pub stop: Stop,
     /// (epoch, training MSE, validation MSE, μ) per epoch.
     pub history: Vec<(usize, f64, f64, f64)>,
+    /// trainbr's effective number of parameters γ at the end (None: trainlm).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub effective_params: Option<f64>,
     /// Where the time went (not part of the model file: it differs run to run).
     #[serde(skip)]
     pub timing: LmTiming,

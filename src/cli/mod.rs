@@ -30,11 +30,19 @@ impl Summary {
         )))
     }
 
-    /// Prints it where it goes.
+    /// Prints it where it goes. A reader that has gone (`sideslip eval --json | head`)
+    /// ends the output quietly: print! would panic on the broken pipe.
     pub fn print(&self) {
-        match self {
-            Summary::Stdout(s) => print!("{s}"),
-            Summary::Stderr(s) => eprintln!("{s}"),
+        use std::io::Write;
+        let written = match self {
+            Summary::Stdout(s) => std::io::stdout().lock().write_all(s.as_bytes()),
+            Summary::Stderr(s) => writeln!(std::io::stderr().lock(), "{s}"),
+        };
+        if let Err(e) = written
+            && e.kind() != std::io::ErrorKind::BrokenPipe
+        {
+            eprintln!("error: writing the output: {e}");
+            std::process::exit(1);
         }
     }
 }

@@ -682,3 +682,22 @@ fn output_ids_move_per_car_and_a_shared_id_is_a_warning() {
         stderr(&o)
     );
 }
+
+/// A reader that goes away before the output (`sideslip eval --json | head -c0`) ends
+/// the command quietly, exit 0: it panicked on the broken pipe before.
+#[test]
+fn a_closed_standard_output_is_no_panic() {
+    let plots = tempfile::tempdir().unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_sideslip"))
+        .args(["eval", "--paper", "--seeds", "1", "--json", "--plots"])
+        .arg(plots.path())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    let err = stderr(&o);
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(o.status.success(), "{:?}: {err}", o.status);
+}

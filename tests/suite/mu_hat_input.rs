@@ -22,6 +22,10 @@ fn map() -> SignalMap {
     SignalMap::sideslip_dbc(VehicleParams::default_sedan().steering_ratio)
 }
 
+/// The share of training rows whose μ̂ is more than 0.05 off the true μ, at least
+/// (measured: 87.8 %).
+const MIN_OFF_SHARE: f64 = 0.85;
+
 const MU_HAT: InputName = InputName::value(Channel::MuHat);
 
 /// A small training with μ̂ as the last input, filled by the shipped model.
@@ -52,9 +56,19 @@ fn training_rows_carry_the_reference_models_own_mu_hat_and_the_pipeline_its_own(
         "μ̂ out of the grid"
     );
     let truth: Vec<f64> = d.origins.iter().map(|o| o.conditions.mu.unwrap()).collect();
+    // Over whole drives, an estimate is far from the truth wherever the tyres are
+    // not worked (μ is not observable there), so a column that is the truth, or the
+    // truth on all but a few rows, fails this.
+    let off = column
+        .iter()
+        .zip(&truth)
+        .filter(|(a, b)| (*a - *b).abs() > 0.05)
+        .count() as f64
+        / column.len() as f64;
     assert!(
-        column.iter().zip(&truth).any(|(a, b)| a != b),
-        "the column is not the true μ"
+        off >= MIN_OFF_SHARE,
+        "the column is the true μ on {:.1} % of the rows",
+        100.0 * (1.0 - off)
     );
     let distinct = {
         let mut v = column.clone();

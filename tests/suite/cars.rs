@@ -63,7 +63,7 @@ fn the_dbc_copies_are_what_setup_installs() {
 
 /// Every folder of config/cars/ is a car with a profile.toml; a profile that maps bus
 /// signals passes `sideslipd --check-config`, one of measurement files alone (the race
-/// car) is refused for having no bus. A new car folder is checked without a list here.
+/// car's measurement file) is refused for having no bus. A new car folder is checked without a list here.
 #[test]
 fn every_car_profile_in_config_cars_is_clean_under_check_config() {
     let mut seen = Vec::new();
@@ -95,7 +95,10 @@ fn every_car_profile_in_config_cars_is_clean_under_check_config() {
     }
     seen.sort();
     let mut expected: Vec<String> = CARS.iter().map(|(c, _)| c.to_string()).collect();
+    // The race car: by its measurement file, and through its own logger's bus (its
+    // DBC is data/race-car/bus/car.dbc, not opendbc's).
     expected.push("race-car".into());
+    expected.push("race-car-bus".into());
     expected.sort();
     assert_eq!(
         seen, expected,

@@ -203,6 +203,10 @@ impl fmt::Display for TrainReport {
                 "folds: {folds}, of shuffled {} s blocks",
                 ensemble::FOLD_BLOCK / 100
             )?,
+            FoldKind::Segments { folds } => writeln!(
+                f,
+                "folds: {folds}, contiguous segments of the recorded drive (member k validates on segment k mod {folds})"
+            )?,
             FoldKind::Drives { folds, drives } => writeln!(
                 f,
                 "folds: {folds}, by recorded drive ({drives} drives; member k validates on drive k mod {folds})"
@@ -437,6 +441,9 @@ pub fn run_ablation(args: &AblationArgs) -> anyhow::Result<Summary> {
     )?;
     let how = match s.folds {
         FoldKind::Blocks { .. } => "one member per candidate, fold 0 validation".to_string(),
+        FoldKind::Segments { .. } => {
+            "one member per candidate, validated on the recorded drive's first half".to_string()
+        }
         FoldKind::Drives { drives, .. } => format!(
             "one member per left-out drive ({drives} recorded drives), mean validation RMSE"
         ),

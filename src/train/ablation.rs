@@ -110,7 +110,7 @@ fn score(
     };
     let nets = match ensemble::Folds::of(&data, &probe).kind {
         FoldKind::Drives { drives, .. } => drives,
-        FoldKind::Blocks { .. } => 1,
+        FoldKind::Blocks { .. } | FoldKind::Segments { .. } => 1,
     };
     let cfg = TrainConfig { nets, ..probe };
     let t = ensemble::train(&cfg, &data, "ablation", |_, _, _, _| {})?;

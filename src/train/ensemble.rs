@@ -190,6 +190,13 @@ pub enum FoldKind {
         /// Folds.
         folds: usize,
     },
+    /// One recorded drive cut into contiguous segments, one per fold (a shuffled 2 s
+    /// block validates on the same stretch of road its neighbours trained on);
+    /// simulated rows, if any, in blocks among the same folds.
+    Segments {
+        /// Folds (segments).
+        folds: usize,
+    },
     /// The recorded drives' rows by drive (leave one drive out); simulated rows, if
     /// any, in blocks among the same folds.
     Drives {
@@ -211,8 +218,9 @@ pub struct Folds {
 impl Folds {
     /// The folds of `data` for `cfg`'s members: blocks of [`FOLD_BLOCK`] rows shuffled
     /// on the config's seed and dealt into `nets` folds (2 for one net: it still
-    /// validates on half); with two or more recorded drives, recorded drive j's rows
-    /// in fold j mod `nets` (as many folds as drives when there are fewer).
+    /// validates on half); one recorded drive in `nets` contiguous segments; with two
+    /// or more recorded drives, recorded drive j's rows in fold j mod `nets` (as many
+    /// folds as drives when there are fewer).
     pub fn of(data: &Dataset, cfg: &TrainConfig) -> Folds {
         let n = data.len();
         let recorded = recorded_drives(data);
@@ -229,10 +237,22 @@ impl Folds {
             block_fold[*b] = pos % count;
         }
         let mut of_row: Vec<usize> = (0..n).map(|i| block_fold[i / FOLD_BLOCK]).collect();
-        if recorded.len() < 2 {
+        if recorded.is_empty() {
             return Folds {
                 of_row,
                 kind: FoldKind::Blocks { folds: count },
+            };
+        }
+        if recorded.len() == 1 {
+            // The drive's rows are in time order: segment j is the j-th of `count`
+            // equal runs of them (the race car's 330 s: five of 66 s).
+            let rows: Vec<usize> = (0..n).filter(|&i| data.origins[i].recorded).collect();
+            for (pos, &i) in rows.iter().enumerate() {
+                of_row[i] = pos * count / rows.len();
+            }
+            return Folds {
+                of_row,
+                kind: FoldKind::Segments { folds: count },
             };
         }
         for (i, o) in data.origins.iter().enumerate() {
@@ -252,7 +272,9 @@ impl Folds {
     /// Number of folds.
     pub fn count(&self) -> usize {
         match self.kind {
-            FoldKind::Blocks { folds } | FoldKind::Drives { folds, .. } => folds,
+            FoldKind::Blocks { folds }
+            | FoldKind::Segments { folds }
+            | FoldKind::Drives { folds, .. } => folds,
         }
     }
 
@@ -266,7 +288,7 @@ impl Folds {
     fn validation_fraction(&self, nets: usize) -> f64 {
         match self.kind {
             FoldKind::Blocks { folds } => 1.0 / folds as f64,
-            FoldKind::Drives { .. } => {
+            FoldKind::Segments { .. } | FoldKind::Drives { .. } => {
                 let rows = self.of_row.len().max(1) as f64;
                 (0..nets.max(1))
                     .map(|k| {
@@ -564,12 +586,29 @@ mod tests {
     }
 
     #[test]
-    fn recorded_drives_fold_by_drive_and_simulated_rows_by_block() {
+    fn recorded_drives_fold_by_drive_or_segment_and_simulated_rows_by_block() {
         let cfg = TrainConfig::shipped();
         assert_eq!(cfg.nets, 5);
-        // One recorded drive: blocks, as for simulated drives.
+        // Simulated drives alone: shuffled blocks.
+        let sim_only = Folds::of(&rows(&[(0, false, 1000)]), &cfg);
+        assert_eq!(sim_only.kind, FoldKind::Blocks { folds: 5 });
+        assert!(
+            sim_only.of_row[..200]
+                .iter()
+                .all(|&k| k == sim_only.of_row[0])
+        );
+        assert_ne!(sim_only.of_row[..200], sim_only.of_row[200..400]);
+        // One recorded drive: five contiguous segments, in order.
         let one = Folds::of(&rows(&[(0, true, 1000)]), &cfg);
-        assert_eq!(one.kind, FoldKind::Blocks { folds: 5 });
+        assert_eq!(one.kind, FoldKind::Segments { folds: 5 });
+        for j in 0..5 {
+            assert!(one.of_row[j * 200..(j + 1) * 200].iter().all(|&k| k == j));
+        }
+        // After simulated rows, which keep their blocks.
+        let mixed = Folds::of(&rows(&[(0, false, 1000), (1, true, 500)]), &cfg);
+        assert_eq!(mixed.kind, FoldKind::Segments { folds: 5 });
+        assert!(mixed.of_row[1000..1100].iter().all(|&k| k == 0));
+        assert!(mixed.of_row[1400..].iter().all(|&k| k == 4));
         // Three recorded drives after a simulated one: three folds, one per drive, and
         // the simulated rows dealt in blocks among them.
         let d = rows(&[

@@ -60,7 +60,7 @@ fn solve_plain<P: LeastSquaresProblem>(
         if 2.0 * jte.norm() / n < cfg.min_grad {
             break Stop::MinGradient;
         }
-        let stepped = step(problem, &jtj, &jte, &mut mu, &mut perf, cfg);
+        let stepped = step(problem, &jtj, &jte, &mut mu, &mut perf, P::mse, cfg);
         timing.solve_s += t_solve.elapsed().as_secs_f64();
         let val_mse = problem.validation_mse();
         history.push((epoch, perf, val_mse.unwrap_or(0.0), mu));
@@ -160,7 +160,8 @@ fn solve_bayesian<P: LeastSquaresProblem>(
         for k in 0..w {
             a[(k, k)] += ev.alpha;
         }
-        let stepped = regularised_step(problem, &a, &rhs, &mut mu, &mut perf, ev, cfg);
+        let objective = |p: &P| ev.objective(p.mse() * n, sum_sq(p.params()));
+        let stepped = step(problem, &a, &rhs, &mut mu, &mut perf, objective, cfg);
         mse = problem.mse();
         if stepped {
             // γ from the Hessian of the step's epoch (trainbr's), α and β from it; with
@@ -196,18 +197,19 @@ fn solve_bayesian<P: LeastSquaresProblem>(
     }
 }
 
-/// One trainbr step: (A + μI)·dw = rhs, A = βJᵀJ + αI, tried with μ grown by `mu_inc`
-/// until the objective `perf` falls (then μ shrinks by `mu_dec`) or μ passes `mu_max`.
-fn regularised_step<P: LeastSquaresProblem>(
+/// One epoch's step: (A + μI)·dw = rhs (trainlm: A = JᵀJ, rhs = Jᵀe; trainbr:
+/// A = βJᵀJ + αI, rhs = βJᵀe − αw) tried with μ multiplied by `mu_inc` until a step
+/// lowers `objective` below `perf` (taken, `perf` updated, μ multiplied by `mu_dec`) or μ
+/// passes `mu_max`. True when a step was taken; the parameters are unchanged otherwise.
+fn step<P: LeastSquaresProblem>(
     problem: &mut P,
     a: &DMatrix<f64>,
     rhs: &DVector<f64>,
     mu: &mut f64,
     perf: &mut f64,
-    ev: Evidence,
+    objective: impl Fn(&P) -> f64,
     cfg: &LmConfig,
 ) -> bool {
-    let n = problem.residuals().max(2) as f64;
     while *mu <= cfg.mu_max {
         let mut m = a.clone();
         for k in 0..m.nrows() {
@@ -219,42 +221,7 @@ fn regularised_step<P: LeastSquaresProblem>(
             for (w, d) in problem.params_mut().iter_mut().zip(dw.iter()) {
                 *w += d;
             }
-            let new_perf = ev.objective(problem.mse() * n, sum_sq(problem.params()));
-            if new_perf < *perf {
-                *perf = new_perf;
-                *mu *= cfg.mu_dec;
-                return true;
-            }
-            problem.params_mut().copy_from_slice(&old);
-        }
-        *mu *= cfg.mu_inc;
-    }
-    false
-}
-
-/// One epoch's step: (JᵀJ + μI)·dw = Jᵀe tried with μ multiplied by `mu_inc` until a
-/// step lowers the MSE `perf` (taken, `perf` updated, μ multiplied by `mu_dec`) or μ
-/// passes `mu_max`. True when a step was taken; the parameters are unchanged otherwise.
-fn step<P: LeastSquaresProblem>(
-    problem: &mut P,
-    jtj: &DMatrix<f64>,
-    jte: &DVector<f64>,
-    mu: &mut f64,
-    perf: &mut f64,
-    cfg: &LmConfig,
-) -> bool {
-    while *mu <= cfg.mu_max {
-        let mut a = jtj.clone();
-        for k in 0..a.nrows() {
-            a[(k, k)] += *mu;
-        }
-        if let Some(ch) = a.cholesky() {
-            let dw = ch.solve(jte);
-            let old = problem.params().to_vec();
-            for (w, d) in problem.params_mut().iter_mut().zip(dw.iter()) {
-                *w += d;
-            }
-            let new_perf = problem.mse();
+            let new_perf = objective(problem);
             if new_perf < *perf {
                 *perf = new_perf;
                 *mu *= cfg.mu_dec;

@@ -96,7 +96,7 @@ fn every_car_profile_in_config_cars_is_clean_under_check_config() {
     seen.sort();
     let mut expected: Vec<String> = CARS.iter().map(|(c, _)| c.to_string()).collect();
     // The race car: by its measurement file, and through its own logger's bus (its
-    // DBC is data/race-car/bus/car.dbc, not opendbc's).
+    // DBC is config/cars/race-car-bus/car.dbc, not opendbc's).
     expected.push("race-car".into());
     expected.push("race-car-bus".into());
     expected.sort();

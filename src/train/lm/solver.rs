@@ -127,7 +127,6 @@ fn solve_bayesian<P: LeastSquaresProblem>(
 ) -> LmReport {
     let n = problem.residuals().max(2) as f64;
     let w = problem.params().len();
-    let sse = |p: &P| p.mse() * n;
     let mut mse = problem.mse();
     // Foresee and Hagan's start: α = 0, β = 1, so the first step fits the data; the
     // evidence's α and β from there (with α = γ/(2Σw²) at the random weights, the decay
@@ -162,8 +161,9 @@ fn solve_bayesian<P: LeastSquaresProblem>(
         }
         let objective = |p: &P| ev.objective(p.mse() * n, sum_sq(p.params()));
         let stepped = step(problem, &a, &rhs, &mut mu, &mut perf, objective, cfg);
-        mse = problem.mse();
         if stepped {
+            // (A failed step leaves the parameters, and so the MSE, as they were.)
+            mse = problem.mse();
             // γ from the Hessian of the step's epoch (trainbr's), α and β from it; with
             // α = 0 (the start) every parameter is effective, and JᵀJ may be singular.
             let gamma = if ev.alpha == 0.0 {
@@ -174,7 +174,7 @@ fn solve_bayesian<P: LeastSquaresProblem>(
                     .map(|c| w as f64 - ev.alpha * c.inverse().trace())
             };
             if let Some(gamma) = gamma {
-                ev = Evidence::at(gamma, sse(problem), sum_sq(problem.params()), n);
+                ev = Evidence::at(gamma, mse * n, sum_sq(problem.params()), n);
             }
         }
         timing.solve_s += t_solve.elapsed().as_secs_f64();

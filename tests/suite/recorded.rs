@@ -392,6 +392,22 @@ fn race_car_test_part_meets_its_targets_and_is_what_the_readme_says() {
         (linear - quoted_linear).abs() <= 0.005 + 1e-9,
         "linear map {linear} vs docs/RESULTS.md {quoted_linear}"
     );
+    // The README's headline table quotes the same row.
+    let readme = |pattern: &str| crate::util::quoted("README.md", pattern);
+    let rows = [
+        ("| fused estimate (published) | {} / {} |", est[0]),
+        ("| NNLI alone | {} / {} |", est[1]),
+        ("| best classic observer (linear KF) | {} / {} |", est[3]),
+    ];
+    for (pattern, (rmse, max)) in rows {
+        assert_eq!(readme(pattern), [rmse, max], "README.md: {pattern}");
+    }
+    assert_eq!(
+        readme("| truth within ±2σ of the fused estimate | {} % |"),
+        [within],
+        "README.md: within 2 sigma"
+    );
+    assert_eq!(readme("| VALID | {} % |"), [valid], "README.md: VALID");
 }
 
 #[test]

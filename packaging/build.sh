@@ -46,10 +46,12 @@ HEAD
   sed -n '/^interface = /,$p' config/sideslipd.toml \
     | sed -e 's|^interface = "vcan0"|interface = "can0"|' \
           -e 's|"\.\./dbc/|"/usr/share/sideslip/dbc/|g' \
-          -e 's|"\.\./models/|"/usr/share/sideslip/models/|g'
+          -e 's|"\.\./models/|"/usr/share/sideslip/models/|g' \
+          -e 's|^# state_file = "/var/lib/sideslip/state.json"|state_file = "/var/lib/sideslip/state.json"|'
 } > "$conf.tmp"
 grep -q '^interface = "can0"' "$conf.tmp" || die "config/sideslipd.toml: no interface = \"vcan0\" line to set to can0"
 grep -q '"/usr/share/sideslip/models/' "$conf.tmp" || die "config/sideslipd.toml: no model under ../models/"
+grep -q '^state_file = "/var/lib/sideslip/state.json"' "$conf.tmp" || die "config/sideslipd.toml: no '# state_file = \"/var/lib/sideslip/state.json\"' line to set"
 if grep -n '"\.\./' "$conf.tmp" >&2; then die "config/sideslipd.toml: relative paths left in the conffile (above)"; fi
 mv "$conf.tmp" "$conf"
 

@@ -53,6 +53,11 @@ pub struct CarProfile {
     /// Prometheus scrape endpoint, e.g. `127.0.0.1:9464`; loopback only; absent: off.
     #[serde(default)]
     pub metrics_listen: Option<SocketAddr>,
+    /// Where sideslipd keeps what it learned of the car across restarts (the physical
+    /// model's axles: [`crate::daemon::state`]), e.g. `/var/lib/sideslip/state.json`;
+    /// absent: relearned from the car file at every start.
+    #[serde(default)]
+    pub state_file: Option<PathBuf>,
     /// Which signals feed the estimator.
     pub signals: SignalMap,
     /// Which estimate BETA and BETA_SIGMA carry: `fused` (default) or `nnli`.
@@ -114,6 +119,9 @@ impl CarProfile {
             *d = resolve(path, d);
         }
         self.model = resolve(path, &self.model);
+        if let Some(s) = &mut self.state_file {
+            *s = resolve(path, s);
+        }
     }
 
     /// The estimator pipeline for `model` on this car's map and `db`, with its fusion

@@ -11,6 +11,7 @@ use metrics_exporter_prometheus::{PrometheusBuilder, PrometheusRecorder};
 
 use super::stats::RunStats;
 use crate::estimator::assembler::InputCounts;
+use crate::estimator::physical::identify::Axles;
 
 /// A running endpoint.
 pub struct Metrics {
@@ -49,8 +50,8 @@ impl Metrics {
         self.latency.record(us);
     }
 
-    /// Publishes the counts.
-    pub fn publish(&self, stats: &RunStats, inputs: &InputCounts) {
+    /// Publishes the counts, and the physical model's learned axles (None: it has none).
+    pub fn publish(&self, stats: &RunStats, inputs: &InputCounts, axles: Option<&Axles>) {
         use metrics::{counter, gauge};
         metrics::with_local_recorder(&self.recorder, || {
             for (id, n) in &stats.frames {
@@ -92,6 +93,17 @@ impl Metrics {
                 ("not_available", inputs.not_available),
             ] {
                 counter!("sideslipd_input_values_unusable_total", "reason" => why).absolute(n);
+            }
+            if let Some(a) = axles {
+                for (axle, c, share) in [
+                    ("front", a.c_front_n_per_rad, a.front_share_sigma),
+                    ("rear", a.c_rear_n_per_rad, a.rear_share_sigma),
+                ] {
+                    gauge!("sideslipd_axle_stiffness_n_per_rad", "axle" => axle).set(c);
+                    gauge!("sideslipd_axle_stiffness_share_sigma", "axle" => axle).set(share);
+                }
+                gauge!("sideslipd_steering_offset_deg").set(a.delta_offset_rad.to_degrees());
+                counter!("sideslipd_axle_updates_total").absolute(a.updates);
             }
             gauge!("sideslipd_up").set(1.0);
         });
@@ -150,7 +162,15 @@ mod tests {
         for us in [10.0, 20.0, 30.0] {
             m.latency(us);
         }
-        m.publish(&stats, &inputs);
+        let axles = Axles {
+            c_front_n_per_rad: 131_000.0,
+            c_rear_n_per_rad: 95_500.0,
+            delta_offset_rad: 0.5f64.to_radians(),
+            front_share_sigma: 0.08,
+            rear_share_sigma: 0.12,
+            updates: 42,
+        };
+        m.publish(&stats, &inputs, Some(&axles));
         let body = tokio::task::spawn_blocking(move || scrape(addr))
             .await
             .unwrap();
@@ -167,6 +187,11 @@ mod tests {
             "sideslipd_grip_mu_sigma 0.04",
             "sideslipd_grip_utilisation 0.5",
             "sideslipd_grip_valid 1",
+            "sideslipd_axle_stiffness_n_per_rad{axle=\"front\"} 131000",
+            "sideslipd_axle_stiffness_n_per_rad{axle=\"rear\"} 95500",
+            "sideslipd_axle_stiffness_share_sigma{axle=\"rear\"} 0.12",
+            "sideslipd_steering_offset_deg 0.5",
+            "sideslipd_axle_updates_total 42",
         ] {
             assert!(body.contains(line), "no `{line}` in\n{body}");
         }

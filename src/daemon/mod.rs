@@ -4,6 +4,7 @@ pub mod config;
 pub mod control;
 pub mod metrics;
 pub mod run;
+pub mod state;
 pub mod stats;
 
 pub use config::{DaemonConfig, Loaded};

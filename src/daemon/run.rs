@@ -70,6 +70,8 @@ struct Ticks {
     watchdog: Option<Duration>,
     watchdog_tick: tokio::time::Interval,
     metrics: tokio::time::Interval,
+    /// Between saves of the state file.
+    state: tokio::time::Interval,
 }
 
 impl Ticks {
@@ -86,7 +88,10 @@ impl Ticks {
         let watchdog_tick =
             tokio::time::interval(watchdog.map_or(Duration::from_secs(3600), |d| d / 2));
         let metrics = tokio::time::interval(Duration::from_secs(1));
+        let mut state = tokio::time::interval(Duration::from_secs(super::state::SAVE_EVERY_S));
+        state.tick().await;
         Ticks {
+            state,
             stats_every,
             stats,
             watchdog,
@@ -137,6 +142,7 @@ pub async fn run<C: Connect>(
             }
             _ = ticks.watchdog_tick.tick(), if ticks.watchdog.is_some() => on_watchdog(),
             _ = ticks.metrics.tick(), if d.metrics.is_some() => d.on_metrics(),
+            _ = ticks.state.tick(), if d.loaded.config.state_file.is_some() => d.save_state(),
             _ = ticks.stats.tick(), if !ticks.stats_every.is_zero() => d.on_stats(),
             event = d.bus.recv() => {
                 if d.on_bus(event).is_break() {
@@ -168,8 +174,44 @@ impl<C: Connect> Daemon<C> {
         }
     }
 
+    /// Restores what the state file holds of this car (see [`super::state`]).
+    fn restore_state(&mut self) {
+        let Some(path) = self.loaded.config.state_file.clone() else {
+            return;
+        };
+        let Some(car) = self.step.pipeline().axle_car().cloned() else {
+            return;
+        };
+        match super::state::load(&path, &car) {
+            Ok(super::state::Found::Axles(a)) => {
+                self.step.pipeline_mut().restore_axles(&a);
+                tracing::info!(path = %path.display(), c_front = a.c_front_n_per_rad, c_rear = a.c_rear_n_per_rad, steering_offset_deg = a.delta_offset_rad.to_degrees(), "learned axles restored");
+            }
+            Ok(super::state::Found::None) => {}
+            Ok(super::state::Found::OtherCar) => {
+                tracing::info!(path = %path.display(), "state file is of another car (model): the axles start from the car file")
+            }
+            Err(e) => tracing::warn!(error = %e, "state file not used"),
+        }
+    }
+
+    /// Saves what the physical model learned to the state file.
+    fn save_state(&self) {
+        let Some(path) = &self.loaded.config.state_file else {
+            return;
+        };
+        let p = self.step.pipeline();
+        let (Some(car), Some(axles)) = (p.axle_car(), p.axles()) else {
+            return;
+        };
+        if let Err(e) = super::state::save(path, car, &axles) {
+            tracing::warn!(error = %format!("{e:#}"), "state file not saved");
+        }
+    }
+
     /// Ready: tells systemd and logs what runs.
-    fn on_start(&self) {
+    fn on_start(&mut self) {
+        self.restore_state();
         let _ = sd_notify::notify(&[NotifyState::Ready]);
         tracing::info!(interface = %self.loaded.config.interface, model = %self.loaded.config.model.display(), inputs = ?self.loaded.model.input_names(), "running");
         for w in &self.loaded.warnings {
@@ -214,6 +256,7 @@ impl<C: Connect> Daemon<C> {
             m.publish(
                 &self.stats,
                 &self.step.pipeline().stage().assembler().counts(),
+                self.step.pipeline().axles().as_ref(),
             );
         }
     }
@@ -339,6 +382,7 @@ impl<C: Connect> Daemon<C> {
     /// Stopping: tells systemd, logs the totals and returns the counts.
     fn stop(self) -> RunStats {
         let _ = sd_notify::notify(&[NotifyState::Stopping]);
+        self.save_state();
         let c = self.step.pipeline().stage().assembler().counts();
         let st = &self.stats;
         tracing::info!(
@@ -402,12 +446,19 @@ impl<C: Connect> Daemon<C> {
             && new.config.fusion == self.loaded.config.fusion
             && new.config.estimate == self.loaded.config.estimate;
         let (pipeline, encoder) = new.pipeline();
+        if !keep {
+            // What the running pipeline learned goes into the file the new one reads.
+            self.save_state();
+        }
         self.step.reconfigure(
             if keep { None } else { Some(pipeline) },
             encoder,
             new.grip_encoder(),
         );
         self.loaded = new;
+        if !keep {
+            self.restore_state();
+        }
         self.stats.reloads.applied += 1;
         self.stats.reloads.kept_state += u64::from(keep);
         tracing::info!(path = %self.loaded.path.display(), model = %self.loaded.config.model.display(), pipeline_kept = keep, "reloaded");

@@ -99,6 +99,11 @@ impl FrameStep {
         &self.pipeline
     }
 
+    /// The pipeline, to restore what it learned before.
+    pub fn pipeline_mut(&mut self) -> &mut Pipeline {
+        &mut self.pipeline
+    }
+
     /// Clock steps seen in live stamps.
     pub fn clock_steps(&self) -> u64 {
         self.clock.steps

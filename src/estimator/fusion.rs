@@ -58,6 +58,8 @@
 use std::collections::VecDeque;
 
 use nalgebra::{SMatrix, SVector};
+
+use super::noise::white_variance;
 use serde::{Deserialize, Serialize};
 
 type V = SVector<f64, 6>;
@@ -129,6 +131,9 @@ pub struct FusionConfig {
     /// Time constant of the IMU's low-pass (ay and γ): the ay gain error's regressor
     /// and what the "runs straight" release reads, s.
     pub imu_lowpass_s: f64,
+    /// The adaptive physical model ([`super::physical`]) is a measurement too: the
+    /// network's β and the model's enter as one, each weighted by its σ.
+    pub physical_model: bool,
 }
 
 impl Default for FusionConfig {
@@ -155,6 +160,7 @@ impl Default for FusionConfig {
             max_lost_deg: 30.0,
             published_sigma_floor_deg: 0.3,
             imu_lowpass_s: 0.2,
+            physical_model: true,
         }
     }
 }
@@ -237,6 +243,9 @@ pub struct NetworkBeta {
     /// Usable as a measurement (no invalidating status bit): else only the loss-of-grip
     /// check reads it.
     pub trusted: bool,
+    /// Where the network is not trusted: the physical model's β, the measurement then
+    /// ([`Fusion::with_physical`]).
+    pub physical: Option<super::physical::PhysicalBeta>,
 }
 
 /// The fused estimate at one tick.
@@ -307,24 +316,13 @@ pub struct Fusion {
     anchored: bool,
 }
 
-/// Time constant over which white noise is measured ([`white_variance`]), s: long
-/// against a tick, short against a change of road (a rough surface's vibration).
-const NOISE_TIME_S: f64 = 1.0;
 /// The loss-of-grip threshold grows to this many standard deviations of what the
 /// noise measured makes of the gap without a slide.
 const NOISE_SIGMAS: f64 = 4.0;
 
-/// Measures the variance of the white noise on a signal: half the mean square of its
-/// tick-to-tick change (a smooth signal's own change is small against it), low-passed
-/// over [`NOISE_TIME_S`]. `last` is the signal's previous value (None after a restart).
-fn white_variance(var: &mut f64, last: &mut Option<f64>, dt: f64, value: f64) {
-    if let Some(prev) = *last {
-        let a = 1.0 - (-dt / NOISE_TIME_S).exp();
-        let d = value - prev;
-        *var += a * (0.5 * d * d - *var);
-    }
-    *last = Some(value);
-}
+/// Correlation time of the physical model's error, s (a model that does not fit the car
+/// here stays off for as long as the car stays in that corner).
+const PHYSICAL_ERROR_TIME_S: f64 = 0.5;
 
 /// A gap in the ticks longer than this restarts the filter, s.
 const RESTART_GAP_S: f64 = 0.5;
@@ -374,6 +372,40 @@ impl Fusion {
         (self.cfg.nn_sigma_scale * sigma_deg)
             .max(self.cfg.nn_sigma_floor_deg)
             .to_radians()
+    }
+
+    /// The measurement of β that the network's `nn` (with its spread, as the filter
+    /// takes it alone: not grown at a novel operating point, see the pipeline) and the
+    /// physical model's `ph` make together:
+    /// their mean weighted by the inverse variances, with the combined σ. Where the
+    /// network is not trusted the physical model is the measurement alone, as white
+    /// noise of its σ grown by its correlation time: through the network's error
+    /// state, one untrusted tick with the model's σ near the limit (tens of degrees)
+    /// blew that state's variance up for the next second (the race car with a noisy
+    /// accelerometer: 0.28° → 0.88°). The loss-of-grip check keeps reading the
+    /// network's own β.
+    pub fn with_physical(
+        &self,
+        nn: &NetworkBeta,
+        ph: &super::physical::PhysicalBeta,
+    ) -> NetworkBeta {
+        let sp = ph.sigma_deg;
+        if !(ph.beta_deg.is_finite() && sp.is_finite() && sp > 0.0) {
+            return *nn;
+        }
+        if !(nn.trusted && nn.beta_deg.is_finite()) {
+            return NetworkBeta {
+                physical: Some(*ph),
+                ..*nn
+            };
+        }
+        let sn = self.nn_sigma(nn.sigma_deg).to_degrees();
+        let (wn, wp) = (sn.powi(-2), sp.powi(-2));
+        NetworkBeta {
+            beta_deg: (wn * nn.beta_deg + wp * ph.beta_deg) / (wn + wp),
+            sigma_deg: (wn + wp).sqrt().recip() / self.cfg.nn_sigma_scale,
+            ..*nn
+        }
     }
 
     fn start(&mut self, t_ns: i64, nn: &NetworkBeta) {
@@ -502,8 +534,12 @@ impl Fusion {
             self.start(t_ns, nn);
             return self.output();
         }
-        if nn.trusted && !self.lost {
-            self.correct(nn, k);
+        if !self.lost {
+            match (nn.trusted, nn.physical) {
+                (true, _) => self.correct(nn, k),
+                (false, Some(ph)) => self.correct_physical(&ph, k, dt),
+                (false, None) => {}
+            }
         }
         self.last_lever = k.yaw_rate / k.vx;
         self.output()
@@ -677,6 +713,23 @@ impl Fusion {
         self.p = (self.p + self.p.transpose()) * 0.5;
     }
 
+    /// Measurement update with the physical model's β alone, z = β_imu − x·γ/vx + w:
+    /// its error is correlated over [`PHYSICAL_ERROR_TIME_S`], so each tick's white
+    /// noise is its variance times 2τ/dt (the information one tick of such an error
+    /// carries).
+    fn correct_physical(&mut self, ph: &super::physical::PhysicalBeta, k: &Kinematics, dt: f64) {
+        let lever = k.yaw_rate / k.vx;
+        let h = V::from_column_slice(&[1.0, 0.0, 0.0, 0.0, 0.0, -lever]);
+        let ph_vec = self.p * h;
+        let r = ph.sigma_deg.to_radians().powi(2) * 2.0 * PHYSICAL_ERROR_TIME_S / dt.max(1e-3);
+        let innovation_var = h.dot(&ph_vec) + r;
+        let gain = ph_vec / innovation_var;
+        let predicted = self.x[BETA] - lever * self.x[LEVER];
+        self.x += gain * (ph.beta_deg.to_radians() - predicted);
+        self.p -= gain * ph_vec.transpose();
+        self.p = (self.p + self.p.transpose()) * 0.5;
+    }
+
     fn output(&self) -> Fused {
         // β at the CG: β_imu − x·γ/vx, and its variance.
         let l = self.last_lever;
@@ -703,6 +756,7 @@ mod tests {
             sigma_deg: 0.2,
             prior_deg: f64::NAN,
             trusted: true,
+            physical: None,
         }
     }
 

@@ -6,12 +6,14 @@
 use crate::can::{Database, Frame, Timestamp};
 
 use super::assembler::{Accepted, Assembler, InputFlags};
+use super::baselines::Measurements;
 use super::features::{Channel, FeatureBuilder, InputSpec};
 use super::fusion::{Fusion, FusionConfig, Kinematics, NetworkBeta};
 use super::grip::{GripEstimate, GripEstimator, GripInputs};
 use super::mlp::{MinMax, Mlp};
 use super::model_file::Model;
 use super::novelty;
+use super::physical::{Friction, PhysicalBeta, PhysicalModel};
 use super::prior::Prior;
 use super::published_sigma::Situation;
 use crate::signals::map::{MapError, QUANTITIES, SignalMap};
@@ -170,6 +172,37 @@ impl FeatureStage {
     pub fn assembler(&self) -> &Assembler {
         &self.assembler
     }
+
+    /// The latest values at `t` seconds as the baselines and the physical model see
+    /// them: the channels exactly as the network inputs are computed, plus the raw
+    /// wheel speeds. A car without wheel speeds in its map gets vx at every wheel (free
+    /// rolling), one without motor torques zero torque.
+    pub fn measurements(&self, t: f64) -> Measurements {
+        use crate::signals::map::Quantity;
+        let a = &self.assembler;
+        let vx = self.channel(Channel::Vx);
+        let wheel = |q: Quantity| {
+            if self.is_mapped(q) { a.value(q) } else { vx }
+        };
+        Measurements {
+            t,
+            vx,
+            ax: self.channel(Channel::Ax),
+            ay: self.channel(Channel::Ay),
+            yaw_rate: self.channel(Channel::YawRate),
+            delta: self.channel(Channel::Delta),
+            torque: [
+                self.channel(Channel::TorqueRl),
+                self.channel(Channel::TorqueRr),
+            ],
+            wheel: [
+                wheel(Quantity::WheelFl),
+                wheel(Quantity::WheelFr),
+                wheel(Quantity::WheelRl),
+                wheel(Quantity::WheelRr),
+            ],
+        }
+    }
 }
 
 /// Which estimate is published (BETA, BETA_SIGMA): a car profile's `estimate`.
@@ -202,6 +235,11 @@ pub struct Estimate {
     pub nnli_sigma_deg: f64,
     /// The physical prior the network corrects, deg (NaN: the model has none).
     pub prior_beta_deg: f64,
+    /// The adaptive physical model's β, deg ([`super::physical`]; NaN: the model file
+    /// has no car parameters or the map no steering angle).
+    pub physical_beta_deg: f64,
+    /// Its standard deviation, deg.
+    pub physical_sigma_deg: f64,
     /// The fused β, deg (the network's where the map lacks vx, ay or the yaw rate).
     pub fused_beta_deg: f64,
     /// Its standard deviation, deg.
@@ -313,6 +351,8 @@ pub struct Pipeline {
     grip: Option<GripEstimator>,
     /// The published β, the filter's σ and VALID of the previous tick.
     last_published: (f64, f64, bool),
+    /// The adaptive physical model; None without car parameters or a steering angle.
+    physical: Option<PhysicalModel>,
 }
 
 impl Pipeline {
@@ -357,6 +397,15 @@ impl Pipeline {
             fusion: None,
             publish: Publish::Fused,
             grip: model.grip.clone().map(GripEstimator::new),
+            physical: model
+                .grip
+                .as_ref()
+                .filter(|_| {
+                    stage.is_mapped(crate::signals::map::Quantity::SteeringWheel)
+                        && stage.is_mapped(crate::signals::map::Quantity::Ay)
+                        && stage.is_mapped(crate::signals::map::Quantity::YawRate)
+                })
+                .map(PhysicalModel::new),
             last_published: (f64::NAN, f64::NAN, false),
             stage,
             model,
@@ -375,9 +424,29 @@ impl Pipeline {
             Some(p) => p.beta_min_deg.abs().max(p.beta_max_deg.abs()),
             None => self.model.output.min.abs().max(self.model.output.max.abs()),
         };
+        if !cfg.physical_model {
+            self.physical = None;
+        }
         self.fusion = kinematics.then(|| Fusion::new(cfg, limit));
         self.publish = publish;
         self
+    }
+
+    /// The adaptive physical model's learned axles (None: the pipeline has none).
+    pub fn axles(&self) -> Option<super::physical::identify::Axles> {
+        self.physical.as_ref().map(PhysicalModel::axles)
+    }
+
+    /// The car the physical model learns the axles of (None: the pipeline has none).
+    pub fn axle_car(&self) -> Option<&super::physical::identify::AxleCar> {
+        self.physical.as_ref().map(PhysicalModel::car)
+    }
+
+    /// Restores learned axles (a state file's); nothing without a physical model.
+    pub fn restore_axles(&mut self, a: &super::physical::identify::Axles) {
+        if let Some(p) = &mut self.physical {
+            p.restore(a);
+        }
     }
 
     /// Which estimate is published.
@@ -471,36 +540,20 @@ impl Pipeline {
             }
         };
         let growth = novelty.map_or(1.0, |nv| nv.growth);
-        let (fused_beta_deg, fused_sigma_deg, fusion_restarted) = match &mut self.fusion {
-            None => (mean, sigma, false),
-            Some(f) => {
-                let k = Kinematics {
-                    vx: self.stage.channel(Channel::Vx),
-                    ax: self.stage.channel(Channel::Ax),
-                    ay: self.stage.channel(Channel::Ay),
-                    yaw_rate: self.stage.channel(Channel::YawRate),
-                };
-                let nn = NetworkBeta {
-                    beta_deg: mean,
-                    own_beta_deg: own,
-                    sigma_deg: spread,
-                    prior_deg: prior_beta_deg,
-                    trusted,
-                };
-                let fused = f.update(tick.t.0, &k, &nn);
-                // Published alone, the network carries its own flags: the fusion's
-                // cannot clear its VALID.
-                if fused.lost_grip && self.publish == Publish::Fused {
-                    st |= status::LOST_GRIP;
-                }
-                let floor = f.config().published_sigma_floor_deg;
-                (
-                    fused.beta_deg,
-                    growth * fused.sigma_deg.hypot(floor),
-                    fused.restarted,
-                )
-            }
+        let physical = self.physical_step(tick, grip);
+        let network = NetworkBeta {
+            beta_deg: mean,
+            own_beta_deg: own,
+            sigma_deg: spread,
+            prior_deg: prior_beta_deg,
+            trusted,
+            physical: None,
         };
+        let (fused_beta_deg, fused_sigma_deg, fusion_restarted) =
+            match self.fuse(tick, &network, physical, growth, &mut st) {
+                Some(f) => f,
+                None => (mean, sigma, false),
+            };
         let (beta_deg, filter_sigma_deg) = match self.publish {
             Publish::Fused => (fused_beta_deg, fused_sigma_deg),
             Publish::Nnli => (mean, sigma),
@@ -533,6 +586,8 @@ impl Pipeline {
             nnli_beta_deg: mean,
             nnli_sigma_deg: sigma,
             prior_beta_deg,
+            physical_beta_deg: physical.map_or(f64::NAN, |p| p.beta_deg),
+            physical_sigma_deg: physical.map_or(f64::NAN, |p| p.sigma_deg),
             fused_beta_deg,
             fused_sigma_deg,
             fusion_restarted,
@@ -552,6 +607,55 @@ impl Pipeline {
             kinematic_rate_dps: rate.to_degrees(),
             ..Situation::default()
         }
+    }
+
+    /// The fused filter's step (None: the map lacks what it integrates): the network's
+    /// β and, where this tick's inputs are usable, the physical model's; sets LOST_GRIP
+    /// in `st` when the fused estimate is published. Returns β, σ (grown by `growth`,
+    /// with the floor) and whether the filter restarted.
+    fn fuse(
+        &mut self,
+        tick: &Tick,
+        network: &NetworkBeta,
+        physical: Option<PhysicalBeta>,
+        growth: f64,
+        st: &mut u8,
+    ) -> Option<(f64, f64, bool)> {
+        let inputs_ok = *st & (status::STALE | status::SOURCE_INVALID) == 0;
+        let f = self.fusion.as_mut()?;
+        let k = Kinematics {
+            vx: self.stage.channel(Channel::Vx),
+            ax: self.stage.channel(Channel::Ax),
+            ay: self.stage.channel(Channel::Ay),
+            yaw_rate: self.stage.channel(Channel::YawRate),
+        };
+        let nn = match physical.filter(|_| inputs_ok) {
+            Some(ph) => f.with_physical(network, &ph),
+            None => *network,
+        };
+        let fused = f.update(tick.t.0, &k, &nn);
+        // Published alone, the network carries its own flags: the fusion's cannot
+        // clear its VALID.
+        if fused.lost_grip && self.publish == Publish::Fused {
+            *st |= status::LOST_GRIP;
+        }
+        let floor = f.config().published_sigma_floor_deg;
+        Some((
+            fused.beta_deg,
+            growth * fused.sigma_deg.hypot(floor),
+            fused.restarted,
+        ))
+    }
+
+    /// The physical model's step on this tick's signals, its tyres limited by `grip`.
+    fn physical_step(&mut self, tick: &Tick, grip: Option<GripEstimate>) -> Option<PhysicalBeta> {
+        let model = self.physical.as_mut()?;
+        let m = self.stage.measurements(0.0);
+        let friction = Friction {
+            mu: grip.map_or(f64::NAN, |g| g.mu),
+            mu_sigma: grip.map_or(f64::NAN, |g| g.mu_sigma),
+        };
+        Some(model.update(tick.t.0, &m, friction))
     }
 
     /// The friction estimator's step: this tick's signals, the previous tick's β.

@@ -261,15 +261,17 @@ where
 /// Writes `DIR/STEM.svg` and `DIR/STEM.png`; returns the files written (none, with a
 /// warning, when no font is found).
 pub fn write(dir: &Path, stem: &str, tr: &Trace, title: &str) -> anyhow::Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir)
+        .map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", dir.display()))?;
+    let csv = dir.join(format!("{stem}.csv"));
+    tr.write_csv(&csv)?;
     if !font_ready() {
         static WARNED: OnceLock<()> = OnceLock::new();
         WARNED.get_or_init(|| {
             tracing::warn!("no TrueType font found (install fonts-dejavu-core or set SIDESLIP_FONT=/path/to/font.ttf): plots skipped");
         });
-        return Ok(Vec::new());
+        return Ok(vec![csv]);
     }
-    std::fs::create_dir_all(dir)
-        .map_err(|e| anyhow::anyhow!("{}: cannot create: {e}", dir.display()))?;
     let size = if tr.friction.mu.is_empty() {
         (1000, 700)
     } else {
@@ -285,5 +287,5 @@ pub fn write(dir: &Path, stem: &str, tr: &Trace, title: &str) -> anyhow::Result<
         title,
     )
     .map_err(|e| anyhow::anyhow!("{}: {e}", png.display()))?;
-    Ok(vec![svg, png])
+    Ok(vec![svg, png, csv])
 }

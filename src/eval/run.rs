@@ -7,7 +7,7 @@ use super::score::{CaseResult, OutOfRange, score};
 use super::trace::{Trace, WARM_UP_S};
 use crate::can::{Database, Frame, Timestamp};
 use crate::estimator::baselines::{
-    KinematicIntegrator, LinearBicycleKf, Measurements, Observer, TwoTrackEkf, ekf,
+    KinematicIntegrator, LinearBicycleKf, Observer, TwoTrackEkf, ekf,
 };
 use crate::estimator::{Estimate, FusionConfig, Model, Pipeline, Publish};
 use crate::recorded::degrade::Degrade;
@@ -31,7 +31,7 @@ impl SimSink for EvalSink {
         let t0 = *self.t0.get_or_insert(timestamp.0);
         if let Some(e) = self.pipeline.push(timestamp, frame) {
             let t = (timestamp.0 - t0) as f64 * 1e-9;
-            let m = Measurements::from_stage(t, self.pipeline.stage());
+            let m = self.pipeline.stage().measurements(t);
             let est = [
                 e.fused_beta_deg,
                 e.nnli_beta_deg,
@@ -186,7 +186,7 @@ pub fn run_recorded(
         degrade,
         &mut pipeline,
         |i| {
-            let m = Measurements::from_stage(i.t, i.stage);
+            let m = i.stage.measurements(i.t);
             if i.scored {
                 scored += 1;
                 let features = i.stage.features().iter().zip(inputs);

@@ -45,6 +45,10 @@ pub struct Trace {
     pub status: Vec<u8>,
     /// The physical prior the network corrects, deg (NaN: none).
     pub prior: Vec<f64>,
+    /// The adaptive physical model's β and σ, deg (NaN: none).
+    pub physical: Vec<f64>,
+    /// See `physical`.
+    pub physical_sigma: Vec<f64>,
     /// Steering-wheel angle (truth), deg.
     pub steering_wheel_deg: Vec<f64>,
     /// The fused filter restarted from the network (a bound was reached).
@@ -90,6 +94,45 @@ impl FrictionTrace {
 }
 
 impl Trace {
+    /// Writes the time series as CSV to `path`: time, truth, each estimator, σ, VALID,
+    /// STATUS, the prior and the physical model (for plotting or checking elsewhere).
+    pub fn write_csv(&self, path: &std::path::Path) -> anyhow::Result<()> {
+        let mut w = csv::Writer::from_path(path)
+            .map_err(|e| anyhow::anyhow!("{}: cannot write: {e}", path.display()))?;
+        let mut head = vec!["t_s", "scored", "truth_deg"];
+        head.extend(ESTIMATORS);
+        head.extend([
+            "sigma_deg",
+            "valid",
+            "status",
+            "prior_deg",
+            "physical_deg",
+            "physical_sigma_deg",
+        ]);
+        w.write_record(&head)?;
+        let at = |v: &Vec<f64>, k: usize| v.get(k).copied().unwrap_or(f64::NAN).to_string();
+        for k in 0..self.t.len() {
+            let mut row = vec![
+                self.t[k].to_string(),
+                u8::from(self.scored[k]).to_string(),
+                at(&self.truth, k),
+            ];
+            row.extend(self.estimates.iter().map(|e| at(e, k)));
+            row.extend([
+                at(&self.sigma, k),
+                u8::from(self.valid.get(k).copied().unwrap_or(false)).to_string(),
+                self.status.get(k).copied().unwrap_or(0).to_string(),
+                at(&self.prior, k),
+                at(&self.physical, k),
+                at(&self.physical_sigma, k),
+            ]);
+            w.write_record(&row)?;
+        }
+        w.flush()
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        Ok(())
+    }
+
     pub(super) fn push(
         &mut self,
         scored: bool,
@@ -111,6 +154,8 @@ impl Trace {
         self.valid.push(e.valid);
         self.status.push(e.status);
         self.prior.push(e.prior_beta_deg);
+        self.physical.push(e.physical_beta_deg);
+        self.physical_sigma.push(e.physical_sigma_deg);
         self.steering_wheel_deg.push(sw_deg);
         self.restarted.push(e.fusion_restarted);
         self.novelty.push(e.novelty);

@@ -590,3 +590,63 @@ async fn a_missing_interface_is_waited_for_and_a_non_can_one_refused() {
     assert!(e.is_permanent());
     assert!(e.to_string().contains("not a CAN interface"), "{e}");
 }
+
+/// One run of the loop on `input` with config `s`, stopped at its end.
+async fn run_through(s: &Setup, input: &[(i64, Frame)]) -> RunStats {
+    let (tap, remote, task) = start(loaded(s)).await;
+    feed(&tap, input, Instant::now(), input[0].0).await;
+    remote.shutdown.cancel();
+    task.await.unwrap().unwrap()
+}
+
+/// What the physical model learned of the car survives a restart through
+/// `state_file`: written at stop, read at start; a file of another car is not used.
+#[tokio::test(flavor = "current_thread", start_paused = true)]
+async fn the_learned_axles_are_saved_at_stop_and_restored_at_start() {
+    let state = tempfile::tempdir().unwrap();
+    let path = state.path().join("state.json");
+    let line = "# state_file = \"/var/lib/sideslip/state.json\"";
+    let s = setup(|t| {
+        assert!(
+            t.contains(line),
+            "config/sideslipd.toml has the state_file line"
+        );
+        t.replace(line, &format!("state_file = {:?}", path))
+    });
+    let read = || -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap()
+    };
+    let input = drive("single-lane-change", 6.0);
+    run_through(&s, &input).await;
+    let first = read();
+    let prior = first["car"]["c_front_n_per_rad"].as_f64().unwrap();
+    assert!(
+        first["axles"]["c_front_n_per_rad"].as_f64().unwrap() > 0.0,
+        "{first}"
+    );
+    // What a long drive would have taught: a front axle 20 % softer than the file's.
+    let mut taught = first.clone();
+    taught["axles"]["c_front_n_per_rad"] = (0.8 * prior).into();
+    taught["axles"]["updates"] = 5000.into();
+    std::fs::write(&path, taught.to_string()).unwrap();
+    run_through(&s, &input).await;
+    let second = read();
+    let c = second["axles"]["c_front_n_per_rad"].as_f64().unwrap();
+    assert!(
+        (c / (0.8 * prior) - 1.0).abs() < 0.02,
+        "restored, not relearned: {second}"
+    );
+    assert!(
+        second["axles"]["updates"].as_u64().unwrap() >= 5000,
+        "{second}"
+    );
+    // Learned on another car (another model's prior): the car file's values again.
+    let mut other = second.clone();
+    other["car"]["mass_kg"] = 2500.0.into();
+    std::fs::write(&path, other.to_string()).unwrap();
+    run_through(&s, &input).await;
+    let third = read();
+    let c = third["axles"]["c_front_n_per_rad"].as_f64().unwrap();
+    assert!((c / prior - 1.0).abs() < 0.1, "{third}");
+    assert_eq!(third["car"], first["car"]);
+}

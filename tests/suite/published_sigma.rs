@@ -99,13 +99,14 @@ fn held_out_coverage(config: &Path, model: &Model) -> Coverage {
     }
 }
 
-/// The small fit below (2 drives of 30 s) on the held-out drives. Measured: ±2σ 88.5 %
-/// (it claims 95 % on what it was fitted on: two drives are too few to generalise),
-/// 82.5 % / 94.4 % in the low / high half, ±3σ 95.7 %.
+/// The small fit below (2 drives of 30 s) on the held-out drives. Measured: ±2σ 95.1 %
+/// (88.5 % before the physical model joined the fused filter: its error is smaller
+/// where the σ model's two drives had not taught it), 92.9 % / 97.3 % in the low /
+/// high half, ±3σ 98.7 %.
 const SMALL_FIT_HELD_OUT: CoverageBounds = CoverageBounds {
-    two: (0.86, 0.91),
-    half: (0.80, 0.97),
-    three: 0.95,
+    two: (0.93, 0.97),
+    half: (0.90, 0.99),
+    three: 0.98,
 };
 
 /// The shipped σ model (16 drives of 100 s) on the held-out drives. Measured: ±2σ

@@ -1,6 +1,8 @@
 //! Baseline (b): a Kalman filter on the linear 2-DOF bicycle model with the nominal
 //! axle cornering stiffnesses, states (β, γ), input δ, measurements γ and ay; the model
-//! matrices are re-evaluated at the measured speed every step.
+//! matrices are re-evaluated at the measured speed every step. The adaptive physical
+//! model ([`crate::estimator::physical`]) runs this same filter with the axle stiffnesses
+//! and steering offset it learns ([`LinearBicycleKf::set_axles`]).
 
 use nalgebra::{Matrix2, Matrix2x1, Vector2};
 
@@ -21,6 +23,11 @@ pub struct LinearBicycleKf {
     q: Matrix2<f64>,
     r: Matrix2<f64>,
     last_t: Option<f64>,
+    /// Steering offset subtracted from the measured δ, rad.
+    delta_offset: f64,
+    /// The last update's normalised innovation squared y'·S⁻¹·y (2 on average when the
+    /// model and its noise are right).
+    nis: f64,
 }
 
 impl LinearBicycleKf {
@@ -42,7 +49,33 @@ impl LinearBicycleKf {
             // the model's own error at high slip.
             r: Matrix2::from_diagonal(&Vector2::new(0.004f64.powi(2), 0.3f64.powi(2))),
             last_t: None,
+            delta_offset: 0.0,
+            nis: f64::NAN,
         }
+    }
+
+    /// The a_y measurement's noise variance from now on, (m/s²)² (the default 0.3²:
+    /// a measured noise is added to it by the adaptive model).
+    pub fn set_ay_variance(&mut self, var: f64) {
+        self.r[(1, 1)] = var;
+    }
+
+    /// The last update's normalised innovation squared (NaN: none yet).
+    pub fn nis(&self) -> f64 {
+        self.nis
+    }
+
+    /// From now on the model has axle cornering stiffnesses `cf`, `cr` (N/rad) and reads
+    /// δ − `delta_offset` (rad) as the road-wheel angle.
+    pub fn set_axles(&mut self, cf: f64, cr: f64, delta_offset: f64) {
+        self.cf = cf;
+        self.cr = cr;
+        self.delta_offset = delta_offset;
+    }
+
+    /// The filter's variance of β, rad².
+    pub fn beta_variance(&self) -> f64 {
+        self.p[(0, 0)]
     }
 
     /// (A, B, C, D) of the bicycle at speed v: ẋ = A x + B δ, [γ, ay] = C x + D δ.
@@ -77,11 +110,13 @@ impl Observer for LinearBicycleKf {
         }
         let (a, b, c, d) = self.matrices(z.vx);
         let f = Matrix2::identity() + a * dt;
-        self.x = f * self.x + b * (z.delta * dt);
+        let delta = z.delta - self.delta_offset;
+        self.x = f * self.x + b * (delta * dt);
         self.p = f * self.p * f.transpose() + self.q * dt;
-        let y = Vector2::new(z.yaw_rate, z.ay) - (c * self.x + d * z.delta);
+        let y = Vector2::new(z.yaw_rate, z.ay) - (c * self.x + d * delta);
         let s = c * self.p * c.transpose() + self.r;
         if let Some(s_inv) = s.try_inverse() {
+            self.nis = (y.transpose() * s_inv * y)[(0, 0)];
             let k = self.p * c.transpose() * s_inv;
             self.x += k * y;
             self.p = (Matrix2::identity() - k * c) * self.p;

@@ -10,10 +10,6 @@ pub use ekf::TwoTrackEkf;
 pub use integrator::KinematicIntegrator;
 pub use linear_kf::LinearBicycleKf;
 
-use super::FeatureStage;
-use super::features::Channel;
-use crate::signals::map::Quantity;
-
 /// What the baselines see at a reference instant (SI units).
 #[derive(Copy, Clone, Debug, Default, PartialEq)]
 pub struct Measurements {
@@ -33,37 +29,6 @@ pub struct Measurements {
     pub torque: [f64; 2],
     /// Wheel speeds FL, FR, RL, RR, m/s.
     pub wheel: [f64; 4],
-}
-
-impl Measurements {
-    /// The latest values of `stage` at `t` seconds: its channels exactly as the network
-    /// inputs are computed, plus the raw wheel speeds. A car without wheel speeds in its
-    /// map gets vx at every wheel (free rolling), one without motor torques zero torque.
-    pub fn from_stage(t: f64, stage: &FeatureStage) -> Measurements {
-        let a = stage.assembler();
-        let vx = stage.channel(Channel::Vx);
-        let wheel = |q: Quantity| {
-            if stage.is_mapped(q) { a.value(q) } else { vx }
-        };
-        Measurements {
-            t,
-            vx,
-            ax: stage.channel(Channel::Ax),
-            ay: stage.channel(Channel::Ay),
-            yaw_rate: stage.channel(Channel::YawRate),
-            delta: stage.channel(Channel::Delta),
-            torque: [
-                stage.channel(Channel::TorqueRl),
-                stage.channel(Channel::TorqueRr),
-            ],
-            wheel: [
-                wheel(Quantity::WheelFl),
-                wheel(Quantity::WheelFr),
-                wheel(Quantity::WheelRl),
-                wheel(Quantity::WheelRr),
-            ],
-        }
-    }
 }
 
 /// A sideslip observer.

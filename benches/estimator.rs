@@ -4,14 +4,15 @@
 //! fused estimate's filter (prediction, loss-of-grip check and the network's
 //! measurement: the other inputs are fresh), plus the SIDESLIP frame encode. Target: at
 //! most 2 µs. The same with the friction estimator (its grid updated every fifth
-//! estimate, then a GRIP frame encoded; target ≤ 3 µs) and without it, and one grid
-//! update alone. And the daemon's pipeline over a whole log, in frames/s.
+//! estimate, then a GRIP frame encoded) and the adaptive physical model (which a model
+//! with car parameters carries; target ≤ 3 µs, issue 37), as shipped with and without
+//! the physical model, without the friction estimator, and one grid update alone. And the daemon's pipeline over a whole log, in frames/s.
 
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use sideslip::can::{Database, Frame, Timestamp};
 use sideslip::estimator::grip::{GripEstimator, GripInputs};
 use sideslip::estimator::output_frame::{GripEncoder, OutputEncoder};
-use sideslip::estimator::{Model, Pipeline};
+use sideslip::estimator::{FusionConfig, Model, Pipeline, Publish};
 use sideslip::signals::SignalMap;
 use sideslip::sim::{MemorySink, Scenario};
 
@@ -26,19 +27,29 @@ fn bench(c: &mut Criterion) {
     sc.build().unwrap().run(&mut sink).unwrap();
     let mut out = OutputEncoder::new(&db, "SIDESLIP").unwrap();
     let mut grip_out = GripEncoder::new(&db, "GRIP").unwrap();
-    let warmed = |model: Model| {
-        let mut p = Pipeline::new(model, &map, &db).unwrap();
+    let warmed_with = |model: Model, fusion: FusionConfig| {
+        let mut p = Pipeline::new(model, &map, &db)
+            .unwrap()
+            .with_fusion(fusion, Publish::Fused);
         for (t, f) in &sink.frames {
             p.push(*t, f);
         }
         p
     };
+    let warmed = |model: Model| warmed_with(model, FusionConfig::default());
     // As before issue 24 (no friction, no σ model), with the friction estimator, and
     // as shipped (the friction estimator and BETA_SIGMA per situation).
     let mut with_grip = model.clone();
     with_grip.published_sigma = None;
     let mut without_grip = with_grip.clone();
     without_grip.grip = None;
+    let mut p_no_physical = warmed_with(
+        model.clone(),
+        FusionConfig {
+            physical_model: false,
+            ..FusionConfig::default()
+        },
+    );
     let mut p_shipped = warmed(model);
     let mut p = warmed(with_grip);
     let mut p_plain = warmed(without_grip);
@@ -58,6 +69,7 @@ fn bench(c: &mut Criterion) {
     let imu = *period.iter().find(|(_, f)| f.id().raw() == 0x130).unwrap();
     // Each pipeline on its own clock, so neither sees a gap in its inputs.
     let (mut base_plain, mut base, mut base_shipped) = (last, last, last);
+    let mut base_no_physical = last;
     for (name, p, base) in [
         (
             "one fused estimate: IMU frame -> network, filter -> SIDESLIP frame",
@@ -73,6 +85,11 @@ fn bench(c: &mut Criterion) {
             "one fused estimate as shipped: grip and the published sigma model",
             &mut p_shipped,
             &mut base_shipped,
+        ),
+        (
+            "one fused estimate as shipped without the physical model",
+            &mut p_no_physical,
+            &mut base_no_physical,
         ),
     ] {
         g.bench_function(name, |b| {

@@ -284,14 +284,20 @@ fn the_conffile_is_the_bench_config_on_can0_with_the_packaged_paths() {
             "{arch}: another conffile"
         );
     }
-    // Read as TOML: the bench config's values, with interface can0 and each relative
-    // path resolved against config/ into /usr/share/sideslip.
+    // Read as TOML: the bench config's values, with interface can0, each relative
+    // path resolved against config/ into /usr/share/sideslip, and the state file in the
+    // unit's StateDirectory.
     let conf: toml::Value = toml::from_slice(&packaged).unwrap();
     let mut bench: toml::Value =
         toml::from_str(&std::fs::read_to_string(root().join("config/sideslipd.toml")).unwrap())
             .unwrap();
     let t = bench.as_table_mut().unwrap();
     t.insert("interface".into(), "can0".into());
+    assert!(
+        !t.contains_key("state_file"),
+        "the bench config keeps no state"
+    );
+    t.insert("state_file".into(), "/var/lib/sideslip/state.json".into());
     let absolute = |v: &toml::Value| -> toml::Value {
         let rel = v.as_str().unwrap().strip_prefix("../").unwrap();
         format!("/usr/share/sideslip/{rel}").into()

@@ -175,10 +175,9 @@ impl PhysicalModel {
                 ay_noise_var: self.ay_noise_var,
             },
         );
-        let car = self.ident.car().clone();
         let axles = self.ident.axles();
         let (ff, fr) = self.ident.forces();
-        let (fzf, fzr) = car.axle_loads();
+        let (fzf, fzr) = self.ident.car().axle_loads();
         // Each axle's secant stiffness at μ̂ through its present force.
         let secant = |c: f64, f: f64, fz: f64| {
             if friction.mu.is_finite() && friction.mu > 0.0 {
@@ -193,19 +192,18 @@ impl PhysicalModel {
             axles.delta_offset_rad,
         );
         self.kf.set_ay_variance(AY_VARIANCE + self.ay_noise_var);
-        let beta_imu = self.kf.update(m).to_radians();
+        // The filter's β is the CG's (its model is the CG's).
+        let beta = self.kf.update(m).to_radians();
         let nis = self.kf.nis();
         if nis.is_finite() && dt > 0.0 {
             self.nis += (1.0 - (-dt / NIS_TIME_S).exp()) * (nis - self.nis);
         }
-        if m.vx < MIN_SPEED_MPS || !beta_imu.is_finite() {
+        if m.vx < MIN_SPEED_MPS || !beta.is_finite() {
             return PhysicalBeta {
                 beta_deg: 0.0,
                 sigma_deg: SLOW_SIGMA_DEG,
             };
         }
-        // The filter's β is the CG's (its model is the CG's).
-        let beta = beta_imu;
         // The rear slip the linear tyre gives, and what an unknown curve shape may add
         // at the utilisation of the lowest plausible μ.
         let alpha_lin = (fr / axles.c_rear_n_per_rad).abs();

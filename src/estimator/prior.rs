@@ -40,7 +40,14 @@ pub const MU_INPUT: InputName = InputName::value(Channel::MuHat);
 
 /// The share of μF_z the brush inverse is capped at (beyond it the tyre slides, and
 /// α is no function of the force).
-const BRUSH_CAP: f64 = 0.98;
+pub const BRUSH_CAP: f64 = 0.98;
+
+/// The brush tyre's slip angle at a force `u` of μF_z (capped at [`BRUSH_CAP`]), in units
+/// of μF_z/C: 3(1 − (1 − u)^⅓). The rear-axle-brush prior and the physical model's
+/// secant stiffness both read it.
+pub fn brush_slip(u: f64) -> f64 {
+    3.0 * (1.0 - (1.0 - u.abs().min(BRUSH_CAP)).cbrt())
+}
 
 /// Where the prior's inputs are among the model's: [`PRIOR_INPUTS`] in order, then μ̂'s
 /// (`usize::MAX`: the inputs have none).
@@ -119,8 +126,7 @@ impl Prior {
         let alpha = match self.kind {
             PriorKind::RearAxleBrush if mu.is_finite() && mu > 0.0 => {
                 let grip = mu * self.mass_kg * crate::vehicle::G * self.lf_m / l;
-                let u = (fy_rear.abs() / grip).min(BRUSH_CAP);
-                -fy_rear.signum() * 3.0 * grip / c * (1.0 - (1.0 - u).cbrt())
+                -fy_rear.signum() * grip / c * brush_slip(fy_rear / grip)
             }
             _ => -fy_rear / c,
         };

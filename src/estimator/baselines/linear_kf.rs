@@ -34,11 +34,22 @@ impl LinearBicycleKf {
     /// A filter for the car `p` (axle stiffness = 2 × the per-tyre value).
     pub fn new(p: &VehicleParams) -> LinearBicycleKf {
         let (cf, cr) = p.axle_cornering_stiffness();
+        LinearBicycleKf::for_axles(p.mass_kg, p.yaw_inertia_kgm2, (p.lf_m, p.lr_m), (cf, cr))
+    }
+
+    /// A filter for a car of mass `m` (kg), yaw inertia `iz` (kg·m²), CG to the axles
+    /// `(lf, lr)` (m) and axle cornering stiffnesses `(cf, cr)` (N/rad).
+    pub fn for_axles(
+        m: f64,
+        iz: f64,
+        (lf, lr): (f64, f64),
+        (cf, cr): (f64, f64),
+    ) -> LinearBicycleKf {
         LinearBicycleKf {
-            m: p.mass_kg,
-            iz: p.yaw_inertia_kgm2,
-            lf: p.lf_m,
-            lr: p.lr_m,
+            m,
+            iz,
+            lf,
+            lr,
             cf,
             cr,
             x: Vector2::zeros(),

@@ -32,6 +32,7 @@
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
+use crate::estimator::baselines::Measurements;
 use crate::vehicle::G;
 
 /// Learning stops above this share of the lowest plausible grip.
@@ -168,21 +169,12 @@ pub struct AxleIdentifier {
     updates: u64,
 }
 
-/// One tick's inputs (SI units).
+/// One tick's inputs: the signals as the baselines see them (SI units; a_y at the IMU,
+/// δ as measured) and what the tyres' linear range is judged by.
 #[derive(Copy, Clone, Debug)]
 pub struct AxleInputs {
-    /// Longitudinal speed, m/s.
-    pub vx: f64,
-    /// Longitudinal acceleration, m/s².
-    pub ax: f64,
-    /// Lateral acceleration at the IMU, m/s².
-    pub ay: f64,
-    /// Yaw rate, rad/s.
-    pub yaw_rate: f64,
-    /// Road-wheel angle as measured, rad.
-    pub delta: f64,
-    /// Rear motor torques, N·m (NaN: none).
-    pub torque: [f64; 2],
+    /// The signals.
+    pub m: Measurements,
     /// The lowest μ the grip could plausibly be (NaN: unknown).
     pub mu_lower: f64,
     /// a_y's white noise as measured, variance, (m/s²)².
@@ -281,7 +273,8 @@ impl AxleIdentifier {
     }
 
     /// One tick `dt` seconds after the last.
-    pub fn update(&mut self, dt: f64, x: &AxleInputs) {
+    pub fn update(&mut self, dt: f64, inputs: &AxleInputs) {
+        let x = &inputs.m;
         let finite = [x.vx, x.ax, x.ay, x.yaw_rate, x.delta]
             .iter()
             .all(|v| v.is_finite());
@@ -345,7 +338,7 @@ impl AxleIdentifier {
         self.misfit_var += m * (residual * residual - self.misfit_var);
         self.since_update_s += dt;
         let steady = s.ay.abs() >= MIN_AY_MPS2 && s.yaw_accel.abs() <= MAX_YAW_ACCEL;
-        if self.since_update_s < UPDATE_S || !steady || !self.linear(x) {
+        if self.since_update_s < UPDATE_S || !steady || !Self::linear(inputs) {
             return;
         }
         self.since_update_s = 0.0;
@@ -368,14 +361,15 @@ impl AxleIdentifier {
     }
 
     /// The tyres are in their linear range: gentle, steady enough, known grip.
-    fn linear(&self, x: &AxleInputs) -> bool {
+    fn linear(inputs: &AxleInputs) -> bool {
+        let x = &inputs.m;
         let a = x.ax.hypot(x.ay);
-        let gentle = if x.mu_lower.is_finite() && x.mu_lower > 0.0 {
-            a < LINEAR_UTILISATION * x.mu_lower * G
+        let gentle = if inputs.mu_lower.is_finite() && inputs.mu_lower > 0.0 {
+            a < LINEAR_UTILISATION * inputs.mu_lower * G
         } else {
             x.ay.abs() < LINEAR_AY_MPS2
         };
-        let noisy = x.ay_noise_var > QUIET_AY_MPS2.powi(2);
+        let noisy = inputs.ay_noise_var > QUIET_AY_MPS2.powi(2);
         gentle && x.ax.abs() < LINEAR_AX_MPS2 && !noisy
     }
 
@@ -432,12 +426,14 @@ mod tests {
             ident.update(
                 dt,
                 &AxleInputs {
-                    vx: v,
-                    ax: 0.0,
-                    ay,
-                    yaw_rate: r,
-                    delta: steer + d0,
-                    torque: [f64::NAN; 2],
+                    m: Measurements {
+                        vx: v,
+                        ay,
+                        yaw_rate: r,
+                        delta: steer + d0,
+                        torque: [f64::NAN; 2],
+                        ..Measurements::default()
+                    },
                     mu_lower: 1.0,
                     ay_noise_var: 0.0,
                 },
@@ -503,12 +499,14 @@ mod tests {
             ident.update(
                 0.01,
                 &AxleInputs {
-                    vx: 20.0,
-                    ax: 0.0,
-                    ay: 4.0,
-                    yaw_rate: 0.2,
-                    delta: 0.05,
-                    torque: [f64::NAN; 2],
+                    m: Measurements {
+                        vx: 20.0,
+                        ay: 4.0,
+                        yaw_rate: 0.2,
+                        delta: 0.05,
+                        torque: [f64::NAN; 2],
+                        ..Measurements::default()
+                    },
                     mu_lower: 0.5,
                     ay_noise_var: 0.0,
                 },

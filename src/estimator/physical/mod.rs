@@ -29,14 +29,13 @@ use identify::{AxleCar, AxleIdentifier, AxleInputs, Axles};
 use super::baselines::linear_kf::LinearBicycleKf;
 use super::baselines::{Measurements, Observer};
 use super::grip::GripParams;
-use crate::vehicle::{G, VehicleParams};
+use super::prior::{BRUSH_CAP, brush_slip};
+use crate::vehicle::G;
 
 /// The physical β's σ is at least this, deg: the sensors' and the model's own error
 /// in the linear range (the linear KF with the true car's parameters: 0.045° RMSE on a
 /// gentle road course).
 pub const SIGMA_FLOOR_DEG: f64 = 0.1;
-/// The brush tyre's share of μ·F_z beyond which it slides (its inverse is capped).
-const BRUSH_CAP: f64 = 0.98;
 /// Below this speed the model holds β at 0 with a wide σ, m/s.
 const MIN_SPEED_MPS: f64 = 3.0;
 /// σ below [`MIN_SPEED_MPS`], deg.
@@ -52,11 +51,7 @@ const NIS_TIME_S: f64 = 1.0;
 /// 3(1 − (1 − u)^⅓)/u, 1 at u = 0, 2.2 at the cap.
 pub fn brush_slip_ratio(u: f64) -> f64 {
     let u = u.abs().min(BRUSH_CAP);
-    if u < 1e-6 {
-        1.0
-    } else {
-        3.0 * (1.0 - (1.0 - u).cbrt()) / u
-    }
+    if u < 1e-6 { 1.0 } else { brush_slip(u) / u }
 }
 
 /// The physical estimate of one tick.
@@ -108,13 +103,12 @@ impl PhysicalModel {
             c_front_n_per_rad: grip.c_front_axle_n_per_rad,
             c_rear_n_per_rad: grip.c_rear_axle_n_per_rad,
         };
-        let mut p = VehicleParams::default_sedan();
-        p.mass_kg = car.mass_kg;
-        p.yaw_inertia_kgm2 = car.yaw_inertia_kgm2;
-        p.lf_m = car.lf_m;
-        p.lr_m = car.lr_m;
-        let mut kf = LinearBicycleKf::new(&p);
-        kf.set_axles(car.c_front_n_per_rad, car.c_rear_n_per_rad, 0.0);
+        let kf = LinearBicycleKf::for_axles(
+            car.mass_kg,
+            car.yaw_inertia_kgm2,
+            (car.lf_m, car.lr_m),
+            (car.c_front_n_per_rad, car.c_rear_n_per_rad),
+        );
         PhysicalModel {
             ident: AxleIdentifier::new(car),
             kf,
@@ -165,12 +159,7 @@ impl PhysicalModel {
         self.ident.update(
             dt,
             &AxleInputs {
-                vx: m.vx,
-                ax: m.ax,
-                ay: m.ay,
-                yaw_rate: m.yaw_rate,
-                delta: m.delta,
-                torque: m.torque,
+                m: *m,
                 mu_lower,
                 ay_noise_var: self.ay_noise_var,
             },
@@ -191,6 +180,16 @@ impl PhysicalModel {
             secant(axles.c_rear_n_per_rad, fr, fzr),
             axles.delta_offset_rad,
         );
+        if ![m.vx, m.ay, m.yaw_rate, m.delta]
+            .iter()
+            .all(|v| v.is_finite())
+        {
+            // A NaN in the filter's state would stay there for good.
+            return PhysicalBeta {
+                beta_deg: 0.0,
+                sigma_deg: SLOW_SIGMA_DEG,
+            };
+        }
         self.kf.set_ay_variance(AY_VARIANCE + self.ay_noise_var);
         // The filter's β is the CG's (its model is the CG's).
         let beta = self.kf.update(m).to_radians();
@@ -233,6 +232,7 @@ impl PhysicalModel {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::vehicle::VehicleParams;
 
     #[test]
     fn the_brush_tyre_slips_as_the_linear_one_when_gentle_and_2_2_times_at_its_cap() {
